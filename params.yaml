@@ -4,8 +4,239 @@
 download:
   source: synthetic        # synthetic | s3 | local
   out: data/raw
-  synthetic:
-    seed: 7
-    parts: [part1, part2]
-    flights: 24            # in all parts together
-    seconds: 30            # per flight, at 10 Hz
+  synthetic:               # the embedded default (pipeline/sources/synthetic): a generated AOT tree, quirks included
+    seed: 7                # same seed -> byte-identical tree; every flight has its own seed from (seed, part, index)
+    parts: [part1, part2]  # one ground truth per part; the first flight id of part1 repeats in part2, as in AOT
+    flights: 24            # in all parts together (spread evenly)
+    seconds: 60            # per flight, at 10 Hz (AOT's sequences are about 120 s)
+    images: true           # false: labels only (ground truth + valid encounters, no PNGs; for benchmarks)
+    # The default camera: AOT's pixel pitch (about 0.48 mrad/px, its 2448 x 2048 px over 67.8 x 56.8 deg) on a
+    # smaller 512 x 432 px frame, i.e. a 14.2 x 12.0 deg crop of AOT's field of view: objects have AOT-like pixel
+    # sizes (a 10 m aircraft at 700 m is about 30 px, still about 18 px at a 320 px letterboxed training input).
+    # AOT's own camera: width 2448, height 2048, hfov_deg 67.8, vfov_deg 56.8.
+    width: 512             # frame width, px
+    height: 432            # frame height, px
+    hfov_deg: 14.18        # horizontal field of view, degrees (pinhole)
+    vfov_deg: 11.98        # vertical field of view, degrees
+    workers: 2             # processes building flights (the bytes do not depend on it)
+  s3:                      # the real dataset (pipeline/sources/download.py); needs internet, no AWS account
+    bucket: airborne-obj-detection-challenge-training
+    parts: [part1]
+    partial: true          # true: only the partial set's frames (the paper's); false: every image
+    flights: null          # null: all flights; N: the first N flight ids (sorted) of each part
+    workers: 16            # parallel transfers
+    attempts: 10           # tries per request (botocore standard retries) and per object
+    endpoint_url: null     # null: AWS (or $AWS_ENDPOINT_URL); e.g. http://127.0.0.1:5000 for a local server
+    profile: null          # null: anonymous (unsigned) requests
+  local:                   # an existing copy on disk, used in place (pipeline/sources/local.py)
+    root: null             # folder holding part1/ ...; null: the copy is already at download.out
+    parts: [part1]
+    partial: true
+    flights: null
+    workers: 4             # parallel verification (MD5) threads
+    hash: true             # false: completeness checks only, no MD5s
+
+# ingest (pipeline/curation/ingest.py): ground truth -> data/interim/{frames,objects,rejects}.parquet.
+ingest:
+  partial: true            # true: the paper's partial set (starter kit semantics): flights with a valid encounter,
+                           # and in them the frames within [framemin, framemax] of an encounter; false: everything
+  strict: false            # true: the first invalid record fails the stage (file, record, problem); false: it goes
+                           # to data/interim/rejects.parquet with its reason
+  box_tolerance_px: 0.0    # how far (px) a box may reach outside the image before it is rejected
+  batch_mib: 8             # entities parsed per batch (bounds memory; the outputs do not depend on it)
+
+# fix_labels (pipeline/curation/rules.py, every rule in one place); one audit row per fix or flag.
+fix_labels:
+  min_range_m: 10.0        # the paper: ranges below this are mislabels -> range removed, box and class kept
+  max_range_rate_mps: 100.0  # flag when the range changes faster than this between labelled frames (AOT closing
+                           # speeds reach ~70 m/s; +30 m/s margin) ...
+  range_noise_m: 5.0       # ... by more than this much on top (GPS/label noise over short steps)
+  clip_margin_px: 0.5      # flag a box within this distance of the image border (the object is probably cut off)
+
+# subsample (pipeline/curation/subsample.py): 10 Hz -> 2 Hz. The grid follows frame NUMBERS, not time or row order:
+# a frame is kept iff frame % keep_every == phase, so kept frames are keep_every/10 s apart and a gap (missing or
+# rejected frames) leaves a hole in the grid instead of shifting it.
+subsample:
+  keep_every: 5
+  phase: 0
+
+# split (pipeline/curation/split.py): flights (part, flight_id) -> data/curated/splits.csv.
+split:
+  strategy: balanced       # random | balanced: the best of `candidates` seeded assignments (least class + depth-bin
+                           # divergence between the splits; reported in data/curated/split_metrics.json)
+  seed: 0
+  fractions: [0.6, 0.2, 0.2]  # train, val, test, by flight (sizes within one flight of these)
+  candidates: 200
+  pinned: null             # a part,flight_id,split CSV (e.g. the paper's list) to reuse as given; overrides strategy
+
+shard:
+  samples_per_shard: 1000         # a tar shard (and its Parquet twin) closes after this many samples ...
+  bytes_per_shard: 500000000      # ... or before a sample would make the tar larger than this (bytes)
+  parquet_row_group_size: 128     # rows per Parquet row group (fixed: same rows -> same bytes)
+  embed_images: false             # true: the Parquet shards also carry the PNG bytes (self-contained)
+  strict: false                   # true: any quarantined frame (missing/corrupt image) fails the stage
+
+# train@<variant> (models/train.py): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU default: 2d_only
+# ~8 min (frames 512 x 432 letterboxed to 320, ~7 train images/s), each depth variant ~2 min from the 2d_only
+# checkpoint. A variant's `train:` block overrides keys of this section.
+train:
+  input_size: 320            # square letterbox side (multiple of 32); synthetic frames 512 x 432 -> 320 x 270
+  epochs: 3                  # 1056 synthetic train frames x 3 = 396 iterations of 8
+  batch: 8
+  lr_per_image: 0.00015625   # YOLOX: 0.01 per 64 images
+  warmup_epochs: 1           # quadratic warm-up, then cosine to min_lr_ratio * lr
+  min_lr_ratio: 0.05
+  no_aug_epochs: 1           # final epochs: augmentation off, L1 box loss on, constant min lr
+  weight_decay: 0.0005       # conv weights only (not BN, not biases)
+  momentum: 0.9              # SGD, nesterov
+  ema_decay: 0.9998
+  augment:                   # depth-safe only: no scale augmentation (it would change apparent distance)
+    hflip: 0.5               # probability
+    translate: 0.1           # max shift, fraction of input_size
+    brightness: 0.1          # max additive change, fraction of 255
+    contrast: 0.2            # gain in [1 - c, 1 + c]
+  seed: 0
+  workers: 2                 # batches prepared ahead in a background thread (0: none)
+
+# predict@<variant> (models/predict.py): score = objectness x class probability; class-aware NMS.
+predict:
+  conf_threshold: 0.01
+  nms_iou: 0.65
+  max_detections: 100        # per frame (COCO maxDets)
+  batch: 8
+  splits: [val, test]
+
+# runtime@<variant> (models/runtime.py): batch 1, median after warm-up; CUDA FP16 if present, else CPU FP32.
+runtime:
+  runs: 30
+  warmup: 5
+
+# The variant registry (models/variants.py). Each variant: depth (null: 2D only, else the depth codec spec of
+# models/depth/codec.py), w_de (L = L_OD + w_de * L_DE), init (a checkpoint to start from, or null), train_dep
+# (the path train@<variant> depends on for that init -- results/checkpoints/2d_only when init is the 2d_only
+# checkpoint; the train manifest otherwise), optional train overrides. Depth variants fine-tuned from 2d_only
+# use e.g. `train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}`.
+variants:
+  2d_only:
+    depth: null
+    w_de: 0.0
+    init: null
+    train_dep: data/shards/train/manifest.json
+  # The 15 depth variants (PAPER.md "Depth variants"; `depth` is read by models/depth/codec.py build_codec, which
+  # rejects unknown keys). All start from the trained 2D-only detector and fine-tune briefly.
+  # w_de, per family -- figures are L_DE (and the per-object gradient |dL/draw|) at initialisation, for a depth
+  # output ~0 and ranges spread over (10, 700) m:
+  # - O(1) targets (Sigmoid, ReLU-like, bins, ordinal): w_de * L_DE ~ 1. Sigmoid SL1 0.91, MSE 2.94; ReLU SL1 1.27,
+  #   MSE 3.96; CE ln 8 = 2.08; Soft-Argmax (index 3.5 vs the target bin) SL1 1.29, MSE 4.12; ordinal 7 ln 2 = 4.85.
+  # - Metre-scale targets (Direct, Log): w_de * L_DE ~ 1 would starve the head (Direct SL1 356 -> w_de 0.003 gives
+  #   each object a gradient of 0.003: a toy head did not move in 400 SGD steps), so w_de makes the per-object
+  #   gradient ~1 instead: Direct SL1 (grad 1), MSE (712 -> 0.002), berHu (2.6 -> 0.4); Log SL1 (1), MSE (11 -> 0.3).
+  #   Their loss at init is mostly an offset of the output; codec.initial_bias() on the fresh head removes it.
+  # - Inverse: 1/d in metres is ~0.003 with far ranges 0.0017 apart; scale_m: 100 (y = 100 m / d) gives targets
+  #   in (0.14, 10) (the paper's 1/d in metres left a toy head at > 800 m MAE). Then SL1 0.33 -> 3, MSE 1.47 -> 1.
+  direct_sl1:
+    depth: {head: regression, encoding: direct, loss: sl1}
+    w_de: 1.0
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  direct_mse:
+    depth: {head: regression, encoding: direct, loss: mse}
+    w_de: 0.002
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  direct_berhu:
+    depth: {head: regression, encoding: direct, loss: berhu, c_fraction: 0.2}
+    w_de: 0.4
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  inverse_sl1:
+    depth: {head: regression, encoding: inverse, loss: sl1, scale_m: 100.0}
+    w_de: 3.0
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  inverse_mse:
+    depth: {head: regression, encoding: inverse, loss: mse, scale_m: 100.0}
+    w_de: 1.0
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  log_sl1:
+    depth: {head: regression, encoding: log, loss: sl1}
+    w_de: 1.0
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  log_mse:
+    depth: {head: regression, encoding: log, loss: mse}
+    w_de: 0.3
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  sigmoid_sl1:
+    depth: {head: regression, encoding: sigmoid, loss: sl1, d_min: 0.0, d_max: 700.0}
+    w_de: 1.0
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  sigmoid_mse:
+    depth: {head: regression, encoding: sigmoid, loss: mse, d_min: 0.0, d_max: 700.0}
+    w_de: 0.5
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  relu_sl1:
+    depth: {head: regression, encoding: relu, loss: sl1, a: 100.0, b: 350.0}
+    w_de: 1.0
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  relu_mse:
+    depth: {head: regression, encoding: relu, loss: mse, a: 100.0, b: 350.0}
+    w_de: 0.25
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  cls_ce:
+    depth: {head: classification, encoding: bins, loss: ce}
+    w_de: 0.5
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  cls_sa_sl1:
+    depth: {head: classification, encoding: bins, loss: sa_sl1, beta: 3.0}
+    w_de: 1.0
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  cls_sa_mse:
+    depth: {head: classification, encoding: bins, loss: sa_mse, beta: 3.0}
+    w_de: 0.25
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+  ordinal:
+    depth: {head: ordinal, encoding: bins, loss: ordinal}
+    w_de: 0.25
+    init: results/checkpoints/2d_only/last.pt
+    train_dep: results/checkpoints/2d_only
+    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+
+# evaluate@<variant> (pipeline/metrics): COCO mAP@[.5:.95] and mAP@.5 (pycocotools: its own 10 IoU thresholds,
+# maxDets 100); Fitness = max over (t_c, t_IoU) of F1_comb, the harmonic mean of mF1_OD and mF1_DE (PAPER.md);
+# MALE at that operating point. The defaults below are the paper's grid: t_c in {0.00, 0.01, ..., 1.00} (101),
+# t_IoU in {0.50, 0.55, ..., 0.95} (10, COCO's values exactly).
+evaluate:
+  split: test
+  t_c_step: 0.01                               # detections with score < t_c are dropped
+  iou_thresholds: {start: 0.50, stop: 0.95, num: 10}
+  interpolations: [equiangular, parabola, sinfit, maxfit, sinatanfit]   # pipeline/interpolation.py names
+  interpolate_variants: [cls_ce, cls_sa_sl1, cls_sa_mse]                # depth_probs re-decoded with each
+
+# tables: the paper's tables 00_results, 01_results_interpolation, 02_performance and results/REPORT.md.
+tables:
+  interpolation_variant: cls_sa_sl1      # the model of table 01 (the paper's SA/SL1)
+  sinfit_runtime: cls_sa_sl1_sinfit      # results/runtime/<name>.json of table 02's "SA/SL1 & SinFit" row

@@ -15,6 +15,10 @@ from pipeline.errors import AOTFormatError
 # name -> module; keep sorted by pipeline order.
 COMMANDS = {
     "synth": "pipeline.sources.synthetic.cli",
+    "download": "pipeline.sources.download_cli",
+    "audit": "pipeline.curation.audit_cli",
+    "model-info": "models.cli",
+    "evaluate": "pipeline.metrics.cli",
 }
 
 

@@ -29,6 +29,7 @@ MAX_GAP = 3
 MIN_ENC_LEN = 30
 MAX_MIN_RANGE_M = 1.1 * 300.0
 SEPARATOR = "\n\n    "
+DOUBLE_PRECISION = 10
 FIELDS = (
     "encounter_id", "flight_id", "framemin", "framemax", "framecount", "enc_len_with_gaps",
     "is_above_horizon", "min_enc_range", "max_enc_range", "median_enc_range", "mean_enc_range", "img_name",
@@ -117,6 +118,9 @@ def _pretty(value: Any, indent: int) -> str:
         if not value:
             return "[]"
         return "[\n" + ",\n".join(f"{inner}{_pretty(v, indent + 4)}" for v in value) + f"\n{pad}]"
+    if isinstance(value, float) and math.isfinite(value):
+        # pandas' to_json default double_precision=10: ten decimal places (37.83541666666667 -> 37.8354166667).
+        return json.dumps(round(value, DOUBLE_PRECISION))
     return json.dumps(value)
 
 

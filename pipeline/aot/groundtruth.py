@@ -34,7 +34,8 @@ class FlightMeta:
             "fps": self.fps,
             "number_of_frames": self.number_of_frames,
             "resolution": {"height": self.height, "width": self.width},
-            "duration": round(1000.0 * (self.number_of_frames - 1) / self.fps, 3),
+            # Milliseconds, frames x frame period: the real file writes 119900.0 for 1199 frames at 10 fps.
+            "duration": round(1000.0 * self.number_of_frames / self.fps, 3),
         }
 
 

@@ -1,0 +1,81 @@
+"""Benchmark: the Fitness grid (matching at 10 IoU thresholds + 101 x 10 operating points) and MALE on
+20,000 frames with 50,000 detections. Run: python -m bench.bench_fitness [--frames N --detections M]."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from pipeline.aot.classes import CLASSES
+from pipeline.metrics.evaluate import run_evaluation
+from pipeline.metrics.fitness import fitness_grid
+from pipeline.metrics.groundtruth import GroundTruth
+from pipeline.metrics.male import depth_pairs, male
+from pipeline.metrics.matching import IOU_THRESHOLDS, match
+from pipeline.predictions import SCHEMA
+
+
+def synthetic(frames: int, detections: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    n_gt = int(detections * 0.6)
+    gt_frame = rng.integers(0, frames, n_gt)
+    gt_labels = rng.integers(0, len(CLASSES), n_gt)
+    gt_boxes = np.column_stack([rng.uniform(0, 2400, (n_gt, 2)), rng.uniform(4, 80, (n_gt, 2))])
+    gt_range = np.where(rng.random(n_gt) < 0.5, rng.uniform(10, 700, n_gt), np.nan)
+    # Most detections near a ground truth (jittered, sometimes the wrong class), the rest anywhere.
+    src = rng.integers(0, n_gt, detections)
+    near = rng.random(detections) < 0.8
+    boxes = gt_boxes[src] + rng.normal(0, 0.1, (detections, 4)) * gt_boxes[src][:, [2, 3, 2, 3]]
+    boxes[:, 2:] = np.maximum(boxes[:, 2:], 1.0)
+    far = np.column_stack([rng.uniform(0, 2400, (detections, 2)), rng.uniform(4, 80, (detections, 2))])
+    boxes = np.where(near[:, None], boxes, far)
+    frame = np.where(near, gt_frame[src], rng.integers(0, frames, detections))
+    labels = np.where(rng.random(detections) < 0.9, gt_labels[src], rng.integers(0, len(CLASSES), detections))
+    depth = np.abs(np.nan_to_num(gt_range[src], nan=300.0) + rng.normal(0, 60, detections))
+    return gt_frame, gt_labels, gt_boxes, gt_range, frame, labels, boxes, rng.random(detections), depth
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--frames", type=int, default=20_000)
+    ap.add_argument("--detections", type=int, default=50_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    gf, gl, gb, gr, df, dl, db, ds, dd = synthetic(args.frames, args.detections)
+    c = len(CLASSES)
+    times = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        m = match(gf * c + gl, gb, df * c + dl, db, ds, IOU_THRESHOLDS)
+        t1 = time.perf_counter()
+        grid = fitness_grid(gl, gr, dl, ds, dd, m, IOU_THRESHOLDS, c)
+        k, t = grid.best
+        err = male(*depth_pairs(gr, dd, ds, m[:, t], grid.t_c[k]))
+        t2 = time.perf_counter()
+        times.append((t1 - t0, t2 - t1))
+    match_s, grid_s = np.median(np.array(times), axis=0)
+    print(f"{args.frames} frames, {len(gl)} ground-truth objects, {args.detections} detections")
+    print(f"matching (10 IoU thresholds): {match_s:.3f} s; Fitness grid 101 x 10 + MALE: {grid_s:.3f} s; "
+          f"total {match_s + grid_s:.3f} s (median of {args.repeat})")
+    print(f"Fitness {grid.fitness:.4f} at t_c {grid.t_c[k]:.2f}, t_IoU {grid.t_iou[t]:.2f}; MALE {err:.1f} m")
+
+    # The whole evaluate path without COCO mAP: predictions table -> arrays -> grid -> summary dict.
+    import pyarrow as pa
+
+    keys = tuple(f"part1_{'0' * 32}_{i:06d}" for i in range(args.frames))
+    order = np.argsort(gf, kind="stable")
+    gt = GroundTruth("test", keys, np.full(args.frames, 2448), np.full(args.frames, 2048), gf[order], gb[order],
+                     gl[order], gr[order])
+    table = pa.table({"key": [keys[i] for i in df], "x": db[:, 0], "y": db[:, 1], "w": db[:, 2], "h": db[:, 3],
+                      "score": ds, "class": [CLASSES[i] for i in dl], "depth_m": dd,
+                      "depth_probs": pa.nulls(len(ds), pa.list_(pa.float64()))}, schema=SCHEMA)
+    t0 = time.perf_counter()
+    res = run_evaluation(table, gt, with_map=False).summary
+    print(f"evaluate() without mAP, table to summary: {time.perf_counter() - t0:.3f} s "
+          f"(Fitness {res['fitness']:.4f}, MALE {res['male']:.1f} m)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Label assignment for the detector (SimOTA)."""

@@ -1,0 +1,70 @@
+"""Checkpoints: written atomically once per epoch, loaded safely (weights_only), and partial weight loading
+for initialisation (a 2D-only checkpoint into a depth model, or official COCO YOLOX-Tiny weights)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+CHECKPOINT_NAME = "last.pt"
+FORMAT_VERSION = 1
+
+
+def save_checkpoint(path: str | Path, state: Mapping[str, Any]) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save({"format_version": FORMAT_VERSION, **state}, tmp)
+    os.replace(tmp, path)  # an interruption never leaves a half-written last.pt
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def load_matching(model: nn.Module, state_dict: Mapping[str, torch.Tensor], *,
+                  skip_prefixes: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Copy every tensor whose name and shape match; report what was loaded, skipped and left at its init."""
+    own = model.state_dict()
+    loaded, mismatched, unknown, skipped = [], [], [], []
+    for name, tensor in state_dict.items():
+        if name not in own:
+            unknown.append(name)
+        elif any(name.startswith(p) for p in skip_prefixes):
+            skipped.append(name)
+        elif own[name].shape != tensor.shape:
+            mismatched.append(name)
+        else:
+            own[name] = tensor
+            loaded.append(name)
+    model.load_state_dict(own)
+    fresh = sorted(set(own) - set(loaded))
+    return {
+        "loaded": len(loaded),
+        "total": len(own),
+        "shape_mismatch": sorted(mismatched),
+        "not_in_model": sorted(unknown),
+        "skipped": sorted(skipped),
+        "left_at_init": fresh,
+    }
+
+
+def init_from_checkpoint(model: nn.Module, path: str | Path) -> dict[str, Any]:
+    """Initialise from one of our checkpoints: its EMA weights (those the predictions come from)."""
+    ckpt = load_checkpoint(path)
+    report = load_matching(model, ckpt.get("ema") or ckpt["model"])
+    return {"source": str(path), **report}
+
+
+def load_coco_weights(model: nn.Module, path: str | Path) -> dict[str, Any]:
+    """Official COCO YOLOX-Tiny weights (a file the user owns, ``{"model": state_dict}``): everything but the class
+    predictors, which are re-initialised for our 6 classes."""
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    report = load_matching(model, ckpt.get("model", ckpt), skip_prefixes=("head.cls_preds.",))
+    model.head.reset_class_layers()
+    return {"source": str(path), "coco": True, **report}

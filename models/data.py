@@ -1,0 +1,211 @@
+"""Frames -> network input: letterbox, augmentation, label tensors and batches.
+
+Augmentation keeps depth honest (PAPER.md): horizontal flip, translation and brightness/contrast change neither an
+object's apparent size nor its range; there is deliberately no scale augmentation (it would require d' = d / s).
+The letterbox places the resized frame at the top-left of a square canvas (pad grey 114, as YOLOX); translation
+moves that paste position. Every random draw comes from an RNG seeded by (seed, epoch, sample index).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+import torch
+
+from pipeline.aot.classes import CLASS_INDEX
+
+# OpenCV's own thread pool fights torch's OpenMP threads for the cores (10x slower training here);
+# the images are small, so resize single-threaded.
+cv2.setNumThreads(1)
+
+PAD_VALUE = 114
+MIN_BOX_PX = 1.0  # boxes cut to less than this (in input pixels) by translation are dropped
+
+
+class SampleLike(Protocol):
+    key: str
+    image: np.ndarray
+    meta: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    hflip: float = 0.0        # probability
+    translate: float = 0.0    # max shift as a fraction of the input size, each axis
+    brightness: float = 0.0   # max additive change as a fraction of 255
+    contrast: float = 0.0     # max multiplicative change (gain in [1 - c, 1 + c])
+
+    @classmethod
+    def from_params(cls, p: Mapping[str, Any] | None) -> "AugmentConfig":
+        p = dict(p or {})
+        unknown = set(p) - {"hflip", "translate", "brightness", "contrast"}
+        if unknown:
+            raise ValueError(f"train.augment: unknown key(s) {sorted(unknown)} (no scale augmentation: it would "
+                             f"change apparent distance)")
+        return cls(**{k: float(p[k]) for k in ("hflip", "translate", "brightness", "contrast") if k in p})
+
+    @property
+    def enabled(self) -> bool:
+        return any((self.hflip, self.translate, self.brightness, self.contrast))
+
+
+@dataclass
+class Letterboxed:
+    image: np.ndarray          # (S, S) uint8
+    labels: np.ndarray         # [n, 6] float32: class, cx, cy, w, h (input px), range_m (NaN unknown)
+    ratio: float               # input px per frame px
+    offset: tuple[float, float]  # where the frame's top-left landed on the canvas (input px)
+    frame_wh: tuple[int, int]
+
+
+@dataclass
+class Batch:
+    images: torch.Tensor       # [B, 3, S, S] float32 0-255, grey copied to 3 channels
+    labels: list[torch.Tensor]
+    keys: list[str]
+    ratios: list[float]
+    offsets: list[tuple[float, float]]
+    frame_whs: list[tuple[int, int]]
+
+
+def object_labels(meta: Mapping[str, Any]) -> np.ndarray:
+    """[n, 6] frame-pixel labels from a sample's JSON: class index, cx, cy, w, h, range_m (NaN when null)."""
+    rows = []
+    for obj in meta.get("objects", []):
+        r = obj.get("range_m")
+        rows.append((CLASS_INDEX[obj["class"]], obj["x"] + obj["w"] / 2, obj["y"] + obj["h"] / 2, obj["w"],
+                     obj["h"], np.nan if r is None else float(r)))
+    return np.asarray(rows, dtype=np.float32).reshape(-1, 6)
+
+
+def letterbox(image: np.ndarray, labels: np.ndarray, size: int, *, aug: AugmentConfig | None = None,
+              rng: np.random.Generator | None = None) -> Letterboxed:
+    """Resize (keeping aspect) into a size x size canvas, optionally augmented; labels follow."""
+    h, w = image.shape[:2]
+    ratio = min(size / h, size / w)
+    nw, nh = max(1, round(w * ratio)), max(1, round(h * ratio))
+    # INTER_AREA: objects are a few pixels wide; area averaging keeps them instead of aliasing them away.
+    resized = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_AREA)
+    labels = labels.copy()
+    labels[:, 1:5] *= ratio
+    ox = oy = 0
+    if aug is not None and aug.enabled:
+        assert rng is not None, "augmentation needs an RNG"
+        if rng.random() < aug.hflip:
+            resized = resized[:, ::-1]
+            labels[:, 1] = nw - labels[:, 1]
+        if aug.translate > 0:
+            t = aug.translate * size
+            ox, oy = (int(round(v)) for v in rng.uniform(-t, t, size=2))
+        if aug.brightness > 0 or aug.contrast > 0:
+            gain = rng.uniform(1 - aug.contrast, 1 + aug.contrast)
+            bias = rng.uniform(-aug.brightness, aug.brightness) * 255
+            resized = np.clip(resized.astype(np.float32) * gain + bias, 0, 255).astype(np.uint8)
+    canvas = np.full((size, size), PAD_VALUE, dtype=np.uint8)
+    # Paste with clipping: a shift may push part of the frame off the canvas.
+    x0, y0 = max(ox, 0), max(oy, 0)
+    x1, y1 = min(ox + nw, size), min(oy + nh, size)
+    if x1 > x0 and y1 > y0:
+        canvas[y0:y1, x0:x1] = resized[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
+    labels = _shift_and_clip(labels, ox, oy, (x0, y0, x1, y1))
+    return Letterboxed(canvas, labels, ratio, (float(ox), float(oy)), (w, h))
+
+
+def _shift_and_clip(labels: np.ndarray, ox: int, oy: int, visible: tuple[int, int, int, int]) -> np.ndarray:
+    if len(labels) == 0:
+        return labels
+    cx, cy, bw, bh = labels[:, 1] + ox, labels[:, 2] + oy, labels[:, 3], labels[:, 4]
+    x1 = np.clip(cx - bw / 2, visible[0], visible[2])
+    x2 = np.clip(cx + bw / 2, visible[0], visible[2])
+    y1 = np.clip(cy - bh / 2, visible[1], visible[3])
+    y2 = np.clip(cy + bh / 2, visible[1], visible[3])
+    out = labels.copy()
+    out[:, 1], out[:, 2], out[:, 3], out[:, 4] = (x1 + x2) / 2, (y1 + y2) / 2, x2 - x1, y2 - y1
+    return out[(out[:, 3] >= MIN_BOX_PX) & (out[:, 4] >= MIN_BOX_PX)]
+
+
+def sample_rng(seed: int, epoch: int, index: int) -> np.random.Generator:
+    return np.random.default_rng([int(seed), int(epoch), int(index)])
+
+
+def collate(items: list[Letterboxed], keys: list[str]) -> Batch:
+    images = torch.from_numpy(np.stack([it.image for it in items])).float()
+    return Batch(
+        images=images[:, None].expand(-1, 3, -1, -1).contiguous(),  # grey -> 3 identical channels
+        labels=[torch.from_numpy(it.labels) for it in items],
+        keys=keys,
+        ratios=[it.ratio for it in items],
+        offsets=[it.offset for it in items],
+        frame_whs=[it.frame_wh for it in items],
+    )
+
+
+def iter_batches(samples: Iterable[SampleLike], batch_size: int, size: int, *, aug: AugmentConfig | None = None,
+                 seed: int = 0, epoch: int = 0) -> Iterator[Batch]:
+    """Batches in sample order; the last one may be smaller."""
+    items, keys = [], []
+    for i, s in enumerate(samples):
+        rng = sample_rng(seed, epoch, i) if aug is not None and aug.enabled else None
+        items.append(letterbox(s.image, object_labels(s.meta), size, aug=aug, rng=rng))
+        keys.append(s.key)
+        if len(items) == batch_size:
+            yield collate(items, keys)
+            items, keys = [], []
+    if items:
+        yield collate(items, keys)
+
+
+def prefetch(iterator: Iterator[Batch], depth: int) -> Iterator[Batch]:
+    """Prepares up to ``depth`` batches in a background thread (PNG decode and resize release the GIL) while the
+    model trains; order is unchanged, so results do not depend on it. depth 0: no thread."""
+    if depth <= 0:
+        yield from iterator
+        return
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+
+    def work():
+        try:
+            for item in iterator:
+                q.put(item)
+            q.put(done)
+        except BaseException as exc:  # re-raised in the consumer
+            q.put(exc)
+
+    threading.Thread(target=work, daemon=True).start()
+    while (item := q.get()) is not done:
+        if isinstance(item, BaseException):
+            raise item
+        yield item
+
+
+# A source of training samples: epoch -> samples in that epoch's order, and how many there are.
+@dataclass
+class SampleSource:
+    samples_for_epoch: Callable[[int], Iterable[SampleLike]]
+    num_samples: int
+
+
+def shard_source(shard_dir: str, shuffle_seed: int | None) -> SampleSource:
+    """The samples of one split's WebDataset shards (shuffled per epoch when a seed is given)."""
+    from pipeline.shards.manifest import read_manifest
+    from pipeline.shards.reader import iter_samples
+
+    n = int(read_manifest(shard_dir)["samples"])
+    return SampleSource(lambda epoch: iter_samples(shard_dir, shuffle_seed=shuffle_seed, epoch=epoch), n)
+
+
+def list_source(samples: list[SampleLike], shuffle_seed: int | None) -> SampleSource:
+    """In-memory samples (tests, the built-in learning check), shuffled per epoch when a seed is given."""
+    def for_epoch(epoch: int):
+        if shuffle_seed is None:
+            return list(samples)
+        order = np.random.default_rng([int(shuffle_seed), int(epoch)]).permutation(len(samples))
+        return [samples[i] for i in order]
+    return SampleSource(for_epoch, len(samples))

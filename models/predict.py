@@ -1,0 +1,124 @@
+"""Inference over a split: letterbox, forward, decode, class-aware NMS, back to frame pixels, depth decode;
+rows of the predictions table (pipeline.predictions, docs/CONTRACTS.md)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from models.data import SampleLike, iter_batches, prefetch
+from models.decode import Anchors, cxcywh_to_xyxy, decode_outputs, make_anchors, to_frame_pixels
+from models.nms import batched_nms
+from pipeline.aot.classes import CLASSES
+
+
+@dataclass(frozen=True)
+class PredictConfig:
+    input_size: int = 320
+    conf_threshold: float = 0.01
+    nms_iou: float = 0.65
+    max_detections: int = 100
+    batch: int = 8
+
+    @classmethod
+    def from_params(cls, predict: Mapping[str, Any], train: Mapping[str, Any]) -> "PredictConfig":
+        return cls(input_size=int(train.get("input_size", cls.input_size)),
+                   conf_threshold=float(predict.get("conf_threshold", cls.conf_threshold)),
+                   nms_iou=float(predict.get("nms_iou", cls.nms_iou)),
+                   max_detections=int(predict.get("max_detections", cls.max_detections)),
+                   batch=int(predict.get("batch", cls.batch)))
+
+
+@dataclass
+class Detections:
+    """Detections of one image, boxes in input pixels (x1, y1, x2, y2)."""
+    boxes: torch.Tensor
+    scores: torch.Tensor
+    classes: torch.Tensor
+    depth_raw: torch.Tensor   # [N, D] (D = 0 without a depth head)
+
+
+def postprocess(raw: torch.Tensor, anchors: Anchors, num_classes: int, cfg: PredictConfig) -> list[Detections]:
+    """Per image: score = objectness * best class probability, threshold, class-aware NMS, top max_detections."""
+    out = decode_outputs(raw, anchors, num_classes)
+    result = []
+    for b in range(raw.shape[0]):
+        cls_prob, cls_idx = out["cls"][b].max(1)
+        scores = out["obj"][b] * cls_prob
+        keep = scores >= cfg.conf_threshold
+        boxes = cxcywh_to_xyxy(out["boxes"][b][keep])
+        scores, cls_idx, depth = scores[keep], cls_idx[keep], out["depth_raw"][b][keep]
+        kept = batched_nms(boxes, scores, cls_idx, cfg.nms_iou)[: cfg.max_detections]
+        result.append(Detections(boxes[kept], scores[kept], cls_idx[kept], depth[kept]))
+    return result
+
+
+def detection_rows(key: str, det: Detections, ratio: float, offset: tuple[float, float],
+                   frame_wh: tuple[int, int], codec: Any = None) -> list[dict[str, Any]]:
+    """Rows of the predictions table for one image (frame pixels, left/top/width/height)."""
+    boxes = to_frame_pixels(det.boxes, ratio, offset, frame_wh).double()
+    depth_m, probs = (None, None)
+    if codec is not None and len(det.scores):
+        depth_m, probs = codec.decode(det.depth_raw.float())
+    rows = []
+    for i in range(len(det.scores)):
+        x1, y1, x2, y2 = (float(v) for v in boxes[i])
+        if x2 <= x1 or y2 <= y1:  # entirely outside the frame (in the letterbox padding)
+            continue
+        rows.append({
+            "key": key, "x": x1, "y": y1, "w": x2 - x1, "h": y2 - y1,
+            "score": min(max(float(det.scores[i]), 0.0), 1.0),
+            "class": CLASSES[int(det.classes[i])],
+            "depth_m": None if depth_m is None else float(depth_m[i]),
+            "depth_probs": None if probs is None else [float(p) for p in probs[i]],
+        })
+    return rows
+
+
+@torch.no_grad()
+def predict_samples(model: torch.nn.Module, samples: Iterable[SampleLike], cfg: PredictConfig, *,
+                    codec: Any = None, total: int | None = None, progress: bool = True,
+                    workers: int = 1) -> Iterator[dict[str, Any]]:
+    """Prediction rows for every sample (model in eval mode; its device is used)."""
+    model.eval()
+    device = next(model.parameters()).device
+    anchors = make_anchors((cfg.input_size, cfg.input_size), model.strides)  # post-processing runs on the CPU
+    num_classes = model.config.num_classes
+    bar = tqdm(total=total, unit="img", disable=not progress, dynamic_ncols=True, desc="predict")
+    for batch in prefetch(iter_batches(samples, cfg.batch, cfg.input_size), workers):
+        raw = model(batch.images.to(device)).float().cpu()
+        dets = postprocess(raw, anchors, num_classes, cfg)
+        for key, det, ratio, offset, wh in zip(batch.keys, dets, batch.ratios, batch.offsets, batch.frame_whs):
+            yield from detection_rows(key, det, ratio, offset, wh, codec)
+        bar.update(len(batch.keys))
+    bar.close()
+
+
+def load_for_inference(checkpoint: str | Path, device: str = "cpu") -> torch.nn.Module:
+    """The EMA weights of a training checkpoint, in a network built from the checkpoint's own settings."""
+    from models.checkpoint import load_checkpoint
+    from models.network.yolox import YOLOX, NetworkConfig
+
+    ckpt = load_checkpoint(checkpoint)
+    model = YOLOX(NetworkConfig(**ckpt["network"]))
+    model.load_state_dict(ckpt["ema"])
+    return model.to(device).eval()
+
+
+def predict_split(model: torch.nn.Module, shard_dir: str | Path, out_path: str | Path, cfg: PredictConfig, *,
+                  codec: Any = None, progress: bool = True) -> int:
+    """Predict one split's shards (manifest order) into the predictions Parquet; returns the row count."""
+    from pipeline.predictions import to_table, write_predictions
+    from pipeline.shards.manifest import read_manifest
+    from pipeline.shards.reader import iter_samples
+
+    total = int(read_manifest(shard_dir)["samples"])
+    rows = list(predict_samples(model, iter_samples(shard_dir), cfg, codec=codec, total=total,
+                                progress=progress))
+    write_predictions(out_path, to_table(rows))
+    return len(rows)

@@ -1,0 +1,239 @@
+"""Ingest: every part's ``groundtruth.json`` -> typed, sorted ``frames`` / ``objects`` tables and ``rejects``.
+
+Parts are discovered from the raw tree (``<raw>/<part>/ImageSets/groundtruth.json``, sorted); flights are read in
+sorted flight-id order through the streaming index (:mod:`pipeline.aot.stream`), so the outputs come out sorted
+without ever holding more than one flight. The partial set uses the one shared implementation
+(:func:`pipeline.aot.encounters.read_encounters` + :class:`~pipeline.aot.encounters.PartialSelection`).
+
+Accounting, asserted for every run: records in = records out (objects + empty-frame records) + rejects, where
+records in are the entities read minus those outside the partial set.
+"""
+
+from __future__ import annotations
+
+import os
+from bisect import bisect_right
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+from tqdm import tqdm
+
+from pipeline.aot import GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON, validate_flight_id
+from pipeline.aot.encounters import PartialSelection, read_encounters
+from pipeline.aot.layout import PART_RE
+from pipeline.aot.stream import BATCH_BYTES, Batch, FlightEntry, index_groundtruth, read_batch
+from pipeline.curation.columnar import read_flight
+from pipeline.curation.tables import FRAMES, OBJECTS, REJECTS, ParquetSink, write_table
+from pipeline.curation.validate import FlightRecords, RecordProblem, check_entity
+from pipeline.errors import AOTFormatError
+
+FRAMES_FILE, OBJECTS_FILE, REJECTS_FILE = "frames.parquet", "objects.parquet", "rejects.parquet"
+
+
+def discover_parts(raw_root: str | Path) -> list[str]:
+    """The parts present under the raw root (those with a ground truth), sorted."""
+    root = Path(raw_root)
+    if not root.is_dir():
+        raise AOTFormatError("raw data folder not found", file=str(root))
+    parts = sorted(p.name for p in root.iterdir() if PART_RE.fullmatch(p.name) and (p / GROUNDTRUTH_JSON).is_file())
+    if not parts:
+        raise AOTFormatError(f"no <part>/{GROUNDTRUTH_JSON} found", file=str(root))
+    return parts
+
+
+def load_selection(raw_root: str | Path, part: str) -> PartialSelection:
+    path = Path(raw_root) / part / VALID_ENCOUNTERS_JSON
+    if not path.is_file():
+        raise AOTFormatError("valid-encounters file missing (needed for partial: true)", file=str(path))
+    return PartialSelection(read_encounters(str(path)))
+
+
+@dataclass
+class Counts:
+    parts: int = 0
+    flights_in_files: int = 0
+    flights_not_selected: int = 0
+    flights: int = 0
+    entities_read: int = 0
+    entities_outside_partial: int = 0
+    objects: int = 0
+    frames: int = 0
+    frame_records: int = 0
+    rejects: int = 0
+    rejects_by_reason: dict[str, int] = field(default_factory=dict)
+
+    def as_metrics(self) -> dict[str, Any]:
+        records_in = self.entities_read - self.entities_outside_partial
+        records_out = self.objects + self.frame_records
+        if records_in != records_out + self.rejects:
+            raise AssertionError(f"ingest lost records: in {records_in} != out {records_out} + rejects {self.rejects}")
+        out = {k: v for k, v in self.__dict__.items() if k != "rejects_by_reason"}
+        out.update(records_in=records_in, records_out=records_out,
+                   rejects_by_reason=dict(sorted(self.rejects_by_reason.items())))
+        return out
+
+
+def _reason_kind(reason: str) -> str:
+    """The reason without its values, so metrics count kinds (``box [..] is not inside`` -> ``box is not inside``)."""
+    words = [w for w in reason.split() if not any(c.isdigit() for c in w) and not w.startswith(("'", "[", "("))]
+    return " ".join(words[:6])
+
+
+def _resolution(entry: FlightEntry, path: str) -> tuple[int, int]:
+    meta = entry.metadata
+    res = meta.get("resolution") if isinstance(meta, dict) else None
+    w, h = (res.get("width"), res.get("height")) if isinstance(res, dict) else (None, None)
+    if not all(type(v) is int and v > 0 for v in (w, h)):
+        raise AOTFormatError("metadata.resolution must hold positive integer width and height",
+                             file=path, record=f"samples[{entry.flight_id!r}].metadata")
+    return w, h
+
+
+class _Ingest:
+    def __init__(self, out_dir: Path, *, strict: bool, tolerance_px: float, batch_bytes: int, progress: bool,
+                 fast: bool = True):
+        self.fast = fast
+        self.strict, self.tolerance_px, self.batch_bytes, self.progress = strict, tolerance_px, batch_bytes, progress
+        self.frames = ParquetSink(out_dir / FRAMES_FILE, FRAMES)
+        self.objects = ParquetSink(out_dir / OBJECTS_FILE, OBJECTS)
+        self.rejects: list[dict[str, Any]] = []
+        self.counts = Counts()
+
+    def reject(self, path: str, part: str, flight_id: str, index: int, frame: int | None, object_id: str | None,
+               reason: str, record: str) -> None:
+        if self.strict:
+            where = f"samples[{flight_id!r}].entities[{index}]" + (f" (frame {frame})" if frame is not None else "")
+            raise AOTFormatError(reason, file=path, record=where)
+        self.rejects.append(dict(part=part, flight_id=flight_id, entity_index=index, frame=frame,
+                                 object_id=object_id, reason=reason, record=record))
+        kind = _reason_kind(reason)
+        self.counts.rejects += 1
+        self.counts.rejects_by_reason[kind] = self.counts.rejects_by_reason.get(kind, 0) + 1
+
+    def part(self, path: str, part: str, selection: PartialSelection | None) -> None:
+        bar = tqdm(total=os.path.getsize(path), unit="B", unit_scale=True, desc=f"index {part}",
+                   disable=not self.progress, leave=False)
+        index = index_groundtruth(path, batch_bytes=self.batch_bytes, progress=bar.update)
+        bar.close()
+        entries = sorted(index.flights, key=lambda f: f.flight_id)
+        for a, b in zip(entries, entries[1:]):
+            if a.flight_id == b.flight_id:
+                raise AOTFormatError("flight id appears twice in samples", file=path, record=f"samples[{a.flight_id!r}]")
+        self.counts.parts += 1
+        self.counts.flights_in_files += len(entries)
+        with open(path, "rb", buffering=0) as fh:
+            for entry in tqdm(entries, desc=f"ingest {part}", unit="flight", disable=not self.progress, leave=False):
+                spans = None
+                if selection is not None:
+                    spans = selection.spans.get(entry.flight_id)
+                    if spans is None:
+                        self.counts.flights_not_selected += 1
+                        continue
+                self.flight(fh.fileno(), path, part, entry, spans)
+
+    def flight(self, fd: int, path: str, part: str, entry: FlightEntry, spans: list[tuple[int, int]] | None) -> None:
+        fid = entry.flight_id
+        validate_flight_id(fid, file=path, record=f"samples[{fid!r}]")
+        width, height = _resolution(entry, path)
+        fast = read_flight(fd, entry, part, width, height, self.tolerance_px, spans) if self.fast else None
+        if fast is not None:
+            frames, objects, n, outside = fast
+            self.add(frames, objects, n, outside, frame_records=n - outside - objects.num_rows)
+            return
+        self.exact_flight(fd, path, part, entry, spans, width, height)
+
+    def add(self, frames: pa.Table, objects: pa.Table, n: int, outside: int, *, frame_records: int) -> None:
+        c = self.counts
+        c.entities_read += n
+        c.entities_outside_partial += outside
+        c.flights += 1
+        c.frames += frames.num_rows
+        c.objects += objects.num_rows
+        c.frame_records += frame_records
+        self.frames.write(frames)
+        self.objects.write(objects)
+
+    def exact_flight(self, fd: int, path: str, part: str, entry: FlightEntry, spans: list[tuple[int, int]] | None,
+                     width: int, height: int) -> None:
+        """The per-record path: names every problem (the fast path only proves there is none)."""
+        fid = entry.flight_id
+        records = FlightRecords(part, fid, width, height)
+        firsts: list[int] = []  # first entity index of every batch, to find a record's raw text again
+        index, tol, outside_rejects = 0, self.tolerance_px, 0
+        for batch_ref in entry.batches:
+            batch = read_batch(fd, batch_ref)
+            firsts.append(index)
+            for i, e in enumerate(batch.entities):
+                try:
+                    if i in batch.errors:
+                        raise RecordProblem(batch.errors[i])
+                    records.add(index + i, check_entity(e, fid, width, height, tol))
+                except RecordProblem as p:
+                    if spans is not None and p.frame is not None and not any(lo <= p.frame <= hi for lo, hi in spans):
+                        outside_rejects += 1  # outside the partial set: not ingested, so not a reject either
+                        continue
+                    self.reject(path, part, fid, index + i, p.frame, p.object_id, p.reason, batch.raw(i))
+            index += len(batch.entities)
+        if entry.truncated is not None:
+            a, b = entry.truncated
+            tail = os.pread(fd, b - a, a).lstrip(b" \t\r\n,").decode("utf-8", errors="replace")
+            self.reject(path, part, fid, index, None, None, "file truncated inside this entity", tail)
+            index += 1
+        frames, objects, rejects, outside = records.finish(spans)
+        reread: dict[int, Batch] = {}  # flight-level rejects are rare: re-read their batches, once each
+        for r in sorted(rejects, key=lambda r: r.entity_index):
+            k = bisect_right(firsts, r.entity_index) - 1
+            if k not in reread:
+                reread[k] = read_batch(fd, entry.batches[k])
+            raw = reread[k].raw(r.entity_index - firsts[k])
+            self.reject(path, part, fid, r.entity_index, r.frame, r.object_id, r.reason, raw)
+        self.add(frames, objects, index, outside + outside_rejects,
+                 frame_records=len(records.records) - outside - len(rejects) - objects.num_rows)
+
+    def close(self, out_dir: Path) -> None:
+        self.frames.close()
+        self.objects.close()
+        rows = sorted(self.rejects, key=lambda r: (r["part"], r["flight_id"], r["entity_index"]))
+        table = pa.Table.from_pylist(rows, schema=REJECTS) if rows else REJECTS.empty_table()
+        write_table(out_dir / REJECTS_FILE, table, REJECTS)
+
+
+def ingest(
+    raw_root: str | Path,
+    out_dir: str | Path,
+    *,
+    partial: bool = True,
+    strict: bool = False,
+    box_tolerance_px: float = 0.0,
+    batch_bytes: int = BATCH_BYTES,
+    progress: bool = False,
+    fast: bool = True,
+) -> dict[str, Any]:
+    """Ingest every part under ``raw_root`` into ``out_dir``; returns the metrics (counts).
+
+    ``fast=False`` sends every flight through the exact per-record path (the outputs are identical; tests
+    use it to prove that).
+    """
+    out_dir = Path(out_dir)
+    parts = discover_parts(raw_root)
+    selections = {p: load_selection(raw_root, p) if partial else None for p in parts}
+    run = _Ingest(out_dir, strict=strict, tolerance_px=box_tolerance_px, batch_bytes=batch_bytes, progress=progress,
+                  fast=fast)
+    for part in parts:
+        run.part(str(Path(raw_root) / part / GROUNDTRUTH_JSON), part, selections[part])
+    run.close(out_dir)
+    metrics = run.counts.as_metrics()
+    metrics["partial"] = bool(partial)
+    return metrics
+
+
+def ingest_file(path: str | Path, part: str, out_dir: str | Path, **kwargs: Any) -> dict[str, Any]:
+    """One ground-truth file, everything kept (the benchmark's entry point)."""
+    out_dir = Path(out_dir)
+    run = _Ingest(out_dir, strict=kwargs.get("strict", False), tolerance_px=kwargs.get("box_tolerance_px", 0.0),
+                  batch_bytes=kwargs.get("batch_bytes", BATCH_BYTES), progress=kwargs.get("progress", False))
+    run.part(str(path), part, None)
+    run.close(out_dir)
+    return run.counts.as_metrics()

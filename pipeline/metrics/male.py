@@ -1,0 +1,39 @@
+"""MALE (mean absolute localization error) at one operating point, per 100 m bin, and the depth-bin confusion."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.depthbins import LABELS, NUM_CLASSES, bin_index
+
+
+def depth_pairs(gt_range: np.ndarray, det_depth: np.ndarray, det_scores: np.ndarray, det_match_t: np.ndarray,
+                t_c: float) -> tuple[np.ndarray, np.ndarray]:
+    """(true range, predicted depth) of the kept, matched detections whose ground truth has a range and that
+    predict a depth, in detection order."""
+    sel = (np.asarray(det_scores) >= t_c) & (det_match_t >= 0)
+    true = np.asarray(gt_range, np.float64)[det_match_t[sel]]
+    pred = np.asarray(det_depth, np.float64)[sel]
+    ok = np.isfinite(true) & np.isfinite(pred)
+    return true[ok], pred[ok]
+
+
+def male(true_m: np.ndarray, pred_m: np.ndarray) -> float | None:
+    return float(np.mean(np.abs(pred_m - true_m))) if len(true_m) else None
+
+
+def male_per_bin(true_m: np.ndarray, pred_m: np.ndarray) -> dict[str, dict[str, float | int | None]]:
+    """MALE by the bin of the true range (the 7 bins of 100 m and the overflow bin), with its count."""
+    true_bin = bin_index(true_m)
+    err = np.abs(pred_m - true_m)
+    out = {}
+    for b, label in enumerate(LABELS):
+        e = err[true_bin == b]
+        out[label] = {"male": float(e.mean()) if len(e) else None, "n": int(len(e))}
+    return out
+
+
+def confusion_matrix(true_m: np.ndarray, pred_m: np.ndarray) -> np.ndarray:
+    """(NUM_CLASSES, NUM_CLASSES) counts, rows = true bin, columns = predicted bin."""
+    cell = bin_index(true_m) * NUM_CLASSES + bin_index(pred_m)
+    return np.bincount(cell, minlength=NUM_CLASSES * NUM_CLASSES).reshape(NUM_CLASSES, NUM_CLASSES)

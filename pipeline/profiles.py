@@ -1,0 +1,32 @@
+"""Profiles: a YAML of overrides deep-merged onto params.yaml (``profiles/smoke.yaml``, ``profiles/paper.yaml``)."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """Mappings merge key by key; anything else in ``override`` replaces the base value (lists included)."""
+    out = copy.deepcopy(base)
+    for key, value in (override or {}).items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def apply_profile(params_path: str | Path, profile_path: str | Path, out_path: str | Path | None = None) -> dict:
+    """Writes params.yaml with the profile applied (in place unless ``out_path``); returns the merged params."""
+    with open(params_path, encoding="utf-8") as fh:
+        base = yaml.safe_load(fh) or {}
+    with open(profile_path, encoding="utf-8") as fh:
+        override = yaml.safe_load(fh) or {}
+    merged = deep_merge(base, override)
+    with open(out_path or params_path, "w", encoding="utf-8") as fh:
+        yaml.safe_dump(merged, fh, sort_keys=False)
+    return merged

@@ -1,0 +1,88 @@
+"""``manifest.json`` of one split: every shard with its counts, size and sha256, and the quarantined frames.
+
+Downstream DVC stages depend on the manifests (not on the large shards), which change whenever a shard does.
+Written with sorted keys and a fixed indent, so equal shards give equal bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import AOTFormatError
+
+MANIFEST_NAME = "manifest.json"
+FORMAT_VERSION = 1
+
+
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def build_manifest(
+    split: str,
+    shards: list[dict[str, Any]],
+    quarantined: list[dict[str, Any]],
+    params: dict[str, Any],
+) -> dict[str, Any]:
+    """``shards``: per shard ``{"tar": {name, bytes, sha256}, "parquet": {...}, "samples", "objects",
+    "first_key", "last_key"}``; ``quarantined``: per frame ``{key, part, flight_id, frame, img_name, reason,
+    detail}``."""
+    reasons: dict[str, int] = {}
+    for q in quarantined:
+        reasons[q["reason"]] = reasons.get(q["reason"], 0) + 1
+    return {
+        "format_version": FORMAT_VERSION,
+        "split": split,
+        "samples": sum(s["samples"] for s in shards),
+        "objects": sum(s["objects"] for s in shards),
+        "bytes": sum(s["tar"]["bytes"] + s["parquet"]["bytes"] for s in shards),
+        "shards": shards,
+        "quarantined_count": len(quarantined),
+        "quarantined_by_reason": dict(sorted(reasons.items())),
+        "quarantined": quarantined,
+        "params": params,
+    }
+
+
+def write_manifest(split_dir: str | Path, manifest: dict[str, Any]) -> Path:
+    path = Path(split_dir) / MANIFEST_NAME
+    path.write_text(json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False) + "\n", encoding="utf-8")
+    return path
+
+
+def read_manifest(split_dir: str | Path) -> dict[str, Any]:
+    path = Path(split_dir) / MANIFEST_NAME
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise AOTFormatError("no shard manifest (run the shard stage first)", file=str(path)) from None
+    except json.JSONDecodeError as exc:
+        raise AOTFormatError(f"not valid JSON ({exc.msg}, line {exc.lineno})", file=str(path)) from None
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise AOTFormatError(f"format_version {manifest.get('format_version')!r}, expected {FORMAT_VERSION}",
+                             file=str(path))
+    return manifest
+
+
+def verify_shards(split_dir: str | Path) -> list[str]:
+    """Problems found re-hashing every shard against the manifest (empty list: all good)."""
+    split_dir = Path(split_dir)
+    problems = []
+    for shard in read_manifest(split_dir)["shards"]:
+        for kind in ("tar", "parquet"):
+            entry = shard[kind]
+            path = split_dir / entry["name"]
+            if not path.exists():
+                problems.append(f"{path}: missing")
+            elif path.stat().st_size != entry["bytes"]:
+                problems.append(f"{path}: {path.stat().st_size} bytes, manifest says {entry['bytes']}")
+            elif sha256_file(path) != entry["sha256"]:
+                problems.append(f"{path}: sha256 differs from the manifest")
+    return problems

@@ -1,0 +1,138 @@
+"""Reading the shards of a split: decoded samples for training, and the label tables for figures and reports.
+
+:func:`iter_samples` streams the tar shards (never loads a whole shard). With a ``shuffle_seed`` the order is
+shuffled at read time, WebDataset style, and reproducibly: the shard order is permuted, then samples pass
+through a bounded shuffle buffer, both driven by one RNG seeded by ``(shuffle_seed, epoch)`` -- a new epoch gives
+a new order, the same (seed, epoch) always the same order. The buffer holds the PNG bytes; images are decoded
+only when yielded.
+"""
+
+from __future__ import annotations
+
+import json
+import tarfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+import polars as pl
+
+from pipeline.errors import AOTFormatError
+from pipeline.shards.manifest import read_manifest
+from pipeline.shards.parquet import SCHEMA
+
+DEFAULT_BUFFER = 256
+
+
+class Sample(NamedTuple):
+    key: str
+    image: np.ndarray | bytes  # (H, W) uint8; the PNG bytes when decode=False
+    meta: dict[str, Any]
+
+
+def shard_paths(shard_dir: str | Path) -> list[Path]:
+    """The tar shards of a split in manifest order."""
+    shard_dir = Path(shard_dir)
+    return [shard_dir / s["tar"]["name"] for s in read_manifest(shard_dir)["shards"]]
+
+
+def parquet_paths(shard_dir: str | Path) -> list[Path]:
+    shard_dir = Path(shard_dir)
+    return [shard_dir / s["parquet"]["name"] for s in read_manifest(shard_dir)["shards"]]
+
+
+def _iter_tar(path: Path) -> Iterator[tuple[str, dict[str, Any], bytes]]:
+    """``(key, meta, png bytes)`` per sample; members of a sample are consecutive (the WebDataset rule)."""
+    key, parts = None, {}
+
+    def finish():
+        if "json" not in parts or "png" not in parts:
+            raise AOTFormatError(f"sample lacks {'json' if 'json' not in parts else 'png'}", file=str(path),
+                                 record=key)
+        return key, json.loads(parts["json"]), parts["png"]
+
+    with tarfile.open(path, mode="r|") as tar:
+        for member in tar:
+            if not member.isfile():
+                continue
+            k, _, ext = member.name.partition(".")
+            if k != key:
+                if key is not None:
+                    yield finish()
+                key, parts = k, {}
+            parts[ext] = tar.extractfile(member).read()
+    if key is not None:
+        yield finish()
+
+
+def decode_png(data: bytes, meta: dict[str, Any], *, file: str = "") -> np.ndarray:
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None or image.ndim != 2 or image.dtype != np.uint8:
+        raise AOTFormatError("image is not an 8-bit grayscale PNG", file=file, record=meta.get("key"))
+    if image.shape != (meta["height"], meta["width"]):
+        raise AOTFormatError(f"image is {image.shape[1]}x{image.shape[0]}, labels say "
+                             f"{meta['width']}x{meta['height']}", file=file, record=meta.get("key"))
+    return image
+
+
+def iter_samples(
+    shard_dir: str | Path,
+    *,
+    shuffle_seed: int | None = None,
+    epoch: int = 0,
+    buffer_size: int = DEFAULT_BUFFER,
+    decode: bool = True,
+    worker_index: int = 0,
+    num_workers: int = 1,
+) -> Iterator[Sample]:
+    """Samples of one split. Without ``shuffle_seed``: manifest order (sorted by key). With several data-loader
+    workers, each takes every ``num_workers``-th shard of the (shuffled) shard order."""
+    if not 0 <= worker_index < num_workers:
+        raise ValueError(f"worker_index {worker_index} not in [0, {num_workers})")
+    paths = shard_paths(shard_dir)
+    rng = None if shuffle_seed is None else np.random.default_rng([int(shuffle_seed), int(epoch)])
+    if rng is not None:
+        paths = [paths[i] for i in rng.permutation(len(paths))]
+    paths = paths[worker_index::num_workers]
+
+    def stream() -> Iterator[tuple[str, dict[str, Any], bytes, Path]]:
+        for path in paths:
+            for key, meta, png in _iter_tar(path):
+                yield key, meta, png, path
+
+    def shuffled() -> Iterator[tuple[str, dict[str, Any], bytes, Path]]:
+        buffer: list = []
+        for item in stream():
+            if len(buffer) < buffer_size:
+                buffer.append(item)
+                continue
+            j = int(rng.integers(len(buffer)))
+            buffer[j], item = item, buffer[j]
+            yield item
+        for j in rng.permutation(len(buffer)):
+            yield buffer[j]
+
+    for key, meta, png, path in (stream() if rng is None else shuffled()):
+        yield Sample(key, decode_png(png, meta, file=str(path)) if decode else png, meta)
+
+
+def read_split_index(shard_dir: str | Path) -> pl.DataFrame:
+    """One row per sample (Parquet shard columns, without image bytes) plus ``shard``: the tar holding it."""
+    shard_dir = Path(shard_dir)
+    frames = []
+    for shard in read_manifest(shard_dir)["shards"]:
+        df = pl.read_parquet(shard_dir / shard["parquet"]["name"],
+                             columns=["key", "part", "flight_id", "frame", "time_ns", "img_name", "width",
+                                      "height", "objects"])
+        frames.append(df.with_columns(pl.lit(shard["tar"]["name"]).alias("shard")))
+    if not frames:
+        return pl.from_arrow(SCHEMA.empty_table()).with_columns(pl.lit("").alias("shard")).clear()
+    return pl.concat(frames)
+
+
+def read_split_objects(shard_dir: str | Path) -> pl.DataFrame:
+    """One row per object of the split: the frame key columns plus the object fields."""
+    index = read_split_index(shard_dir).select("key", "part", "flight_id", "frame", "objects")
+    return index.explode("objects").drop_nulls("objects").unnest("objects")

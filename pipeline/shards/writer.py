@@ -1,0 +1,178 @@
+"""Shards of one split: check images, plan shard boundaries, write tar + Parquet shards and the manifest.
+
+The plan is made before anything is written, from the file sizes, so shard names can carry their total
+(``-of-0000N``) and each shard can be written on its own (:func:`write_shard`: a distributed engine could map
+it over the plan). A shard closes at ``samples_per_shard`` samples, or before a sample that would make the tar
+larger than ``bytes_per_shard`` (a single sample larger than that still gets a shard of its own).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from pipeline.errors import AOTFormatError
+from pipeline.shards.manifest import MANIFEST_NAME, build_manifest, sha256_file, write_manifest
+from pipeline.shards.parquet import parquet_name, write_parquet_shard
+from pipeline.shards.quarantine import check_png
+from pipeline.shards.records import SPLITS, SampleRecord, build_split_records, read_curated, read_raw_paths
+from pipeline.shards.tarwriter import END_OF_ARCHIVE, TarWriter, member_size
+
+
+@dataclass(frozen=True)
+class ShardOptions:
+    samples_per_shard: int = 1000
+    bytes_per_shard: int = 500_000_000
+    parquet_row_group_size: int = 128
+    embed_images: bool = False
+    strict: bool = False
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any]) -> "ShardOptions":
+        opts = cls(**{k: params[k] for k in cls.__dataclass_fields__ if k in params})
+        if opts.samples_per_shard < 1 or opts.bytes_per_shard < 1 or opts.parquet_row_group_size < 1:
+            raise ValueError("shard: samples_per_shard, bytes_per_shard and parquet_row_group_size must be >= 1")
+        return opts
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def tar_name(split: str, index: int) -> str:
+    return f"{split}-{index:06d}.tar"
+
+
+def plan_shards(sample_bytes: Sequence[int], samples_per_shard: int, bytes_per_shard: int) -> list[range]:
+    """Consecutive index ranges, one per shard, from each sample's size in the tar (its two members)."""
+    plan, start, size = [], 0, len(END_OF_ARCHIVE)
+    for i, n in enumerate(sample_bytes):
+        full = i - start >= samples_per_shard or (i > start and size + n > bytes_per_shard)
+        if full:
+            plan.append(range(start, i))
+            start, size = i, len(END_OF_ARCHIVE)
+        size += n
+    if start < len(sample_bytes):
+        plan.append(range(start, len(sample_bytes)))
+    return plan
+
+
+def quarantine(records: Sequence[SampleRecord], *, progress: bool = False) -> tuple[list, list[dict[str, Any]]]:
+    """``([(record, png size), ...] good ones, [quarantine entry, ...])`` in record order."""
+    good, bad = [], []
+    for rec in tqdm(records, desc="check images", unit="img", disable=not progress):
+        result = check_png(rec.image_path, rec.meta["width"], rec.meta["height"])
+        if result.ok:
+            good.append((rec, result.size))
+        else:
+            m = rec.meta
+            bad.append({"key": rec.key, "part": m["part"], "flight_id": m["flight_id"], "frame": m["frame"],
+                        "img_name": m["img_name"], "reason": result.reason, "detail": result.detail})
+    return good, bad
+
+
+class FileReader:
+    """Reads whole files into one reused buffer: no fresh allocation (and page faults) per image."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray(1 << 20)
+
+    def read(self, path: Path, size: int) -> memoryview:
+        """The file's bytes (valid until the next call), which must still be the ``size`` checked before."""
+        if len(self._buf) < size + 1:
+            self._buf = bytearray(max(size + 1, 2 * len(self._buf)))
+        view = memoryview(self._buf)
+        got = 0
+        fd = os.open(path, os.O_RDONLY)
+        try:  # ask for one byte more than expected: it reveals a file that grew
+            while got <= size and (n := os.readv(fd, [view[got:size + 1]])):
+                got += n
+        finally:
+            os.close(fd)
+        if got != size:
+            raise AOTFormatError(f"changed while sharding ({size} -> {got}+ bytes)", file=str(path))
+        return view[:size]
+
+
+def write_shard(split_dir: Path, split: str, index: int, count: int, samples: Sequence[tuple[SampleRecord, int]],
+                opts: ShardOptions) -> dict[str, Any]:
+    """One tar shard and its Parquet twin; returns the manifest entry."""
+    tar_path = split_dir / tar_name(split, index)
+    images: list[bytes] | None = [] if opts.embed_images else None
+    reader = FileReader()
+    with TarWriter(tar_path) as tar:
+        for rec, size in samples:
+            data = reader.read(rec.image_path, size)
+            tar.add_members(((f"{rec.key}.json", rec.json_bytes), (f"{rec.key}.png", data)))
+            if images is not None:
+                images.append(bytes(data))
+        tar_bytes, tar_sha = tar.close()
+    pq_path = split_dir / parquet_name(split, index, count)
+    write_parquet_shard(pq_path, [rec.meta for rec, _ in samples], row_group_size=opts.parquet_row_group_size,
+                        images=images)
+    return {
+        "index": index,
+        "samples": len(samples),
+        "objects": sum(len(rec.meta["objects"]) for rec, _ in samples),
+        "first_key": samples[0][0].key,
+        "last_key": samples[-1][0].key,
+        "tar": {"name": tar_path.name, "bytes": tar_bytes, "sha256": tar_sha},
+        "parquet": {"name": pq_path.name, "bytes": pq_path.stat().st_size, "sha256": sha256_file(pq_path)},
+    }
+
+
+def _clear_split_dir(split_dir: Path, split: str) -> None:
+    """Removes shards of an earlier run so that no stale shard survives a run that writes fewer."""
+    for pattern in (f"{split}-*.tar", f"{split}-*-of-*.parquet", MANIFEST_NAME):
+        for path in split_dir.glob(pattern):
+            path.unlink()
+
+
+def write_split(records: Sequence[SampleRecord], split_dir: str | Path, split: str, opts: ShardOptions,
+                *, progress: bool = False) -> dict[str, Any]:
+    """Writes every shard of one split and its manifest; returns the manifest."""
+    split_dir = Path(split_dir)
+    good, bad = quarantine(records, progress=progress)
+    if bad and opts.strict:
+        first = bad[0]
+        path = next(r.image_path for r in records if r.key == first["key"])
+        raise AOTFormatError(
+            f"{len(bad)} frame(s) of split {split!r} quarantined and shard.strict is true; first: "
+            f"{first['reason']} ({first['detail']})", file=str(path), record=first["key"],
+        )
+    split_dir.mkdir(parents=True, exist_ok=True)
+    _clear_split_dir(split_dir, split)
+    sample_bytes = [member_size(len(rec.json_bytes)) + member_size(size) for rec, size in good]
+    plan = plan_shards(sample_bytes, opts.samples_per_shard, opts.bytes_per_shard)
+    shards = []
+    with tqdm(total=len(good), desc=f"shard {split}", unit="img", disable=not progress) as bar:
+        for index, span in enumerate(plan):
+            shards.append(write_shard(split_dir, split, index, len(plan), [good[i] for i in span], opts))
+            bar.update(len(span))
+    manifest = build_manifest(split, shards, bad, opts.as_dict())
+    write_manifest(split_dir, manifest)
+    return manifest
+
+
+def shard_dataset(curated_dir: str | Path, raw_dir: str | Path, out_dir: str | Path, opts: ShardOptions,
+                  *, progress: bool = False) -> dict[str, dict[str, Any]]:
+    """Every split of the curated tables -> ``out_dir/<split>/``; returns the manifests by split."""
+    frames, objects, splits = read_curated(curated_dir)
+    by_split = build_split_records(frames, objects, splits, raw_dir, read_raw_paths(raw_dir))
+    return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress) for s in SPLITS}
+
+
+def shard_metrics(manifests: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Counts for DVC metrics: per split and in total; quarantined frames are counted, never hidden."""
+    per_split = {
+        s: {"samples": m["samples"], "objects": m["objects"], "shards": len(m["shards"]), "bytes": m["bytes"],
+            "quarantined": m["quarantined_count"], "quarantined_by_reason": m["quarantined_by_reason"]}
+        for s, m in manifests.items()
+    }
+    total = {k: sum(v[k] for v in per_split.values()) for k in ("samples", "objects", "shards", "bytes",
+                                                                  "quarantined")}
+    return {"splits": per_split, "total": total}

@@ -1,0 +1,69 @@
+"""The S3 client for AOT: anonymous (UNSIGNED) by default, as the public bucket wants.
+
+Credentials are used only when the user gives them (a profile, or credentials in the environment); an explicit
+endpoint URL wins, and otherwise botocore itself honours ``AWS_ENDPOINT_URL`` / ``AWS_ENDPOINT_URL_S3``. Retries are set explicitly (botocore "standard" mode) so a flaky link is survivable.
+"""
+
+from __future__ import annotations
+
+import os
+
+import boto3
+from botocore import UNSIGNED
+from botocore.config import Config
+
+DEFAULT_REGION = "us-east-1"  # the AOT bucket's region; any region works for an explicit endpoint
+
+
+def client_config(*, attempts: int = 10, workers: int = 16, sign: bool = False, path_style: bool = False) -> Config:
+    """botocore settings: standard retries with ``attempts`` tries in all, a connection pool per worker."""
+    if attempts < 1:
+        raise ValueError(f"attempts must be >= 1, got {attempts}")
+    kwargs = {
+        "retries": {"mode": "standard", "total_max_attempts": attempts},  # tries in all, first included
+        "max_pool_connections": max(10, workers + 4),
+        "connect_timeout": 10,
+        "read_timeout": 60,
+    }
+    if not sign:
+        kwargs["signature_version"] = UNSIGNED
+    if path_style:  # local endpoints (moto, MinIO) are addressed by path, not by bucket host name
+        kwargs["s3"] = {"addressing_style": "path"}
+    return Config(**kwargs)
+
+
+def make_client(
+    *,
+    endpoint_url: str | None = None,
+    profile: str | None = None,
+    sign: bool | None = None,
+    attempts: int = 10,
+    workers: int = 16,
+    region: str | None = None,
+):
+    """An S3 client. ``sign=None`` means: sign when credentials are given (a profile, or ``AWS_PROFILE`` /
+    ``AWS_ACCESS_KEY_ID`` in the environment), else anonymous; ``sign=False`` is always anonymous.
+
+    ``endpoint_url=None`` leaves botocore to read ``AWS_ENDPOINT_URL`` (or ``AWS_ENDPOINT_URL_S3``).
+    """
+    if sign is None:
+        sign = bool(profile or os.environ.get("AWS_PROFILE") or os.environ.get("AWS_ACCESS_KEY_ID"))
+    session = boto3.session.Session(profile_name=profile) if profile else boto3.session.Session()
+    custom_endpoint = endpoint_url or os.environ.get("AWS_ENDPOINT_URL_S3") or os.environ.get("AWS_ENDPOINT_URL")
+    config = client_config(attempts=attempts, workers=workers, sign=sign, path_style=bool(custom_endpoint))
+    return session.client(
+        "s3",
+        endpoint_url=endpoint_url,
+        region_name=region or session.region_name or DEFAULT_REGION,
+        config=config,
+    )
+
+
+def strip_etag(etag: str | None) -> str | None:
+    """S3 returns ETags quoted (``'"abc"'``); the manifest stores them bare."""
+    return etag.strip('"') if etag else None
+
+
+def is_plain_md5_etag(etag: str | None) -> bool:
+    """A single-part upload's ETag is the object's MD5; multipart ETags carry ``-<parts>``."""
+    return bool(etag) and len(etag) == 32 and "-" not in etag and all(c in "0123456789abcdef" for c in etag)

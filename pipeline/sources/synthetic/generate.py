@@ -1,0 +1,197 @@
+"""Writes a complete synthetic AOT tree: per part the ground truth, the valid encounters and the frames, and the
+download manifest over all of it.
+
+Flights are built in a process pool (each from its own seed, so the bytes do not depend on ``workers``); the
+main process streams each part's ``groundtruth.json`` flight by flight (a 434 MiB file never sits in memory)
+and derives the valid encounters from exactly the entities it wrote, by the official rule.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import shutil
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from itertools import groupby
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from pipeline.aot.encounters import derive_encounters, rows_from_entities, write_encounters
+from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta, write_groundtruth
+from pipeline.aot.layout import GROUNDTRUTH_JSON, PART_RE, VALID_ENCOUNTERS_JSON, image_key, imagesets_key, validate_part
+from pipeline.sources.manifest import MANIFEST_NAME, md5_file, write_manifest
+from pipeline.sources.synthetic.backdrop import make_backdrop
+from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_HFOV_DEG, DEFAULT_VFOV_DEG, DEFAULT_WIDTH, Camera
+from pipeline.sources.synthetic.frames import iter_frames
+from pipeline.sources.synthetic.labels import frame_entities
+from pipeline.sources.synthetic.render import encode_png, render_frame
+from pipeline.sources.synthetic.scene import flight_id_for, flight_seed, plan_flight
+
+DEFAULT_PARTS = ("part1", "part2")
+DEFAULT_WORKERS = 2
+# Written first into ``out``: a later run may replace a tree that carries it, never anything else.
+MARKER = ".aotdepth-synthetic"
+
+
+@dataclass(frozen=True)
+class FlightTask:
+    seed: int
+    part: str
+    index: int
+    flight_id: str
+    seconds: float
+    camera: Camera
+    images: bool
+    out: str
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    part: str
+    meta: FlightMeta
+    entities: list[dict]
+    files: list[dict]      # manifest rows of the frames written
+
+
+def build_flight(task: FlightTask) -> FlightResult:
+    """Plans one flight, labels every frame and (with images) renders and writes its PNGs."""
+    plan = plan_flight(task.seed, task.part, task.index, task.seconds, task.camera, task.flight_id)
+    entities: list[dict] = []
+    files: list[dict] = []
+    if task.images:
+        rng = np.random.default_rng(flight_seed(task.seed, task.part, task.index, stream=1))
+        backdrop = make_backdrop(plan, rng)
+        folder = Path(task.out) / task.part / "Images" / task.flight_id
+        folder.mkdir(parents=True, exist_ok=True)
+    for state in iter_frames(plan):
+        entities.extend(frame_entities(plan, state))
+        if task.images:
+            data = encode_png(render_frame(plan, backdrop, state, rng))
+            key = image_key(task.part, task.flight_id, state.time_ns)
+            (Path(task.out) / key).write_bytes(data)
+            files.append({"key": key, "size": len(data), "etag": None, "md5": hashlib.md5(data).hexdigest(),
+                          "path": key, "verified": True})
+    meta = FlightMeta(task.flight_id, number_of_frames=len(plan.frames), width=task.camera.width,
+                      height=task.camera.height)
+    return FlightResult(task.part, meta, entities, files)
+
+
+def plan_tasks(out: Path, *, seed: int, parts: Sequence[str], flights: int, seconds: float, camera: Camera,
+               images: bool) -> list[FlightTask]:
+    """Flights spread evenly over the parts (earlier parts take the remainder), ordered by part then index.
+
+    The first flight of every later part reuses the first flight id of the first part: flight ids repeat across
+    parts in the real data, so the key of a flight is (part, flight_id).
+    """
+    tasks = []
+    for p, part in enumerate(parts):
+        count = flights // len(parts) + (1 if p < flights % len(parts) else 0)
+        for index in range(count):
+            fid = flight_id_for(seed, parts[0], 0) if index == 0 else flight_id_for(seed, part, index)
+            tasks.append(FlightTask(seed, part, index, fid, seconds, camera, images, str(out)))
+    return tasks
+
+
+def _init_worker() -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # one process per core already
+
+
+def _run(tasks: list[FlightTask], workers: int) -> Iterator[FlightResult]:
+    """Results in task order, from a spawn pool (no fork of the caller's threads) or in-process."""
+    if workers <= 1 or len(tasks) <= 1:
+        yield from map(build_flight, tasks)
+        return
+    with multiprocessing.get_context("spawn").Pool(min(workers, len(tasks)), initializer=_init_worker) as pool:
+        yield from pool.imap(build_flight, tasks)
+
+
+def _prepare_out(out: Path, settings: dict[str, Any]) -> None:
+    """Replaces an earlier synthetic tree (its parts and manifest); refuses to touch any other non-empty folder."""
+    if out.exists() and any(out.iterdir()):
+        if not (out / MARKER).is_file():
+            raise FileExistsError(
+                f"{out}: folder is not empty and holds no {MARKER} (not a synthetic tree); refusing to overwrite it")
+        for child in sorted(out.iterdir()):
+            if child.is_dir() and PART_RE.fullmatch(child.name):
+                shutil.rmtree(child)
+        (out / MANIFEST_NAME).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text(json.dumps(settings, sort_keys=True) + "\n", encoding="utf-8")
+
+
+def _validate(seed: int, parts: Sequence[str], flights: int, seconds: float, workers: int) -> None:
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"seed {seed!r}: must be a non-negative integer")
+    if not parts:
+        raise ValueError("parts: at least one part is needed (for example part1,part2)")
+    for part in parts:
+        validate_part(part)
+    if len(set(parts)) != len(parts):
+        raise ValueError(f"parts {list(parts)}: a part is listed twice")
+    if not isinstance(flights, int) or flights < len(parts):
+        raise ValueError(f"flights {flights!r}: need an integer of at least one flight per part ({len(parts)})")
+    if not seconds > 0:
+        raise ValueError(f"seconds {seconds!r}: must be positive")
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers {workers!r}: must be a positive integer")
+
+
+def generate(
+    out: str | Path,
+    *,
+    seed: int,
+    parts: Iterable[str] = DEFAULT_PARTS,
+    flights: int,
+    seconds: float,
+    images: bool = True,
+    width: int = DEFAULT_WIDTH,
+    height: int = DEFAULT_HEIGHT,
+    hfov_deg: float = DEFAULT_HFOV_DEG,
+    vfov_deg: float = DEFAULT_VFOV_DEG,
+    workers: int = DEFAULT_WORKERS,
+    progress: bool = True,
+) -> None:
+    """Writes the tree under ``out`` (see the module doc); same arguments -> byte-identical files.
+
+    ``flights`` counts all parts together; ``seconds`` is each flight's length at 10 Hz; ``images=False`` writes
+    the ground truth and encounters only (the manifest then lists the ImageSets files alone).
+    """
+    out = Path(out)
+    parts = list(parts)
+    _validate(seed, parts, flights, seconds, workers)
+    camera = Camera(width=width, height=height, hfov_deg=float(hfov_deg), vfov_deg=float(vfov_deg))
+    settings = {"seed": seed, "parts": parts, "flights": flights, "seconds": seconds, "images": images,
+                "width": width, "height": height, "hfov_deg": hfov_deg, "vfov_deg": vfov_deg}
+    _prepare_out(out, settings)
+    tasks = plan_tasks(out, seed=seed, parts=parts, flights=flights, seconds=seconds, camera=camera, images=images)
+    metadata = {**FILE_METADATA, "description": f"Synthetic AOT (aotdepth, seed {seed}), camera 0 "}
+    manifest_rows: list[dict] = []
+    with tqdm(total=len(tasks), unit="flight", desc="aotdepth synth", disable=not progress) as bar:
+        for part, results in groupby(_run(tasks, workers), key=lambda r: r.part):
+            (out / part / "ImageSets").mkdir(parents=True, exist_ok=True)
+            planned_rows: list = []
+
+            def flights_of(results=results, planned_rows=planned_rows):
+                for r in results:
+                    # Only labels with a range can enter an encounter; keeping just those bounds memory.
+                    planned_rows.extend(row for row in rows_from_entities(r.entities) if row.range_m is not None)
+                    manifest_rows.extend(r.files)
+                    bar.update(1)
+                    yield r.meta, r.entities
+
+            gt_key = imagesets_key(part, GROUNDTRUTH_JSON)
+            with open(out / gt_key, "w", encoding="utf-8", newline="\n") as fh:
+                write_groundtruth(fh, flights_of(), metadata)
+            enc_key = imagesets_key(part, VALID_ENCOUNTERS_JSON)
+            write_encounters(str(out / enc_key), derive_encounters(planned_rows))
+            for key in (gt_key, enc_key):
+                manifest_rows.append({"key": key, "size": (out / key).stat().st_size, "etag": None,
+                                      "md5": md5_file(out / key), "path": key, "verified": True})
+    write_manifest(out / MANIFEST_NAME, manifest_rows)

@@ -1,0 +1,53 @@
+"""DVC stage ``runtime@<variant>``: inference and post-processing time of the trained variant (batch 1).
+
+Times a real test frame (the first of ``data/shards/test``) so NMS sees realistic candidates; CUDA FP16 when a
+GPU is present, else CPU FP32. Writes ``results/runtime/<variant>.json`` (docs/CONTRACTS.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pipeline.errors import AOTFormatError
+from pipeline.params import load_params
+
+SHARDS = Path("data/shards")
+CHECKPOINTS = Path("results/checkpoints")
+RUNTIME = Path("results/runtime")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.runtime", description=__doc__.splitlines()[0])
+    parser.add_argument("--variant", required=True, help="a name from params.yaml 'variants'")
+    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
+    args = parser.parse_args(argv)
+    from models.predict import PredictConfig, load_for_inference
+    from models.runtime import benchmark, write_runtime
+    from models.train import set_threads
+    from models.variants import build_codec, get_variant
+    from pipeline.shards.reader import iter_samples
+
+    try:
+        params = load_params(args.params)
+        variant = get_variant(args.variant, args.params)
+        runtime = params.get("runtime") or {}
+        cfg = PredictConfig.from_params(params.get("predict") or {}, variant.train)
+        set_threads()
+        model = load_for_inference(CHECKPOINTS / variant.name / "last.pt")
+        image = next(iter(iter_samples(SHARDS / "test")), None)
+        result = benchmark(model, cfg, codec=build_codec(variant), image=None if image is None else image.image,
+                           runs=int(runtime.get("runs", 50)), warmup=int(runtime.get("warmup", 10)))
+    except AOTFormatError as exc:
+        print(f"runtime: error: {exc}", file=sys.stderr)
+        return 2
+    out = RUNTIME / f"{variant.name}.json"
+    write_runtime(out, variant.name, result)
+    print(f"runtime@{variant.name}: {result['inference_ms']:.1f} ms + {result['postprocess_ms']:.1f} ms "
+          f"({result['device']}, {result['precision']}, {result['input_size']} px) -> {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,33 @@
+"""DVC stage ``split``: flights -> train/val/test -> data/curated/splits.csv (sorted, diffable)."""
+
+from __future__ import annotations
+
+import sys
+
+from pipeline.curation.split import assign_splits, write_splits_csv
+from pipeline.curation.tables import CURATED_OBJECTS, FRAMES, read_table, write_metrics
+from pipeline.errors import AOTFormatError
+from pipeline.params import section
+
+FRAMES_IN, OBJECTS_IN = "data/curated/frames.parquet", "data/curated/objects.parquet"
+SPLITS_OUT, METRICS = "data/curated/splits.csv", "data/curated/split_metrics.json"
+
+
+def main(params_path: str = "params.yaml") -> int:
+    p = section("split", params_path)
+    try:
+        assignment, report = assign_splits(
+            read_table(FRAMES_IN, FRAMES), read_table(OBJECTS_IN, CURATED_OBJECTS), strategy=str(p["strategy"]),
+            seed=int(p["seed"]), fractions=tuple(float(f) for f in p["fractions"]),
+            candidates=int(p["candidates"]), pinned=p.get("pinned") or None)
+    except AOTFormatError as exc:
+        print(f"split: error: {exc}", file=sys.stderr)
+        return 2
+    write_splits_csv(SPLITS_OUT, assignment)
+    write_metrics(METRICS, report)
+    print(f"split: {report['flights']} flights, divergence {report['divergence']['total']:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

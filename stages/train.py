@@ -1,0 +1,45 @@
+"""DVC stage ``train@<variant>``: train one variant of params.yaml ``variants`` on ``data/shards/train``.
+
+Writes ``results/checkpoints/<variant>/last.pt`` (after every epoch; an interrupted run resumes from it) and
+``train_summary.json`` (per-epoch mean losses, what the init loaded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pipeline.errors import AOTFormatError
+
+SHARDS = Path("data/shards")
+CHECKPOINTS = Path("results/checkpoints")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.train", description=__doc__.splitlines()[0])
+    parser.add_argument("--variant", required=True, help="a name from params.yaml 'variants'")
+    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
+    parser.add_argument("--coco-weights", default=None,
+                        help="optional official COCO YOLOX-Tiny weights (yolox_tiny.pth) you own; class layers "
+                             "are re-initialised")
+    parser.add_argument("--no-resume", action="store_true", help="start over even if an unfinished checkpoint exists")
+    args = parser.parse_args(argv)
+    from models.train import train_variant
+    from models.variants import get_variant
+
+    try:
+        variant = get_variant(args.variant, args.params)
+        summary = train_variant(variant, SHARDS / "train", CHECKPOINTS / variant.name,
+                                coco_weights=args.coco_weights, resume=not args.no_resume)
+    except (AOTFormatError, ValueError) as exc:  # bad params or data: one clear line
+        print(f"train: error: {exc}", file=sys.stderr)
+        return 2
+    last = summary["history"][-1] if summary["history"] else {}
+    print(f"train@{variant.name}: {summary['epochs_done']} epoch(s), final mean loss {last.get('total', float('nan')):.4f}"
+          f" -> {CHECKPOINTS / variant.name / 'last.pt'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

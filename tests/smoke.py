@@ -1,0 +1,61 @@
+"""``make smoke``: the whole DVC pipeline on the tiny profile (profiles/smoke.yaml) in a scratch copy.
+
+The copy holds the git-tracked files only (what a fresh clone has), becomes its own git + DVC repository, gets the
+smoke profile merged into its params.yaml, and runs ``dvc repro`` there; the user's workspace is never touched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from pipeline.profiles import apply_profile
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tracked_files(root: Path) -> list[str]:
+    out = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+                         cwd=root, check=True, capture_output=True).stdout
+    return sorted(p for p in out.decode().split("\0") if p and (root / p).is_file())
+
+
+def make_scratch_copy(dest: Path, root: Path = ROOT) -> Path:
+    if dest.exists():
+        shutil.rmtree(dest)
+    for rel in tracked_files(root):
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(root / rel, target)
+    subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
+    return dest
+
+
+def run_smoke(dest: Path, profile: str = "profiles/smoke.yaml", targets: list[str] | None = None) -> Path:
+    make_scratch_copy(dest)
+    apply_profile(dest / "params.yaml", dest / profile)
+    env = dict(os.environ)
+    # stages run as `python -m stages.X`: put this interpreter's bin first so the venv's python is used.
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    dvc = [sys.executable, "-m", "dvc"]
+    subprocess.run(dvc + ["repro", *(targets or [])], cwd=dest, check=True, env=env)
+    return dest
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dest", type=Path, default=ROOT / ".smoke", help="scratch folder (default: .smoke/)")
+    parser.add_argument("--profile", default="profiles/smoke.yaml")
+    parser.add_argument("targets", nargs="*", help="dvc repro targets (default: the whole pipeline)")
+    args = parser.parse_args(argv)
+    dest = run_smoke(args.dest, args.profile, args.targets)
+    print(f"smoke pipeline finished in {dest}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""results/datasheet.md: counts per split, label fixes per rule, split balance, provenance."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pipeline.datasheet import js_divergence, split_balance, write_datasheet
+from pipeline.shards.writer import ShardOptions, shard_dataset
+from tests.shard_tree import FLIGHT_A, image_path, make_tree
+
+PARAMS = {"download": {"source": "synthetic", "synthetic": {"seed": 7}}, "shard": {"strict": False},
+          "train": {"epochs": 3}}
+
+
+@pytest.fixture(scope="module")
+def sheet(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sheet")
+    tree = make_tree(root)
+    image_path(tree["raw"], "part2", FLIGHT_A, 0).unlink()  # one quarantined frame
+    shard_dataset(tree["curated"], tree["raw"], root / "shards", ShardOptions())
+    kwargs = dict(shard_root=root / "shards", curated_dir=tree["curated"],
+                  raw_manifest=tree["raw"] / "manifest.parquet", params=PARAMS)
+    text = write_datasheet(root / "datasheet.md", **kwargs)
+    return {"root": root, "text": text, "kwargs": kwargs, **tree}
+
+
+def table_rows(text: str, heading: str) -> list[list[str]]:
+    section = text.split(f"## {heading}\n", 1)[1].split("\n## ", 1)[0]
+    rows = [line.strip("|").split("|") for line in section.splitlines() if line.startswith("|")]
+    return [[c.strip() for c in r] for r in rows[2:]]
+
+
+def test_js_divergence():
+    assert js_divergence(np.array([1, 2, 3]), np.array([2, 4, 6])) == pytest.approx(0.0)
+    assert js_divergence(np.array([1, 0]), np.array([0, 5])) == pytest.approx(1.0)
+    p, q = np.array([3, 1, 0]), np.array([1, 1, 1])
+    assert js_divergence(p, q) == pytest.approx(js_divergence(q, p))
+    assert 0 < js_divergence(p, q) < 1
+    assert js_divergence(np.zeros(3), q) is None
+
+
+def test_split_counts_match_the_shards(sheet):
+    rows = {r[0]: r for r in table_rows(sheet["text"], "Splits")}
+    # train: 3 flights, 15 curated frames, one quarantined
+    assert rows["train"][1:4] == ["3", "14", "1"]
+    assert rows["val"][1:4] == ["1", "5", "0"] and rows["test"][1:4] == ["1", "5", "0"]
+    objects = pl.read_parquet(sheet["curated"] / "objects.parquet").join(
+        pl.read_csv(sheet["curated"] / "splits.csv"), on=["part", "flight_id"])
+    val = objects.filter(pl.col("split") == "val")
+    assert rows["val"][4] == str(val.height) and rows["val"][5] == str(val["range_m"].is_not_null().sum())
+    classes = {r[0]: r[1:] for r in table_rows(sheet["text"], "Objects per class")}
+    assert classes["Flock"][1] == str(val.filter(pl.col("class") == "Flock").height)
+
+
+def test_label_fixes_per_rule_and_quarantine_listed(sheet):
+    fixes = table_rows(sheet["text"], "Label fixes and flags")
+    expected = pl.read_parquet(sheet["curated"] / "label_fixes.parquet").group_by("rule", "action").len()
+    assert sorted((r[0], r[1], int(r[-1])) for r in fixes) == sorted(expected.iter_rows())
+    quarantined = table_rows(sheet["text"], "Quarantined frames")
+    assert len(quarantined) == 1 and quarantined[0][0] == "train" and quarantined[0][2] == "missing"
+
+
+def test_balance_section_and_provenance(sheet):
+    balance = {r[0]: r[1:] for r in table_rows(sheet["text"], "Split balance")}
+    assert set(balance) == {"class", "depth"}
+    assert all(v == "n/a" or 0.0 <= float(v) <= 1.0 for row in balance.values() for v in row)
+    hashes = dict((r[0].strip("`"), r[1].strip("`")) for r in table_rows(sheet["text"], "Provenance"))
+    for split in ("train", "val", "test"):
+        path = sheet["root"] / "shards" / split / "manifest.json"
+        assert hashes[f"shards/{split}/manifest.json"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert hashes["raw/manifest.parquet"] == hashlib.sha256(
+        (sheet["raw"] / "manifest.parquet").read_bytes()).hexdigest()
+    text = sheet["text"]
+    assert "source: `synthetic`" in text and "`part1`, `part2`" in text and "seed: 7" in text
+    assert "epochs" not in text  # only the sections that shape the data
+    assert str(sheet["root"]) not in text  # no absolute paths
+
+
+def test_datasheet_is_deterministic(sheet, tmp_path):
+    again = write_datasheet(tmp_path / "d.md", **sheet["kwargs"])
+    assert again == sheet["text"] == (sheet["root"] / "datasheet.md").read_text()
+
+
+def test_split_balance_is_zero_for_identical_splits():
+    o = pl.DataFrame({"class": ["Bird", "Drone", "Helicopter"], "range_m": [None, None, 150.0]},
+                     schema={"class": pl.String, "range_m": pl.Float64})
+    b = split_balance({"train": o, "val": o, "test": pl.concat([o, o])})
+    assert all(math.isclose(v, 0.0, abs_tol=1e-12) for h in b.values() for v in h.values())

@@ -1,0 +1,135 @@
+"""End to end on files: curated labels + a predictions Parquet -> `aotdepth evaluate`, the evaluate stage's
+outputs (metrics JSON, plots), interpolation, and clear errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.cli import main as cli_main
+from pipeline.depthbins import NUM_CLASSES
+from pipeline.metrics.groundtruth import load_groundtruth
+from pipeline.metrics.stage import evaluate_variant, write_outputs
+from pipeline.plots import PLOT_FILES
+from pipeline.predictions import to_table, write_predictions
+
+FLIGHT_A, FLIGHT_B = "a" * 32, "b" * 32
+
+
+def _curated(tmp_path):
+    cur = tmp_path / "curated"
+    cur.mkdir()
+    frames = [("part1", FLIGHT_A, f) for f in (0, 5, 10)] + [("part1", FLIGHT_B, 0)]
+    pq.write_table(pa.table({
+        "part": [f[0] for f in frames], "flight_id": [f[1] for f in frames],
+        "frame": pa.array([f[2] for f in frames], pa.int64()), "time_ns": pa.array([0] * 4, pa.int64()),
+        "img_name": ["x.png"] * 4, "width": pa.array([640] * 4, pa.int32()), "height": pa.array([512] * 4, pa.int32()),
+        "n_objects": pa.array([1, 1, 0, 1], pa.int32()),
+    }), cur / "frames.parquet")
+    objs = [("part1", FLIGHT_A, 0, "Airplane1", "Airplane", 10.0, 10.0, 20.0, 20.0, 150.0),
+            ("part1", FLIGHT_A, 5, "Bird1", "Bird", 100.0, 100.0, 10.0, 10.0, None),
+            ("part1", FLIGHT_B, 0, "Helicopter1", "Helicopter", 50.0, 50.0, 30.0, 30.0, 420.0)]
+    cols = ["part", "flight_id", "frame", "object_id", "class", "x", "y", "w", "h", "range_m"]
+    table = {c: [o[i] for o in objs] for i, c in enumerate(cols)}
+    table["frame"] = pa.array(table["frame"], pa.int64())
+    table["range_m"] = pa.array(table["range_m"], pa.float64())
+    pq.write_table(pa.table(table), cur / "objects.parquet")
+    (cur / "splits.csv").write_text(f"part,flight_id,split\npart1,{FLIGHT_A},test\npart1,{FLIGHT_B},train\n")
+    return cur
+
+
+def _probs(peak: int, right: float) -> list[float]:
+    p = np.full(NUM_CLASSES, 0.01)
+    p[peak] = 0.8
+    p[peak + 1] = right
+    return list(p / p.sum())
+
+
+def _predictions(path, depth=True):
+    key0, key5 = f"part1_{FLIGHT_A}_000000", f"part1_{FLIGHT_A}_000005"
+    rows = [
+        {"key": key0, "class": "Airplane", "x": 10.0, "y": 10.0, "w": 20.0, "h": 20.0, "score": 0.9,
+         "depth_m": 150.0 if depth else None, "depth_probs": _probs(1, 0.05) if depth else None},
+        {"key": key5, "class": "Bird", "x": 100.0, "y": 100.0, "w": 10.0, "h": 10.0, "score": 0.7,
+         "depth_m": 350.0 if depth else None, "depth_probs": _probs(3, 0.3) if depth else None},
+        {"key": f"part1_{FLIGHT_A}_000010", "class": "Drone", "x": 1.0, "y": 1.0, "w": 5.0, "h": 5.0, "score": 0.2,
+         "depth_m": 50.0 if depth else None, "depth_probs": _probs(0, 0.01) if depth else None},
+    ]
+    write_predictions(path, to_table(rows))
+    return path
+
+
+def test_groundtruth_takes_the_split_with_empty_frames(tmp_path):
+    gt = load_groundtruth(_curated(tmp_path), "test")
+    assert gt.keys == tuple(f"part1_{FLIGHT_A}_{f:06d}" for f in (0, 5, 10))
+    assert gt.labels.tolist() == [1, 2] and gt.obj_frame.tolist() == [0, 1]
+    assert gt.range_m[0] == 150.0 and np.isnan(gt.range_m[1])
+
+
+def test_cli_json_and_human_readable(tmp_path, capsys):
+    cur = _curated(tmp_path)
+    pred = _predictions(tmp_path / "p.parquet")
+    assert cli_main(["evaluate", "--predictions", str(pred), "--split", "test", "--curated", str(cur), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["fitness"] == 1.0 and (res["t_c"], res["t_iou"]) == (0.21, 0.5)
+    assert res["male"] == 0.0 and res["map"] == pytest.approx(1.0, abs=1e-9)
+    assert res["counts"] == {"frames": 3, "objects": 2, "objects_with_range": 1, "detections": 3}
+    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur)]) == 0
+    text = capsys.readouterr().out
+    assert "Fitness       100.0 % at t_c 0.21, t_IoU 0.50" in text and "MALE          0.0 m" in text
+
+
+def test_cli_interpolation_moves_depth(tmp_path, capsys):
+    cur = _curated(tmp_path)
+    pred = _predictions(tmp_path / "p.parquet")
+    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur), "--interpolation", "sinfit",
+                     "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    # The Airplane's probabilities lean to the next bin: the refined depth moves above the 150 m centre.
+    assert res["interpolation"] == "sinfit" and res["male"] > 0.0
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
+    cur = _curated(tmp_path)
+    bad = tmp_path / "bad.parquet"
+    write_predictions(bad, to_table([{"key": f"part1_{FLIGHT_B}_000000", "class": "Bird", "x": 1.0, "y": 1.0,
+                                      "w": 2.0, "h": 2.0, "score": 0.5, "depth_m": None, "depth_probs": None}]))
+    assert cli_main(["evaluate", "--predictions", str(bad), "--curated", str(cur)]) == 2
+    err = capsys.readouterr().err
+    assert "is not a frame of split 'test'" in err and "bad.parquet" in err and err.count("\n") == 1
+    assert cli_main(["evaluate", "--predictions", str(bad), "--curated", str(cur), "--split", "nope"]) == 2
+    assert "no flight in split 'nope'" in capsys.readouterr().err
+    two_d = _predictions(tmp_path / "2d.parquet", depth=False)
+    assert cli_main(["evaluate", "--predictions", str(two_d), "--curated", str(cur), "--interpolation",
+                     "sinfit"]) == 2
+    assert "needs depth_probs" in capsys.readouterr().err
+
+
+def test_stage_outputs_are_deterministic(tmp_path):
+    cur = _curated(tmp_path)
+    _predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet")
+    _predictions(tmp_path / "pred" / "2d_only" / "test.parquet", depth=False)
+    params = {"split": "test", "interpolations": ["equiangular", "sinfit"], "interpolate_variants": ["cls_sa_sl1"]}
+    outputs = {}
+    for run in ("a", "b"):
+        for variant in ("cls_sa_sl1", "2d_only"):
+            res = evaluate_variant(variant, params, curated=cur, predictions_dir=tmp_path / "pred")
+            metrics_path, paths = write_outputs(res, tmp_path / run / "metrics", tmp_path / run / "plots")
+            outputs[(run, variant)] = [metrics_path.read_bytes()] + [p.read_bytes() for p in paths]
+    assert outputs[("a", "cls_sa_sl1")] == outputs[("b", "cls_sa_sl1")]
+    assert outputs[("a", "2d_only")] == outputs[("b", "2d_only")]
+    m = json.loads((tmp_path / "a" / "metrics" / "cls_sa_sl1.json").read_text())
+    assert set(m["interpolation"]) == {"equiangular", "sinfit"} and m["fitness"] == 1.0
+    assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k != "interpolation")
+    two_d = json.loads((tmp_path / "a" / "metrics" / "2d_only.json").read_text())
+    assert two_d["fitness"] is None and two_d["male"] is None and two_d["map"] > 0.99
+    plots = tmp_path / "a" / "plots" / "cls_sa_sl1"
+    assert sorted(p.name for p in plots.iterdir()) == sorted([*PLOT_FILES, "evaluation.json"])
+    grid = (plots / "f1_comb.csv").read_text().splitlines()
+    assert grid[0] == "t_c,t_iou,f1_comb,mf1_od,mf1_de" and len(grid) == 1 + 101 * 10
+    confusion = (plots / "depth_confusion.csv").read_text().splitlines()
+    assert confusion == ["actual,predicted", '"[100,200)","[100,200)"']

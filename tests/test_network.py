@@ -1,0 +1,85 @@
+"""YOLOX-Tiny: the paper's exact parameter counts, output shapes per level, FLOPs, model-info."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from models.network.blocks import Focus
+from models.network.yolox import build_yolox, count_parameters
+
+from tests.model_fixtures import one_torch_thread  # noqa: F401 (autouse fixture)
+
+
+@pytest.mark.parametrize("depth_outputs, expected", [
+    (0, 5_034_321),    # 2D only, 6 classes
+    (1, 5_200_690),    # regression
+    (8, 5_201_369),    # classification: 7 bins + overflow
+    (14, 5_201_951),   # ordinal: 7 interleaved pairs
+])
+def test_parameter_counts_match_the_paper(depth_outputs, expected):
+    assert count_parameters(build_yolox(depth_outputs)) == expected
+
+
+@pytest.mark.parametrize("depth_outputs", [0, 8])
+def test_output_shapes_per_level(depth_outputs):
+    model = build_yolox(depth_outputs).eval()
+    x = torch.zeros(2, 3, 96, 128)
+    with torch.no_grad():
+        levels = model.forward_levels(x)
+        flat = model(x)
+    channels = 4 + 1 + 6 + depth_outputs
+    assert [tuple(t.shape) for t in levels] == [(2, channels, 12, 16), (2, channels, 6, 8), (2, channels, 3, 4)]
+    assert flat.shape == (2, 12 * 16 + 6 * 8 + 3 * 4, channels)
+    # Flattening order: all stride-8 anchors (row-major), then stride 16, then stride 32.
+    assert torch.equal(flat[:, :192], levels[0].flatten(2).permute(0, 2, 1))
+    assert torch.equal(flat[:, 192 + 48:], levels[2].flatten(2).permute(0, 2, 1))
+
+
+def test_depth_head_is_shared_across_levels():
+    model = build_yolox(1)
+    depth = {n: p.numel() for n, p in model.named_parameters() if "depth" in n}
+    # one head for all three levels: two 3x3 conv-BN-SiLU 96 -> 96, then a 1x1 conv to the depth outputs
+    assert sum(depth.values()) == 2 * (96 * 96 * 9 + 2 * 96) + 96 + 1
+    assert all(n.startswith(("head.depth_convs.", "head.depth_pred.")) for n in depth)
+    assert model.head.depth_pred.weight.shape == (1, 96, 1, 1)
+
+
+def test_initial_objectness_and_class_prior():
+    model = build_yolox().eval()
+    with torch.no_grad():
+        out = model(torch.zeros(1, 3, 64, 64))
+    # biases start at the 1 % prior; the weights' contribution on a blank image is small
+    assert out[0, :, 4].sigmoid().mean().item() == pytest.approx(0.01, abs=0.01)
+
+
+def test_focus_space_to_depth_order():
+    focus = Focus(1, 4)
+    x = torch.arange(16.0).reshape(1, 1, 4, 4)
+    captured = {}
+    focus.conv.register_forward_pre_hook(lambda m, a: captured.setdefault("x", a[0]))
+    focus(x)
+    # channels: top-left, bottom-left, top-right, bottom-right (the official weights' order)
+    assert captured["x"][0, :, 0, 0].tolist() == [0.0, 4.0, 1.0, 5.0]
+
+
+def test_gflops_at_416_match_paper_md():
+    from models.info import count_gflops
+
+    assert count_gflops(build_yolox(0), 416) == pytest.approx(6.36, abs=0.01)
+    head = count_gflops(build_yolox(1), 416) - count_gflops(build_yolox(0), 416)
+    assert head == pytest.approx(1.18, abs=0.01)
+
+
+def test_model_info_cli(tmp_path, capsys):
+    from pipeline.cli import main
+
+    params = tmp_path / "params.yaml"
+    params.write_text("train: {input_size: 64}\nvariants:\n  2d_only: {depth: null, w_de: 0.0, init: null}\n")
+    assert main(["model-info", "--variant", "2d_only", "--json", "--params", str(params)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["parameters"] == 5_034_321 and info["input_size"] == 64
+    assert "multiply-add = 2 FLOPs" in info["gflops_convention"] and info["gflops"] > 0
+    assert main(["model-info", "--variant", "nope", "--params", str(params)]) == 2

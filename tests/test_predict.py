@@ -1,0 +1,79 @@
+"""Inference: letterbox <-> frame pixels, decode + NMS on hand-made outputs, the predictions Parquet round trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from models.data import AugmentConfig, letterbox, object_labels
+from models.decode import cxcywh_to_xyxy, make_anchors, to_frame_pixels
+from models.network.yolox import build_yolox
+from models.predict import PredictConfig, postprocess, predict_samples
+from pipeline.predictions import read_predictions, to_table, write_predictions
+from tests.model_fixtures import RegressionCodec, blob_samples, one_torch_thread  # noqa: F401
+
+
+@pytest.mark.parametrize("translate", [0.0, 0.2])
+def test_letterbox_and_back_to_frame_pixels(translate):
+    sample = blob_samples(1, h=432, w=512, seed=4)[0]
+    labels = object_labels(sample.meta)
+    aug = AugmentConfig(translate=translate)
+    lb = letterbox(sample.image, labels, 320, aug=aug, rng=np.random.default_rng(0))
+    assert lb.image.shape == (320, 320) and lb.ratio == pytest.approx(320 / 512)
+    assert lb.image[300:, :].min() == 114 or translate  # the letterbox pads below the 320 x 270 frame
+    back = to_frame_pixels(cxcywh_to_xyxy(torch.from_numpy(lb.labels[:, 1:5]).double()), lb.ratio, lb.offset,
+                           lb.frame_wh)
+    want = torch.tensor([[o["x"], o["y"], o["x"] + o["w"], o["y"] + o["h"]] for o in sample.meta["objects"]],
+                        dtype=torch.float64)
+    assert torch.allclose(back, want, atol=1e-4)
+    assert np.array_equal(lb.labels[:, 5], labels[:, 5], equal_nan=True)  # ranges untouched (no scale aug)
+
+
+def test_hflip_mirrors_boxes():
+    sample = blob_samples(1, seed=5)[0]
+    labels = object_labels(sample.meta)
+    lb = letterbox(sample.image, labels, 64, aug=AugmentConfig(hflip=1.0), rng=np.random.default_rng(0))
+    assert np.allclose(lb.labels[:, 1], 64 - labels[:, 1])   # ratio 1 for a 64 px wide frame
+    assert np.array_equal(lb.image[:48], sample.image[:, ::-1])
+
+
+def test_postprocess_decodes_one_confident_anchor():
+    anchors = make_anchors((64, 64), (8, 16, 32))
+    raw = torch.full((1, len(anchors.strides), 4 + 1 + 6 + 1), -10.0)
+    raw[..., :4] = 0.0
+    i = 9  # stride 8, grid cell (1, 1)
+    raw[0, i, :4] = torch.tensor([0.5, 0.5, np.log(2.0), np.log(1.0)])
+    raw[0, i, 4] = 10.0
+    raw[0, i, 5 + 2] = 10.0
+    raw[0, i, 11] = 3.5
+    det = postprocess(raw, anchors, 6, PredictConfig(input_size=64, conf_threshold=0.5))[0]
+    assert det.classes.tolist() == [2]
+    assert torch.allclose(det.boxes, torch.tensor([[4.0, 8.0, 20.0, 16.0]]))   # centre (12, 12), 16 x 8
+    assert det.scores.item() == pytest.approx(torch.sigmoid(torch.tensor(10.0)).item() ** 2)
+    assert det.depth_raw.tolist() == [[3.5]]
+
+
+@pytest.mark.parametrize("codec", [None, RegressionCodec()])
+def test_predictions_round_trip_through_the_parquet_contract(tmp_path, codec):
+    torch.manual_seed(0)
+    model = build_yolox(codec.num_outputs if codec else 0)
+    samples = blob_samples(3, seed=6)
+    cfg = PredictConfig(input_size=64, conf_threshold=0.0, max_detections=7, batch=2)
+    rows = list(predict_samples(model, samples, cfg, codec=codec, progress=False))
+    assert len(rows) == 3 * 7
+    table = to_table(rows)
+    path = tmp_path / "test.parquet"
+    write_predictions(path, table)
+    back = read_predictions(path)
+    assert back.equals(table)
+    df = back.to_pandas()
+    assert list(df["key"]) == sorted(df["key"])
+    assert (df["x"] >= 0).all() and (df["x"] + df["w"] <= 64 + 1e-9).all() and (df["y"] + df["h"] <= 48 + 1e-9).all()
+    if codec is None:
+        assert df["depth_m"].isna().all()
+    else:
+        assert df["depth_m"].notna().all()
+    assert df["depth_probs"].isna().all()
+    # deterministic: the same model and frames give the same rows
+    assert to_table(list(predict_samples(model, samples, cfg, codec=codec, progress=False))).equals(table)

@@ -1,0 +1,182 @@
+"""The paper's three tables: fed the paper's own numbers they reproduce the paper's LaTeX rows (bold included);
+compile-free checks (columns per row, row labels); CSV and Markdown agree with the LaTeX; missing rows print --."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+
+import pytest
+
+from pipeline.report import render_report
+from pipeline.tables import TableInputs, build_tables, to_csv, to_latex, to_markdown
+
+# The body rows of the paper's tables (tables/00_results.tex, 01_results_interpolation.tex, 02_performance.tex).
+PAPER_00 = r"""
+2D Only & & -- & \SI{27.7}{\percent} & -- \\ \midrule
+\multirow{3}{*}{Direct} & SL1 & \SI{42.2}{\percent} & \SI{26.7}{\percent} & \SI{52.7}{\meter} \\
+& MSE & \SI{43.0}{\percent} & \SI{26.9}{\percent} & \SI{50.3}{\meter} \\
+& berHu \cite{laina2016deeper} & \SI{43.4}{\percent} & \SI{24.7}{\percent} & \SI{49.6}{\meter} \\ [4px]
+\multirow{2}{*}{Inverse} & SL1 & \SI{39.9}{\percent} & \SI{26.4}{\percent} & \SI{92.8}{\meter} \\
+& MSE & \SI{35.0}{\percent} & \SI{25.5}{\percent} & \SI{94.7}{\meter} \\ [4px]
+\multirow{2}{*}{Log} & SL1 & \SI{48.2}{\percent} & \SI{27.0}{\percent} & \SI{35.5}{\meter} \\
+& MSE & \SI{46.7}{\percent} & \SI{26.6}{\percent} & \SI{38.0}{\meter} \\ [4px]
+\multirow{2}{*}{Sigmoid} & SL1 (Ours) & \SI{51.6}{\percent} & \SI{25.7}{\percent} & \textbf{\SI{28.9}{\meter}} \\
+& MSE (Ours) & \SI{50.4}{\percent} & \SI{25.3}{\percent} & \SI{32.4}{\meter} \\ [4px]
+\multirow{2}{*}{ReLU-like} & SL1 (Ours) & \SI{48.3}{\percent} & \SI{27.9}{\percent} & \SI{33.3}{\meter} \\
+& MSE (Ours) & \SI{47.7}{\percent} & \SI{28.0}{\percent} & \SI{35.5}{\meter} \\ \midrule
+\multirow{3}{*}{Classification} & CE & \SI{50.9}{\percent} & \SI{24.9}{\percent} & \SI{37.9}{\meter} \\
+& SA/SL1 (Ours) & \textbf{ \SI{53.6}{\percent}} & \textbf{\SI{28.5}{\percent}} & \SI{37.9}{\meter} \\
+& SA/MSE (Ours) & \SI{52.8}{\percent} & \SI{26.9}{\percent} & \SI{38.5}{\meter} \\ \midrule
+Ordinal Regression & & \SI{52.7}{\percent} & \SI{27.0}{\percent} & \SI{37.9}{\meter} \\ \bottomrule
+"""
+PAPER_01 = r"""
+None (baseline) & \SI{37.9}{\meter} \\
+Equiangular & \SI{31.1}{\meter} \\
+Parabola & \SI{32.5}{\meter} \\
+SinFit & \textbf{\SI{30.1}{\meter} } \\
+MaxFit & \textbf{\SI{30.1}{\meter} } \\
+SinAtanFit & \SI{34.6}{\meter} \\ \bottomrule
+"""
+PAPER_02 = r"""
+2D Only & \num{5034321} & \num{56.1} & \SI{21.5}{\milli\second} & \SI{1.5}{\milli\second} \\ \midrule
+Sigmoid \& Smooth L1 & \num{5200690} & \num{66.5} & \SI{25.9}{\milli\second} & \textbf{\SI{1.7}{\milli\second}} \\
+SA/SL1 & \num{5201369} & \num{66.5} & \textbf{\SI{25.4}{\milli\second}} & \SI{2.9}{\milli\second} \\
+SA/SL1 \& SinFit & \num{5201369} & \num{66.5} & \SI{25.5}{\milli\second} & \SI{3.0}{\milli\second} \\
+Ordinal Regression & \num{5201951} & \num{66.6} & \SI{25.7}{\milli\second} & \SI{3.0}{\milli\second} \\ \bottomrule
+"""
+PAPER_ROW_LABELS = ["2D Only", "Direct", "Inverse", "Log", "Sigmoid", "ReLU-like", "Classification",
+                    "Ordinal Regression", "SL1", "MSE", "berHu", "SL1 (Ours)", "MSE (Ours)", "CE", "SA/SL1 (Ours)",
+                    "SA/MSE (Ours)"]
+
+
+def _paper_inputs() -> TableInputs:
+    """The paper's numbers as our metrics/runtime JSONs would hold them (fractions for percentages)."""
+    rows = {"direct_sl1": (42.2, 26.7, 52.7), "direct_mse": (43.0, 26.9, 50.3), "direct_berhu": (43.4, 24.7, 49.6),
+            "inverse_sl1": (39.9, 26.4, 92.8), "inverse_mse": (35.0, 25.5, 94.7), "log_sl1": (48.2, 27.0, 35.5),
+            "log_mse": (46.7, 26.6, 38.0), "sigmoid_sl1": (51.6, 25.7, 28.9), "sigmoid_mse": (50.4, 25.3, 32.4),
+            "relu_sl1": (48.3, 27.9, 33.3), "relu_mse": (47.7, 28.0, 35.5), "cls_ce": (50.9, 24.9, 37.9),
+            "cls_sa_sl1": (53.6, 28.5, 37.9), "cls_sa_mse": (52.8, 26.9, 38.5), "ordinal": (52.7, 27.0, 37.9)}
+    metrics = {v: {"split": "test", "fitness": f / 100, "map": m / 100, "male": e} for v, (f, m, e) in rows.items()}
+    metrics["2d_only"] = {"split": "test", "fitness": None, "map": 0.277, "male": None}
+    metrics["cls_sa_sl1"]["interpolation"] = {n: {"male": v} for n, v in zip(
+        ("equiangular", "parabola", "sinfit", "maxfit", "sinatanfit"), (31.1, 32.5, 30.1, 30.1, 34.6))}
+    metrics["shard"] = {"frames": 10}   # other stages' metrics in the same folder are ignored
+    rt = {"2d_only": (5034321, 56.1, 21.5, 1.5), "sigmoid_sl1": (5200690, 66.5, 25.9, 1.7),
+          "cls_sa_sl1": (5201369, 66.5, 25.4, 2.9), "cls_sa_sl1_sinfit": (5201369, 66.5, 25.5, 3.0),
+          "ordinal": (5201951, 66.6, 25.7, 3.0)}
+    runtime = {k: {"parameters": p, "gflops": g, "inference_ms": i, "postprocess_ms": q, "input_size": 2464,
+                   "device": "NVIDIA GeForce RTX 3090", "precision": "fp16",
+                   "gflops_convention": "multiply-adds at 1232 x 1232"} for k, (p, g, i, q) in rt.items()}
+    return TableInputs(metrics=metrics, runtime=runtime)
+
+
+def _norm(text: str) -> list[str]:
+    return [re.sub(r"\s+", " ", ln).replace("{ ", "{").replace(" }", "}").strip()
+            for ln in text.strip().splitlines()]
+
+
+def _body(latex: str) -> str:
+    lines = latex.splitlines()
+    start = next(i for i, ln in enumerate(lines) if r"\toprule" in ln) + 2   # skip the header row
+    end = next(i for i, ln in enumerate(lines) if r"\bottomrule" in ln)
+    return "\n".join(lines[start:end + 1])
+
+
+def _split_cells(row: str) -> list[str]:
+    """Cells of one LaTeX row: '&' outside braces separates; the row end (\\\\ ...) is cut off; \\& is text."""
+    row = row.split(r" \\", 1)[0] if r" \\" in row else row
+    cells, depth, cur, i = [], 0, "", 0
+    while i < len(row):
+        ch = row[i]
+        if ch == "\\" and i + 1 < len(row) and row[i + 1] == "&":
+            cur += r"\&"
+            i += 2
+            continue
+        depth += ch == "{"
+        depth -= ch == "}"
+        if ch == "&" and depth == 0:
+            cells.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+        i += 1
+    return cells + [cur.strip()]
+
+
+@pytest.mark.parametrize("index,paper", [(0, PAPER_00), (1, PAPER_01), (2, PAPER_02)])
+def test_paper_numbers_reproduce_the_paper_rows(index, paper):
+    table = build_tables(_paper_inputs())[index]
+    assert _norm(_body(to_latex(table))) == _norm(paper)
+
+
+def test_latex_structure_is_the_papers():
+    for table, n_cols, spec in zip(build_tables(_paper_inputs()), (5, 2, 5), ("l l c c c", "l c", "l c c c c")):
+        latex = to_latex(table)
+        assert latex.startswith(r"\begin{table}[t]") and latex.rstrip().endswith(r"\end{table}")
+        assert rf"\begin{{tabular}}{{{spec}}}" in latex and r"\toprule" in latex and r"\label{tab:" in latex
+        lines = latex.splitlines()
+        start = next(i for i, ln in enumerate(lines) if r"\toprule" in ln) + 1
+        end = next(i for i, ln in enumerate(lines) if r"\bottomrule" in ln)
+        for row in lines[start:end + 1]:
+            assert len(_split_cells(row)) == n_cols, row
+            assert row.rstrip().endswith((r"\\", r"\\ [4px]", r"\\ \midrule", r"\\ \bottomrule"))
+        assert latex.count("{") == latex.count("}")
+    results = to_latex(build_tables(_paper_inputs())[0])
+    for label in PAPER_ROW_LABELS:
+        assert label in results
+
+
+def _numbers_from_latex(cell: str) -> str:
+    m = re.search(r"\\(?:SI|num)\{\s*([0-9.]+)\s*\}", cell)
+    return m.group(1) if m else ("" if cell == "--" else None)
+
+
+@pytest.mark.parametrize("drop", [(), ("sigmoid_mse", "cls_ce", "2d_only")])
+def test_csv_and_markdown_agree_with_latex(drop):
+    inputs = _paper_inputs()
+    inputs = TableInputs({k: v for k, v in inputs.metrics.items() if k not in drop}, inputs.runtime)
+    for table in build_tables(inputs):
+        latex_rows = [_split_cells(r) for r in _body(to_latex(table)).splitlines()]
+        csv_rows = list(csv.reader(io.StringIO(to_csv(table))))
+        md_rows = [[c.strip() for c in ln.strip("|").split("|")] for ln in to_markdown(table).splitlines()[2:]]
+        assert list(csv_rows[0]) == list(table.csv_header)
+        assert len(latex_rows) == len(csv_rows) - 1 == len(md_rows) == len(table.rows)
+        n_labels = len(table.rows[0].labels)
+        for lx, cs, md, row in zip(latex_rows, csv_rows[1:], md_rows, table.rows):
+            values_latex = [_numbers_from_latex(c) for c in lx[n_labels:]]
+            values_csv = cs[n_labels + 1:]
+            assert values_latex == values_csv
+            assert cs[n_labels] == row.variant
+            for lc, mc, cc in zip(lx[n_labels:], md[n_labels:], values_csv):
+                assert (r"\textbf" in lc) == mc.startswith("**")
+                assert (mc == "--") == (cc == "") == (lc == "--")
+                if cc:
+                    assert mc.strip("*").replace(",", "").startswith(cc)
+        if drop and table.name == "00_results":
+            missing = [r for r in csv_rows[1:] if r[2] in drop]
+            assert missing and all(r[3:] == ["", "", ""] for r in missing)
+
+
+def test_ties_are_all_bold_and_missing_tables_print_dashes():
+    empty = build_tables(TableInputs())
+    for table in empty:
+        assert r"\textbf{\SI" not in to_latex(table) and "--" in to_markdown(table)
+    interp = to_markdown(build_tables(_paper_inputs())[1])
+    assert interp.count("**30.1 m**") == 2
+
+
+def test_report_gathers_tables_figures_datasheet_without_absolute_paths():
+    inputs = _paper_inputs()
+    tables = build_tables(inputs)
+    params = {"download": {"source": "synthetic", "synthetic": {"seed": 7, "parts": ["part1"], "flights": 4,
+                                                                "seconds": 30}}}
+    report = render_report(tables, inputs.metrics, inputs.runtime, params, ["figures/02_depth_histograms.png"],
+                           "# Datasheet\n\n| split | frames |\n|---|---|\n| test | 10 |\n")
+    assert "synthetic AOT-format tree (seed 7" in report
+    assert "![02_depth_histograms](figures/02_depth_histograms.png)" in report
+    assert "## Datasheet\n" in report and "### Datasheet" in report and "| test | 10 |" in report
+    assert "`results/metrics/sigmoid_sl1.json`" in report and "`results/runtime/cls_sa_sl1_sinfit.json`" in report
+    assert "**53.6 %**" in report and "NVIDIA GeForce RTX 3090" in report
+    assert "/work/" not in report and "/tmp/" not in report

@@ -1,0 +1,155 @@
+"""Training: the loss falls on a tiny batch, exact resume, schedule, weight-decay groups, depth-loss plumbing,
+initialisation from a 2D-only checkpoint."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from models.checkpoint import init_from_checkpoint, load_checkpoint
+from models.data import AugmentConfig, iter_batches, list_source
+from models.decode import make_anchors
+from models.losses import yolox_loss
+from models.network.yolox import build_yolox
+from models.train import TrainConfig, fit, learning_rate, param_groups
+from tests.model_fixtures import RegressionCodec, blob_samples, one_torch_thread  # noqa: F401
+
+SIZE = 64
+
+
+def _cfg(**kw) -> TrainConfig:
+    base = dict(input_size=SIZE, epochs=2, batch=2, lr_per_image=0.01 / 4, warmup_epochs=0.5, no_aug_epochs=1,
+                augment=AugmentConfig(hflip=0.5, translate=0.1, brightness=0.1, contrast=0.1), seed=3, workers=1)
+    return TrainConfig(**{**base, **kw})
+
+
+def test_loss_decreases_when_overfitting_a_tiny_batch():
+    torch.manual_seed(0)
+    model = build_yolox(1).train()
+    batch = next(iter_batches(blob_samples(2, seed=1), 2, SIZE))
+    anchors = make_anchors((SIZE, SIZE), model.strides)
+    opt = torch.optim.SGD(model.parameters(), lr=0.005, momentum=0.9, nesterov=True)
+    codec = RegressionCodec()
+    losses = []
+    for _ in range(20):
+        out = yolox_loss(model(batch.images), batch.labels, anchors, 6, use_l1=True, codec=codec, w_de=1.0)
+        opt.zero_grad()
+        out["total"].backward()
+        opt.step()
+        losses.append(float(out["total"].detach()))
+    # SimOTA re-assigns as the model changes, so single steps are noisy: compare the last three with the start
+    assert sum(losses[-3:]) / 3 < 0.65 * losses[0], losses
+
+
+def test_depth_loss_only_on_objects_with_a_range():
+    torch.manual_seed(0)
+    model = build_yolox(1).train()
+    anchors = make_anchors((SIZE, SIZE), model.strides)
+    no_range = next(iter_batches(blob_samples(2, ranges=(None,)), 2, SIZE))
+    raw = model(no_range.images)
+    out = yolox_loss(raw, no_range.labels, anchors, 6, codec=RegressionCodec(), w_de=1.0)
+    assert out["num_fg"] > 0 and float(out["de"].detach()) == 0.0
+    out["total"].backward()
+    assert model.head.depth_pred.weight.grad is not None and model.head.depth_pred.weight.grad.abs().sum() == 0
+    with_range = next(iter_batches(blob_samples(2, ranges=(300.0,)), 2, SIZE))
+    assert float(yolox_loss(model(with_range.images), with_range.labels, anchors, 6, codec=RegressionCodec(),
+                            w_de=1.0)["de"]) > 0
+
+
+def test_image_without_objects_trains_objectness_only():
+    model = build_yolox().train()
+    anchors = make_anchors((SIZE, SIZE), model.strides)
+    batch = next(iter_batches(blob_samples(1, objects=0), 1, SIZE))
+    out = yolox_loss(model(batch.images), batch.labels, anchors, 6)
+    assert out["num_fg"] == 0 and float(out["iou"]) == 0 and float(out["obj"]) > 0
+
+
+def test_checkpoint_resumes_to_identical_weights(tmp_path):
+    samples = blob_samples(4, seed=2)
+    cfg = _cfg()
+    torch.manual_seed(0)
+    straight = build_yolox()
+    fit(straight, list_source(samples, cfg.seed), cfg, tmp_path / "a", progress=False)
+
+    torch.manual_seed(0)
+    interrupted = build_yolox()
+    fit(interrupted, list_source(samples, cfg.seed), cfg, tmp_path / "b", progress=False, stop_after_epochs=1)
+    assert load_checkpoint(tmp_path / "b" / "last.pt")["epoch"] == 1
+    torch.manual_seed(123)  # a new process: different RNG state, fresh model
+    resumed = build_yolox()
+    summary = fit(resumed, list_source(samples, cfg.seed), cfg, tmp_path / "b", progress=False)
+    assert summary["epochs_done"] == 2
+
+    a, b = load_checkpoint(tmp_path / "a" / "last.pt"), load_checkpoint(tmp_path / "b" / "last.pt")
+    for part in ("model", "ema"):
+        assert a[part].keys() == b[part].keys()
+        for k in a[part]:
+            assert torch.equal(a[part][k], b[part][k]), (part, k)
+    assert a["history"] == b["history"]
+
+
+def test_a_different_config_starts_over(tmp_path):
+    samples = blob_samples(2)
+    torch.manual_seed(0)
+    fit(build_yolox(), list_source(samples, 0), _cfg(epochs=2), tmp_path, progress=False, stop_after_epochs=1)
+    summary = fit(build_yolox(), list_source(samples, 0), _cfg(epochs=2, batch=1), tmp_path, progress=False,
+                  stop_after_epochs=1)
+    assert [h["epoch"] for h in summary["history"]] == [1]
+
+
+def test_learning_rate_schedule():
+    cfg = _cfg(epochs=10, batch=64, lr_per_image=0.01 / 64, warmup_epochs=2, no_aug_epochs=2, min_lr_ratio=0.05)
+    ipe = 100
+    assert learning_rate(0, ipe, cfg) == 0.0
+    assert learning_rate(100, ipe, cfg) == pytest.approx(0.01 * 0.25)      # quadratic warm-up
+    assert learning_rate(200, ipe, cfg) == pytest.approx(0.01)             # peak at the end of warm-up
+    assert learning_rate(500, ipe, cfg) == pytest.approx(0.0005 + 0.5 * 0.0095 * (1 + math.cos(math.pi * 0.5)))
+    assert learning_rate(800, ipe, cfg) == pytest.approx(0.0005)           # final no-aug epochs: min lr
+    assert learning_rate(999, ipe, cfg) == pytest.approx(0.0005)
+
+
+def test_no_weight_decay_on_batchnorm_and_biases():
+    model = build_yolox()
+    no_decay, decay = param_groups(model, 5e-4)
+    assert decay["weight_decay"] == 5e-4 and no_decay["weight_decay"] == 0.0
+    ids = {id(p) for p in decay["params"]}
+    assert id(model.head.cls_preds[0].weight) in ids
+    assert id(model.head.cls_preds[0].bias) not in ids
+    assert id(model.backbone.backbone.stem.conv.bn.weight) not in ids
+    assert len(no_decay["params"]) + len(decay["params"]) == len(list(model.parameters()))
+
+
+def test_depth_model_initialised_from_a_2d_checkpoint(tmp_path):
+    torch.manual_seed(0)
+    fit(build_yolox(), list_source(blob_samples(2), 0), _cfg(epochs=1), tmp_path, progress=False)
+    depth_model = build_yolox(8)
+    report = init_from_checkpoint(depth_model, tmp_path / "last.pt")
+    assert report["left_at_init"] and all(n.startswith("head.depth_") for n in report["left_at_init"])
+    ema = load_checkpoint(tmp_path / "last.pt")["ema"]
+    assert torch.equal(depth_model.state_dict()["head.cls_preds.0.weight"], ema["head.cls_preds.0.weight"])
+
+
+def test_train_config_from_params():
+    cfg = TrainConfig.from_params({"input_size": 320, "epochs": 4, "batch": 8, "warmup_epochs": 1,
+                                   "augment": {"hflip": 0.5, "translate": 0.1}})
+    assert cfg.epochs == 4 and cfg.augment.hflip == 0.5 and cfg.augment.contrast == 0.0
+    with pytest.raises(ValueError, match="multiple of 32"):
+        TrainConfig.from_params({"input_size": 300})
+
+
+def test_coco_weights_load_everything_but_the_class_layers(tmp_path):
+    from models.checkpoint import load_coco_weights
+
+    torch.manual_seed(1)
+    coco = build_yolox(num_classes=80)   # the official file's layout: {"model": state_dict} with 80 classes
+    torch.save({"model": coco.state_dict(), "start_epoch": 300}, tmp_path / "yolox_tiny.pth")
+    torch.manual_seed(2)
+    model = build_yolox()
+    report = load_coco_weights(model, tmp_path / "yolox_tiny.pth")
+    assert report["skipped"] == [f"head.cls_preds.{i}.{p}" for i in range(3) for p in ("bias", "weight")]
+    assert report["loaded"] == report["total"] - 6
+    assert torch.equal(model.state_dict()["backbone.backbone.stem.conv.conv.weight"],
+                       coco.state_dict()["backbone.backbone.stem.conv.conv.weight"])
+    assert torch.allclose(model.head.cls_preds[0].bias, torch.full((6,), -4.59512), atol=1e-4)  # prior re-set
