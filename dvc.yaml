@@ -21,6 +21,7 @@ stages:
       - pipeline/curation/ingest.py
       - pipeline/curation/validate.py
       - pipeline/curation/columnar.py
+      - pipeline/curation/downloaded.py
       - pipeline/curation/tables.py
       - data/raw/manifest.parquet   # stands for the ground truth and valid-encounters files
     params:
@@ -72,7 +73,8 @@ stages:
     params:
       - split
     outs:
-      - data/curated/splits.csv
+      - data/curated/splits.csv:    # small, sorted, tracked by git: a change of split shows as a diff
+          cache: false
     metrics:
       - data/curated/split_metrics.json
   shard:
@@ -144,18 +146,20 @@ stages:
       outs:
         - results/predictions/${key}
   runtime:
-    foreach: ${variants}
+    foreach: ${runtime.models}          # the paper's representative rows of table 02
     do:
-      cmd: python -m stages.runtime --variant ${key}
+      cmd: python -m stages.runtime --variant ${item.variant} --interpolation ${item.interpolation} --name ${key}
       deps:
         - stages/runtime.py
         - models
-        - results/checkpoints/${key}
+        - pipeline/interpolation.py
+        - results/checkpoints/${item.variant}
         - data/shards/test/manifest.json
       params:
         - train.input_size
         - predict
-        - runtime
+        - runtime.runs
+        - runtime.warmup
       outs:
         - results/runtime/${key}.json:
             cache: false

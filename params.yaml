@@ -44,6 +44,9 @@ ingest:
                            # to data/interim/rejects.parquet with its reason
   box_tolerance_px: 0.0    # how far (px) a box may reach outside the image before it is rejected
   batch_mib: 8             # entities parsed per batch (bounds memory; the outputs do not depend on it)
+  match_manifest: true     # true: only frames whose image data/raw/manifest.parquet lists (what download fetched);
+                           # the others count as not_downloaded; false: every frame (a labels-only tree)
+  workers: 2               # threads parsing flights (the outputs do not depend on it)
 
 # fix_labels (pipeline/curation/rules.py, every rule in one place); one audit row per fix or flag.
 fix_labels:
@@ -77,11 +80,11 @@ shard:
   strict: false                   # true: any quarantined frame (missing/corrupt image) fails the stage
 
 # train@<variant> (models/train.py): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU default: 2d_only
-# ~8 min (frames 512 x 432 letterboxed to 320, ~7 train images/s), each depth variant ~2 min from the 2d_only
+# ~10 min (frames 512 x 432 letterboxed to 320, ~7 train images/s), each depth variant ~1 min from the 2d_only
 # checkpoint. A variant's `train:` block overrides keys of this section.
 train:
   input_size: 320            # square letterbox side (multiple of 32); synthetic frames 512 x 432 -> 320 x 270
-  epochs: 3                  # 1056 synthetic train frames x 3 = 396 iterations of 8
+  epochs: 4                  # 1056 synthetic train frames x 4 = 528 iterations of 8
   batch: 8
   lr_per_image: 0.00015625   # YOLOX: 0.01 per 64 images
   warmup_epochs: 1           # quadratic warm-up, then cosine to min_lr_ratio * lr
@@ -97,6 +100,7 @@ train:
     contrast: 0.2            # gain in [1 - c, 1 + c]
   seed: 0
   workers: 2                 # batches prepared ahead in a background thread (0: none)
+  trainable: all             # all | depth_head (detector frozen, only the depth head learns)
 
 # predict@<variant> (models/predict.py): score = objectness x class probability; class-aware NMS.
 predict:
@@ -110,20 +114,32 @@ predict:
 runtime:
   runs: 30
   warmup: 5
+  models:                    # table 02's rows: name -> trained variant + bin interpolation timed with it
+    2d_only: {variant: 2d_only, interpolation: none}
+    sigmoid_sl1: {variant: sigmoid_sl1, interpolation: none}
+    cls_sa_sl1: {variant: cls_sa_sl1, interpolation: none}
+    cls_sa_sl1_sinfit: {variant: cls_sa_sl1, interpolation: sinfit}
+    ordinal: {variant: ordinal, interpolation: none}
 
 # The variant registry (models/variants.py). Each variant: depth (null: 2D only, else the depth codec spec of
 # models/depth/codec.py), w_de (L = L_OD + w_de * L_DE), init (a checkpoint to start from, or null), train_dep
 # (the path train@<variant> depends on for that init -- results/checkpoints/2d_only when init is the 2d_only
 # checkpoint; the train manifest otherwise), optional train overrides. Depth variants fine-tuned from 2d_only
-# use e.g. `train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}`.
+# use `train: *depth_finetune` (below).
+# How every depth variant fine-tunes from the 2d_only checkpoint on the CPU default: one epoch, the detector frozen
+# and only the shared depth head trained (trainable: depth_head), which costs about a third of a full training step
+# and leaves the 2D boxes identical to 2d_only's. The paper trains everything jointly (profiles/paper.yaml:
+# trainable: all); init from 2d_only plays the role of the paper's COCO weights.
+depth_finetune: &depth_finetune {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0, trainable: depth_head}
+
 variants:
   2d_only:
     depth: null
     w_de: 0.0
     init: null
     train_dep: data/shards/train/manifest.json
-  # The 15 depth variants (PAPER.md "Depth variants"; `depth` is read by models/depth/codec.py build_codec, which
-  # rejects unknown keys). All start from the trained 2D-only detector and fine-tune briefly.
+  # The 15 depth variants: the depth rows of the paper's table 00_results (PAPER.md "Depth variants"). `depth`
+  # is read by models/depth/codec.py build_codec, which rejects unknown keys. All start from the trained 2D-only detector and fine-tune briefly.
   # w_de, per family -- figures are L_DE (and the per-object gradient |dL/draw|) at initialisation, for a depth
   # output ~0 and ranges spread over (10, 700) m:
   # - O(1) targets (Sigmoid, ReLU-like, bins, ordinal): w_de * L_DE ~ 1. Sigmoid SL1 0.91, MSE 2.94; ReLU SL1 1.27,
@@ -139,91 +155,91 @@ variants:
     w_de: 1.0
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   direct_mse:
     depth: {head: regression, encoding: direct, loss: mse}
     w_de: 0.002
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   direct_berhu:
     depth: {head: regression, encoding: direct, loss: berhu, c_fraction: 0.2}
     w_de: 0.4
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   inverse_sl1:
     depth: {head: regression, encoding: inverse, loss: sl1, scale_m: 100.0}
     w_de: 3.0
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   inverse_mse:
     depth: {head: regression, encoding: inverse, loss: mse, scale_m: 100.0}
     w_de: 1.0
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   log_sl1:
     depth: {head: regression, encoding: log, loss: sl1}
     w_de: 1.0
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   log_mse:
     depth: {head: regression, encoding: log, loss: mse}
     w_de: 0.3
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   sigmoid_sl1:
     depth: {head: regression, encoding: sigmoid, loss: sl1, d_min: 0.0, d_max: 700.0}
     w_de: 1.0
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   sigmoid_mse:
     depth: {head: regression, encoding: sigmoid, loss: mse, d_min: 0.0, d_max: 700.0}
     w_de: 0.5
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   relu_sl1:
     depth: {head: regression, encoding: relu, loss: sl1, a: 100.0, b: 350.0}
     w_de: 1.0
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   relu_mse:
     depth: {head: regression, encoding: relu, loss: mse, a: 100.0, b: 350.0}
     w_de: 0.25
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   cls_ce:
     depth: {head: classification, encoding: bins, loss: ce}
     w_de: 0.5
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   cls_sa_sl1:
     depth: {head: classification, encoding: bins, loss: sa_sl1, beta: 3.0}
     w_de: 1.0
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   cls_sa_mse:
     depth: {head: classification, encoding: bins, loss: sa_mse, beta: 3.0}
     w_de: 0.25
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
   ordinal:
     depth: {head: ordinal, encoding: bins, loss: ordinal}
     w_de: 0.25
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
-    train: {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0}
+    train: *depth_finetune
 
 # evaluate@<variant> (pipeline/metrics): COCO mAP@[.5:.95] and mAP@.5 (pycocotools: its own 10 IoU thresholds,
 # maxDets 100); Fitness = max over (t_c, t_IoU) of F1_comb, the harmonic mean of mF1_OD and mF1_DE (PAPER.md);

@@ -10,14 +10,21 @@ Each contender runs in its own fresh subprocess, so its peak RSS (``ru_maxrss``)
 
 - official: ``json.load`` + ``pandas.json_normalize(list(samples.values()), record_path="entities")``
   (what the starter kit / official tools do);
-- ingest: :func:`pipeline.curation.ingest.ingest_file` -- index, parse, validate, write the Parquet tables.
+- ingest: :func:`pipeline.curation.ingest.ingest_file` -- index, parse, validate, write the Parquet tables
+  (``--workers`` threads parse flights; 2 by default, as the stage).
 
 Throughput is file MiB over wall seconds of the work (imports excluded); CPU seconds are reported too, since a
-shared machine inflates wall time.
+shared machine inflates wall time, and so is the 1-minute load average before each contender ran.
 
-Figures (429 MiB, 1,607,512 entities; 2-core VM shared with other jobs, load ~5):
-official 7.6 MiB/s, 56.7 s wall, 49.2 s CPU, 3325 MiB peak; ingest 28.3 MiB/s, 15.2 s wall, 10.0 s CPU, 189 MiB
-peak -> 3.7x wall / 4.9x CPU throughput at 0.06x memory.
+Figures (429 MiB, 1,607,512 entities; 2-core VM shared with other jobs, 1-min load 1.3-1.7 during the run):
+
+              MiB/s   wall s   CPU s   peak RSS MiB
+    official   11.2    38.45   38.37           3325
+    ingest     59.3     7.24    9.43            213   (2 workers; CPU summed over both threads)
+
+-> 5.31x wall throughput (4.07x CPU) at 0.06x memory. Same input and hour, ingest alone: the previous version
+10.38 s wall / 8.79 s CPU, this one with 1 worker 7.61 s / 7.24 s (5.3x the official's CPU), with 2 workers
+7.24 s / 9.43 s -- on a machine whose other jobs already hold ~1.5 cores, the second thread gains little wall time.
 """
 
 from __future__ import annotations
@@ -80,7 +87,7 @@ def write_input(path: Path, size_mib: float, seed: int) -> None:
         write_groundtruth(fh, _flights(n, seed))
 
 
-def child(kind: str, path: str, out: str) -> None:
+def child(kind: str, path: str, out: str, workers: int) -> None:
     """Runs one contender and prints its figures as JSON (called in a fresh subprocess)."""
     if kind == "official":
         import pandas as pd
@@ -94,17 +101,18 @@ def child(kind: str, path: str, out: str) -> None:
         from pipeline.curation.ingest import ingest_file
 
         wall, cpu = time.perf_counter(), time.process_time()
-        m = ingest_file(path, "part1", out)
+        m = ingest_file(path, "part1", out, workers=workers)
         rows = m["records_in"]
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
     print(json.dumps({"kind": kind, "seconds": wall, "cpu_seconds": cpu, "rows": rows, "peak_rss_mib": peak}))
 
 
-def run(kind: str, path: Path, out: Path) -> dict:
-    proc = subprocess.run([sys.executable, __file__, "--child", kind, str(path), str(out)], capture_output=True,
-                          text=True, check=True)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+def run(kind: str, path: Path, out: Path, workers: int) -> dict:
+    load = os.getloadavg()[0]
+    proc = subprocess.run([sys.executable, __file__, "--child", kind, str(path), str(out), str(workers)],
+                          capture_output=True, text=True, check=True)
+    return {**json.loads(proc.stdout.strip().splitlines()[-1]), "load_before": load}
 
 
 def main() -> int:
@@ -112,11 +120,13 @@ def main() -> int:
     ap.add_argument("--size-mib", type=float, default=434.0, help="ground-truth size to ingest (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workdir", type=Path, help="keep the input and outputs here (default: a temporary folder)")
+    ap.add_argument("--workers", type=int, default=2, help="ingest's parsing threads (default: %(default)s)")
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
-    ap.add_argument("--child", nargs=3, metavar=("KIND", "PATH", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--child", nargs=4, metavar=("KIND", "PATH", "OUT", "WORKERS"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        child(*args.child)
+        kind, path, out, workers = args.child
+        child(kind, path, out, int(workers))
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         work = args.workdir or Path(tmp)
@@ -126,24 +136,25 @@ def main() -> int:
             print(f"writing a {args.size_mib:.0f} MiB ground truth ...", file=sys.stderr)
             write_input(gt, args.size_mib, args.seed)
         size_mib = gt.stat().st_size / 2**20
-        results = {k: run(k, gt, work / "out") for k in ("official", "ingest")}
+        results = {k: run(k, gt, work / "out", args.workers) for k in ("official", "ingest")}
     off, ours = results["official"], results["ingest"]
     if off["rows"] != ours["rows"]:
         raise SystemExit(f"row counts differ: official {off['rows']}, ingest {ours['rows']}")
     report = {
         "input_mib": round(size_mib, 1), "entities": ours["rows"],
-        **{f"{k}_{m}": round(v[m], 2) for k, v in results.items() for m in ("seconds", "cpu_seconds", "peak_rss_mib")},
+        **{f"{k}_{m}": round(v[m], 2) for k, v in results.items()
+           for m in ("seconds", "cpu_seconds", "peak_rss_mib", "load_before")},
         **{f"{k}_mib_per_s": round(size_mib / v["seconds"], 1) for k, v in results.items()},
         "speedup_wall": round(off["seconds"] / ours["seconds"], 2),
         "speedup_cpu": round(off["cpu_seconds"] / ours["cpu_seconds"], 2),
         "memory_ratio": round(ours["peak_rss_mib"] / off["peak_rss_mib"], 3),
-        "cpus": os.cpu_count(),
+        "cpus": os.cpu_count(), "workers": args.workers,
     }
     print(f"input {report['input_mib']} MiB, {report['entities']} entities")
-    print(f"{'':10s}{'MiB/s':>8s}{'wall s':>9s}{'CPU s':>8s}{'peak RSS MiB':>14s}")
+    print(f"{'':10s}{'MiB/s':>8s}{'wall s':>9s}{'CPU s':>8s}{'peak RSS MiB':>14s}{'load':>7s}")
     for k in ("official", "ingest"):
         print(f"{k:10s}{report[f'{k}_mib_per_s']:8.1f}{report[f'{k}_seconds']:9.2f}{report[f'{k}_cpu_seconds']:8.2f}"
-              f"{report[f'{k}_peak_rss_mib']:14.0f}")
+              f"{report[f'{k}_peak_rss_mib']:14.0f}{report[f'{k}_load_before']:7.2f}")
     print(f"speed-up {report['speedup_wall']}x wall ({report['speedup_cpu']}x CPU), memory {report['memory_ratio']:.2f}x "
           f"(target: >= 5x throughput at <= 0.5x memory)")
     if args.json:

@@ -43,8 +43,14 @@ def device_name(device: torch.device) -> str:
 
 @torch.no_grad()
 def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, image: np.ndarray | None = None,
-              runs: int = 50, warmup: int = 10, device: str | None = None) -> dict[str, Any]:
-    """Times one frame (``image``: a real frame makes NMS see realistic candidates; default a grey frame)."""
+              runs: int = 50, warmup: int = 10, device: str | None = None,
+              interpolation: str | None = None) -> dict[str, Any]:
+    """Times one frame (``image``: a real frame makes NMS see realistic candidates; default a grey frame).
+
+    ``interpolation`` (a pipeline.interpolation name) adds the bin refinement to the post-processing time.
+    """
+    from pipeline.interpolation import refine
+
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     half = dev.type == "cuda"
     params = count_parameters(model)
@@ -63,13 +69,16 @@ def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, 
     def post():
         det = postprocess(raw.float().cpu(), anchors, model.config.num_classes, cfg)[0]
         if codec is not None and len(det.scores):
-            codec.decode(det.depth_raw.float())
+            _, probs = codec.decode(det.depth_raw.float())
+            if interpolation not in (None, "none") and probs is not None:
+                refine(probs.numpy(), interpolation)
 
     postprocess_ms = _median_ms(post, runs, warmup, sync)
     return {
         "parameters": params, "gflops": round(gflops, 4), "gflops_convention": CONVENTION.format(n=cfg.input_size),
         "input_size": cfg.input_size, "device": device_name(dev), "precision": "fp16" if half else "fp32",
         "inference_ms": round(inference_ms, 3), "postprocess_ms": round(postprocess_ms, 3), "runs": runs,
+        "interpolation": interpolation or "none",
     }
 
 

@@ -47,6 +47,7 @@ class TrainConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     seed: int = 0
     workers: int = 1              # batches prepared ahead in a background thread (0: none)
+    trainable: str = "all"        # all | depth_head (the detector frozen: BN statistics and weights kept)
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> "TrainConfig":
@@ -58,14 +59,46 @@ class TrainConfig:
         cfg = cls(augment=AugmentConfig.from_params(p.get("augment")), **kwargs)
         if cfg.input_size % 32:
             raise ValueError(f"train.input_size must be a multiple of 32, got {cfg.input_size}")
+        if cfg.trainable not in TRAINABLE:
+            raise ValueError(f"train.trainable must be one of {TRAINABLE}, got {cfg.trainable!r}")
         return cfg
 
 
+TRAINABLE = ("all", "depth_head")
+DEPTH_HEAD_PREFIXES = ("head.depth_convs.", "head.depth_pred.")
+
+
+def freeze_for(model: nn.Module, trainable: str) -> list[nn.Parameter]:
+    """Sets ``requires_grad`` for the chosen part and returns its parameters.
+
+    ``depth_head`` trains the shared depth head only: the detector keeps the weights it was initialised with, so
+    the backward pass stops at the stem outputs (about a third of a full step's cost on CPU).
+    """
+    chosen = []
+    for name, p in model.named_parameters():
+        p.requires_grad_(trainable == "all" or name.startswith(DEPTH_HEAD_PREFIXES))
+        if p.requires_grad:
+            chosen.append(p)
+    if not chosen:
+        raise ValueError(f"train.trainable={trainable!r}: the model has no such parameters (no depth head?)")
+    return chosen
+
+
+def set_train_mode(model: nn.Module, trainable: str) -> None:
+    """Train mode for what learns; frozen modules stay in eval mode so their BN statistics do not drift."""
+    model.train(trainable == "all")
+    if trainable == "depth_head":
+        model.head.depth_convs.train()
+        model.head.depth_pred.train()
+
+
 def param_groups(model: nn.Module, weight_decay: float) -> list[dict[str, Any]]:
-    """Weight decay on conv/linear weights only (BN weights and all biases are not decayed)."""
+    """Weight decay on conv/linear weights only (BN weights and all biases are not decayed); frozen ones left out."""
     decay, no_decay = [], []
     for module in model.modules():
         for name, p in module.named_parameters(recurse=False):
+            if not p.requires_grad:
+                continue
             is_norm = isinstance(module, nn.modules.batchnorm._BatchNorm)
             (no_decay if is_norm or name == "bias" else decay).append(p)
     return [{"params": no_decay, "weight_decay": 0.0}, {"params": decay, "weight_decay": weight_decay}]
@@ -142,6 +175,7 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
     iters_per_epoch = max(1, math.ceil(source.num_samples / cfg.batch))
     fp = fingerprint(cfg, {"num_samples": source.num_samples, "w_de": w_de, **(extra_fingerprint or {})})
 
+    freeze_for(model, cfg.trainable)
     optimizer = torch.optim.SGD(param_groups(model, cfg.weight_decay), lr=0.0, momentum=cfg.momentum,
                                 nesterov=True)
     ema = ModelEMA(model, cfg.ema_decay)
@@ -166,7 +200,7 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
     for epoch in range(start_epoch, last_epoch):
         final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
         aug = None if final_phase else cfg.augment
-        model.train()
+        set_train_mode(model, cfg.trainable)
         sums = dict.fromkeys(LOSS_KEYS, 0.0)
         n_iter = 0
         batches = prefetch(iter_batches(source.samples_for_epoch(epoch), cfg.batch, cfg.input_size, aug=aug,
@@ -226,6 +260,10 @@ def initialise(model: nn.Module, init: str | None = None, coco_weights: str | No
     return report
 
 
+def _depth_head_loaded(report: Mapping[str, Any]) -> bool:
+    return any("head.depth_pred.bias" not in r["left_at_init"] for r in report.values())
+
+
 def set_threads() -> None:
     torch.set_num_threads(os.cpu_count() or 1)
 
@@ -245,6 +283,10 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
     codec = build_codec(variant)
     model = build_model(variant, codec)
     init_report = initialise(model, variant.init, coco_weights)
+    if codec is not None and not _depth_head_loaded(init_report):
+        # a fresh depth head starts at the codec's prior depth (350 m) instead of an encoding's zero
+        with torch.no_grad():
+            model.head.depth_pred.bias.copy_(codec.initial_bias().expand_as(model.head.depth_pred.bias))
     summary = fit(model, shard_source(str(train_shards), cfg.seed), cfg, out_dir, codec=codec, w_de=variant.w_de,
                   extra_fingerprint={"variant": variant.name, "depth": variant.depth, "init": variant.init,
                                      "coco_weights": coco_weights},

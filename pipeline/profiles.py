@@ -30,3 +30,22 @@ def apply_profile(params_path: str | Path, profile_path: str | Path, out_path: s
     with open(out_path or params_path, "w", encoding="utf-8") as fh:
         yaml.safe_dump(merged, fh, sort_keys=False)
     return merged
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m pipeline.profiles",
+        description="Apply a profile (a YAML of overrides) to a params file, e.g. profiles/paper.yaml.",
+    )
+    parser.add_argument("params", help="the params file to rewrite, e.g. params.yaml")
+    parser.add_argument("profile", help="the overrides, e.g. profiles/paper.yaml")
+    parser.add_argument("--out", default=None, help="write here instead of rewriting PARAMS")
+    args = parser.parse_args(argv)
+    apply_profile(args.params, args.profile, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,16 +1,33 @@
-"""DVC stage ``ingest``: every part's ground truth under data/raw -> data/interim/{frames,objects,rejects}.parquet."""
+"""DVC stage ``ingest``: every part's ground truth under data/raw -> data/interim/{frames,objects,rejects}.parquet.
+
+With ``match_manifest`` (default) only the frames whose image data/raw/manifest.parquet lists are ingested (the
+download may have fetched a subset: ``flights: N``, the partial set). A tree placed by hand without a manifest is
+ingested whole, with a note.
+"""
 
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from pipeline.curation.ingest import ingest
+from pipeline.curation.ingest import DEFAULT_WORKERS, ingest
 from pipeline.curation.tables import write_metrics
 from pipeline.errors import AOTFormatError
 from pipeline.params import section
+from pipeline.sources.manifest import MANIFEST_NAME
 
 RAW, OUT = "data/raw", "data/interim"
+MANIFEST = f"{RAW}/{MANIFEST_NAME}"
 METRICS = f"{OUT}/ingest_metrics.json"
+
+
+def manifest_to_match(p: dict) -> str | None:
+    if not p.get("match_manifest", True):
+        return None
+    if not Path(MANIFEST).is_file():
+        print(f"ingest: note: no {MANIFEST}; every frame of the ground truth is ingested", file=sys.stderr)
+        return None
+    return MANIFEST
 
 
 def main(params_path: str = "params.yaml") -> int:
@@ -18,13 +35,14 @@ def main(params_path: str = "params.yaml") -> int:
     try:
         metrics = ingest(RAW, OUT, partial=bool(p["partial"]), strict=bool(p["strict"]),
                          box_tolerance_px=float(p["box_tolerance_px"]), batch_bytes=int(float(p["batch_mib"]) * 2**20),
-                         progress=True)
+                         manifest=manifest_to_match(p), workers=int(p.get("workers", DEFAULT_WORKERS)), progress=True)
     except AOTFormatError as exc:
         print(f"ingest: error: {exc}", file=sys.stderr)
         return 2
     write_metrics(METRICS, metrics)
     print(f"ingest: {metrics['records_in']} records -> {metrics['objects']} objects, {metrics['frames']} frames, "
-          f"{metrics['rejects']} rejects")
+          f"{metrics['rejects']} rejects, {metrics['not_selected']} outside the partial set, "
+          f"{metrics['not_downloaded']} without a downloaded image")
     return 0
 
 

@@ -1,4 +1,7 @@
-"""DVC stage ``runtime@<variant>``: inference and post-processing time of the trained variant (batch 1).
+"""DVC stage ``runtime@<name>``: inference and post-processing time of a trained variant (batch 1).
+
+The models timed are params.yaml ``runtime.models`` (the paper's representative rows): name -> variant and an
+optional bin interpolation, whose cost is part of the post-processing.
 
 Times a real test frame (the first of ``data/shards/test``) so NMS sees realistic candidates; CUDA FP16 when a
 GPU is present, else CPU FP32. Writes ``results/runtime/<variant>.json`` (docs/CONTRACTS.md).
@@ -21,6 +24,8 @@ RUNTIME = Path("results/runtime")
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.runtime", description=__doc__.splitlines()[0])
     parser.add_argument("--variant", required=True, help="a name from params.yaml 'variants'")
+    parser.add_argument("--interpolation", default="none", help="a pipeline.interpolation name (default: none)")
+    parser.add_argument("--name", default=None, help="output name (default: the variant's)")
     parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
     args = parser.parse_args(argv)
     from models.predict import PredictConfig, load_for_inference
@@ -38,13 +43,15 @@ def main(argv: list[str] | None = None) -> int:
         model = load_for_inference(CHECKPOINTS / variant.name / "last.pt")
         image = next(iter(iter_samples(SHARDS / "test")), None)
         result = benchmark(model, cfg, codec=build_codec(variant), image=None if image is None else image.image,
-                           runs=int(runtime.get("runs", 50)), warmup=int(runtime.get("warmup", 10)))
+                           runs=int(runtime.get("runs", 50)), warmup=int(runtime.get("warmup", 10)),
+                           interpolation=args.interpolation)
     except AOTFormatError as exc:
         print(f"runtime: error: {exc}", file=sys.stderr)
         return 2
-    out = RUNTIME / f"{variant.name}.json"
-    write_runtime(out, variant.name, result)
-    print(f"runtime@{variant.name}: {result['inference_ms']:.1f} ms + {result['postprocess_ms']:.1f} ms "
+    name = args.name or variant.name
+    out = RUNTIME / f"{name}.json"
+    write_runtime(out, name, result)
+    print(f"runtime@{name}: {result['inference_ms']:.1f} ms + {result['postprocess_ms']:.1f} ms "
           f"({result['device']}, {result['precision']}, {result['input_size']} px) -> {out}")
     return 0
 

@@ -49,6 +49,12 @@ def write_tree(root: Path, parts: dict[str, list], encounters: dict[str, list[di
     return root
 
 
+def assert_accounting(m: dict) -> None:
+    assert m["records_in"] == m["entities_read"]
+    assert m["records_in"] == m["records_out"] + m["rejects"] + m["not_selected"] + m["not_downloaded"]
+    assert m["records_out"] == m["objects"] + m["frame_records"]
+
+
 def digest(folder: Path) -> dict[str, str]:
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.glob("*.parquet"))}
 
@@ -80,7 +86,8 @@ def test_tables_follow_the_contract(tree: Path, tmp_path: Path):
     empty = [r for r in frames.to_pylist() if r["frame"] % 4 == 0]
     assert empty and all(r["n_objects"] == 0 for r in empty)  # empty frames are rows of frames
     assert all(r["img_name"] == image_name(r["time_ns"], r["flight_id"]) for r in frames.to_pylist())
-    assert m["records_in"] == m["records_out"] + m["rejects"] and m["rejects"] == 0
+    assert_accounting(m)
+    assert m["rejects"] == 0 and m["not_selected"] == 0 and m["not_downloaded"] == 0
 
 
 def test_partial_selection_uses_the_encounters(tree: Path, tmp_path: Path):
@@ -88,8 +95,8 @@ def test_partial_selection_uses_the_encounters(tree: Path, tmp_path: Path):
     frames = pq.read_table(tmp_path / "out" / "frames.parquet").to_pylist()
     got = {(r["part"], r["flight_id"], r["frame"]) for r in frames}
     assert got == {("part1", FA, f) for f in (4, 5, 6, 8, 9)} | {("part2", FA, f) for f in range(6)}
-    assert m["flights_not_selected"] == 1 and m["entities_outside_partial"] > 0
-    assert m["records_in"] == m["records_out"] + m["rejects"]
+    assert m["flights_not_selected"] == 1 and m["not_selected"] > 0
+    assert_accounting(m)
 
 
 def test_partial_needs_the_encounters_file(tree: Path, tmp_path: Path):
@@ -98,13 +105,14 @@ def test_partial_needs_the_encounters_file(tree: Path, tmp_path: Path):
         ingest(tree, tmp_path / "out", partial=True)
 
 
-def test_fast_and_exact_paths_and_batch_sizes_give_the_same_bytes(tree: Path, tmp_path: Path):
+def test_fast_and_exact_paths_batch_sizes_and_workers_give_the_same_bytes(tree: Path, tmp_path: Path):
     ingest(tree, tmp_path / "a", partial=False)
     ingest(tree, tmp_path / "b", partial=False, fast=False, batch_bytes=700)
     ingest(tree, tmp_path / "c", partial=True)
     ingest(tree, tmp_path / "d", partial=True, fast=False, batch_bytes=1)
-    ingest(tree, tmp_path / "e", partial=True)
-    assert digest(tmp_path / "a") == digest(tmp_path / "b")
+    ingest(tree, tmp_path / "e", partial=True, workers=1)
+    ingest(tree, tmp_path / "f", partial=False, workers=3, batch_bytes=300)  # more flights in flight than workers
+    assert digest(tmp_path / "a") == digest(tmp_path / "b") == digest(tmp_path / "f")
     assert digest(tmp_path / "c") == digest(tmp_path / "d") == digest(tmp_path / "e")
 
 
@@ -191,7 +199,7 @@ def test_bad_groundtruth_gives_a_reject_with_its_reason(tmp_path: Path, name: st
     (r,) = rejects
     assert CASES[name] in r["reason"]
     assert r["part"] == "part1" and r["flight_id"] == FB and r["record"]
-    assert m["records_in"] == m["records_out"] + m["rejects"]
+    assert_accounting(m)
     assert m["objects"] >= 1  # the good record next to the bad one is kept
 
 
@@ -214,3 +222,158 @@ def test_structural_damage_is_an_error_even_without_strict(tmp_path: Path):
     gt.write_text((CORPUS / "duplicate.json").read_text()[:150])  # ends inside a flight's metadata
     with pytest.raises(AOTFormatError, match="truncated"):
         ingest(root, tmp_path / "out", partial=False)
+
+
+# --- the download manifest: only frames whose image was fetched are ingested ------------------------------------
+
+def write_manifest_for(root: Path, drop=lambda part, fid, frame: False) -> Path:
+    """A manifest of every image of the tree's ground truths (plus the ImageSets files) except those ``drop``s."""
+    from pipeline.aot.layout import image_key
+    from pipeline.sources.manifest import write_manifest
+
+    rows, seen = [], set()
+    for gt in sorted(root.glob(f"*/{GROUNDTRUTH_JSON}")):
+        part = gt.parts[-3]
+        rows.append(dict(key=f"{part}/{GROUNDTRUTH_JSON}", size=gt.stat().st_size, path=f"{part}/{GROUNDTRUTH_JSON}",
+                         verified=True))
+        for fid, flight in load_groundtruth(str(gt))["samples"].items():
+            for e in flight["entities"]:
+                key = image_key(part, fid, e["time"])
+                if key not in seen and not drop(part, fid, e["blob"]["frame"]):
+                    seen.add(key)
+                    rows.append(dict(key=key, size=1, path=key, verified=True))
+    write_manifest(root / "manifest.parquet", rows)
+    return root / "manifest.parquet"
+
+
+def frame_keys(out: Path) -> set[tuple[str, str, int]]:
+    return {(r["part"], r["flight_id"], r["frame"]) for r in pq.read_table(out / "frames.parquet").to_pylist()}
+
+
+def test_a_complete_manifest_changes_nothing(tree: Path, tmp_path: Path):
+    manifest = write_manifest_for(tree)
+    m = ingest(tree, tmp_path / "a", partial=False, manifest=manifest)
+    ingest(tree, tmp_path / "b", partial=False)
+    assert digest(tmp_path / "a") == digest(tmp_path / "b")
+    assert m["not_downloaded"] == 0 and m["manifest"] and m["flights_not_downloaded"] == 0
+    assert_accounting(m)
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_frames_whose_image_is_missing_are_not_downloaded_not_rejects(tree: Path, tmp_path: Path, fast: bool):
+    missing = {("part1", FA, 5), ("part1", FA, 8), ("part2", FA, 11)}  # 5: objects, 8: an empty frame
+    manifest = write_manifest_for(tree, lambda part, fid, f: (part, fid, f) in missing)
+    m = ingest(tree, tmp_path / "out", partial=False, manifest=manifest, fast=fast)
+    full = ingest(tree, tmp_path / "full", partial=False)
+    assert frame_keys(tmp_path / "out") == frame_keys(tmp_path / "full") - missing
+    objects = pq.read_table(tmp_path / "out" / "objects.parquet").to_pylist()
+    assert not {(r["part"], r["flight_id"], r["frame"]) for r in objects} & missing
+    # frame 5: an airplane and a bird; frame 8: one empty-frame record; frame 11: two objects
+    assert m["not_downloaded"] == 2 + 1 + 2 and m["rejects"] == 0
+    assert m["records_in"] == full["records_in"] and m["objects"] == full["objects"] - 4
+    assert_accounting(m)
+
+
+def test_a_flight_missing_from_the_manifest_is_counted_whole(tree: Path, tmp_path: Path):
+    manifest = write_manifest_for(tree, lambda part, fid, f: (part, fid) == ("part1", FB))
+    m = ingest(tree, tmp_path / "out", partial=False, manifest=manifest)
+    ingest(tree, tmp_path / "exact", partial=False, manifest=manifest, fast=False, workers=1)
+    assert digest(tmp_path / "out") == digest(tmp_path / "exact")
+    assert not any(k[:2] == ("part1", FB) for k in frame_keys(tmp_path / "out"))
+    assert ("part2", FA, 0) in frame_keys(tmp_path / "out")  # the same flight id in another part is its own flight
+    n_fb = len(load_groundtruth(str(tree / "part1" / GROUNDTRUTH_JSON))["samples"][FB]["entities"])
+    assert m["not_downloaded"] == n_fb and m["flights_not_downloaded"] == 1
+    assert_accounting(m)
+
+
+def test_partial_set_and_manifest_are_counted_apart(tree: Path, tmp_path: Path):
+    # The download fetched the partial set's frames but ingest wants everything (partial: false), and vice versa.
+    fetched = {("part1", FA, f) for f in (4, 5, 6, 8, 9)} | {("part2", FA, f) for f in range(6)}
+    manifest = write_manifest_for(tree, lambda part, fid, f: (part, fid, f) not in fetched)
+    m = ingest(tree, tmp_path / "all", partial=False, manifest=manifest)
+    assert frame_keys(tmp_path / "all") == fetched and m["not_downloaded"] > 0 and m["not_selected"] == 0
+    assert_accounting(m)
+    manifest = write_manifest_for(tree, lambda part, fid, f: (part, fid, f) == ("part1", FA, 6))
+    m = ingest(tree, tmp_path / "partial", partial=True, manifest=manifest)
+    assert frame_keys(tmp_path / "partial") == fetched - {("part1", FA, 6)}
+    assert m["not_selected"] > 0 and m["not_downloaded"] == 2  # frame 6: an airplane and a bird
+    assert_accounting(m)
+
+
+def test_a_bad_record_is_a_reject_only_where_its_image_was_downloaded(tmp_path: Path):
+    root = _corpus_tree(tmp_path, "outside_box")
+    gt = root / "part1" / GROUNDTRUTH_JSON
+    (bad,) = [(e["blob"]["frame"]) for e in load_groundtruth(str(gt))["samples"][FB]["entities"]
+              if e.get("bb") and e["bb"][0] + e["bb"][2] > 2448]
+    manifest = write_manifest_for(root)
+    m = ingest(root, tmp_path / "a", partial=False, manifest=manifest)
+    assert m["rejects"] == 1 and m["not_downloaded"] == 0
+    manifest = write_manifest_for(root, lambda part, fid, f: f == bad)
+    m = ingest(root, tmp_path / "b", partial=False, manifest=manifest, strict=True)  # strict: nothing in scope is bad
+    assert m["rejects"] == 0 and m["not_downloaded"] >= 1
+    assert_accounting(m)
+
+
+def test_manifest_keys_follow_the_layout(tree: Path, tmp_path: Path):
+    from pipeline.curation.downloaded import downloaded_images
+    from pipeline.sources.manifest import write_manifest
+
+    t = T0 + 3 * 100_000_000
+    good, odd = f"part1/Images/{FA}/{image_name(t, FA)}", f"part1/Images/{FB}/{image_name(t, FA)}"
+    path = tmp_path / "m.parquet"
+    write_manifest(path, [dict(key=k, size=1, path=k, verified=True)
+                          for k in (good, odd, "part1/ImageSets/groundtruth.json")])
+    got = downloaded_images(path)
+    assert list(got) == [("part1", FA)] and got[("part1", FA)].tolist() == [t]  # folder != file's flight: ignored
+    write_manifest(path, [dict(key="part1/ImageSets/groundtruth.json", size=1, path="x", verified=True)])
+    with pytest.raises(AOTFormatError, match="no images"):
+        ingest(tree, tmp_path / "out", partial=False, manifest=path)
+
+
+def test_stage_matches_the_manifest_and_writes_the_counts(tree: Path, tmp_path: Path, monkeypatch):
+    import yaml
+
+    from stages import ingest as stage
+
+    work = tmp_path / "work"
+    (work / "data").mkdir(parents=True)
+    shutil.copytree(tree, work / "data" / "raw")
+    write_manifest_for(work / "data" / "raw", lambda part, fid, f: (part, fid) == ("part1", FB))
+    params = {"ingest": {"partial": False, "strict": False, "box_tolerance_px": 0.0, "batch_mib": 8,
+                         "match_manifest": True, "workers": 2}}
+    (work / "params.yaml").write_text(yaml.safe_dump(params))
+    monkeypatch.chdir(work)
+    assert stage.main() == 0
+    m = json.loads((work / stage.METRICS).read_text())
+    assert m["manifest"] and m["flights_not_downloaded"] == 1 and m["not_downloaded"] > 0
+    assert_accounting(m)
+    params["ingest"]["match_manifest"] = False
+    (work / "params.yaml").write_text(yaml.safe_dump(params))
+    assert stage.main() == 0
+    m = json.loads((work / stage.METRICS).read_text())
+    assert not m["manifest"] and m["not_downloaded"] == 0
+
+
+def test_bare_nan_spaced_or_compact_gives_the_same_tables(tmp_path: Path):
+    # " NaN" is rewritten to "null" in place; ":NaN" (no room) takes the copying route: same tables either way.
+    objects = lambda f: [("Airplane1", None if f % 2 else 50.0 + f, (10.0, 20.0, 6.0, 6.0)),
+                         ("Drone3", 30.0, (100.0, 20.0 + f, 6.0, 6.0))]
+    tree = write_tree(tmp_path / "raw", {"part1": [make_flight(FA, list(range(9)), objects=objects)]})
+    from pipeline.curation.columnar import read_flight
+
+    def fast_path_proves_it() -> bool:
+        with open(gt, "rb", buffering=0) as fh:
+            (entry,) = index_groundtruth(gt).flights
+            return read_flight(fh.fileno(), entry, "part1", 2448, 2048, 0.0, None) is not None
+
+    ingest(tree, tmp_path / "spaced", partial=False)
+    gt = tree / "part1" / GROUNDTRUTH_JSON
+    text = gt.read_text()
+    assert text.count(": NaN") == 4 and fast_path_proves_it()
+    gt.write_text(text.replace(": NaN", ":NaN"))
+    assert fast_path_proves_it()
+    ingest(tree, tmp_path / "compact", partial=False)
+    ingest(tree, tmp_path / "exact", partial=False, fast=False)
+    assert digest(tmp_path / "spaced") == digest(tmp_path / "compact") == digest(tmp_path / "exact")
+    rows = pq.read_table(tmp_path / "spaced" / "objects.parquet").to_pylist()
+    assert [r["range_m"] is None for r in rows if r["object_id"] == "Airplane1"] == [bool(f % 2) for f in range(9)]

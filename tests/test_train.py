@@ -54,8 +54,8 @@ def test_depth_loss_only_on_objects_with_a_range():
     out["total"].backward()
     assert model.head.depth_pred.weight.grad is not None and model.head.depth_pred.weight.grad.abs().sum() == 0
     with_range = next(iter_batches(blob_samples(2, ranges=(300.0,)), 2, SIZE))
-    assert float(yolox_loss(model(with_range.images), with_range.labels, anchors, 6, codec=RegressionCodec(),
-                            w_de=1.0)["de"]) > 0
+    de = yolox_loss(model(with_range.images), with_range.labels, anchors, 6, codec=RegressionCodec(), w_de=1.0)["de"]
+    assert float(de.detach()) > 0
 
 
 def test_image_without_objects_trains_objectness_only():
@@ -63,7 +63,7 @@ def test_image_without_objects_trains_objectness_only():
     anchors = make_anchors((SIZE, SIZE), model.strides)
     batch = next(iter_batches(blob_samples(1, objects=0), 1, SIZE))
     out = yolox_loss(model(batch.images), batch.labels, anchors, 6)
-    assert out["num_fg"] == 0 and float(out["iou"]) == 0 and float(out["obj"]) > 0
+    assert out["num_fg"] == 0 and float(out["iou"].detach()) == 0 and float(out["obj"].detach()) > 0
 
 
 def test_checkpoint_resumes_to_identical_weights(tmp_path):

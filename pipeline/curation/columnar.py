@@ -1,15 +1,19 @@
 """The fast path of ingest: a whole flight parsed and checked as columns, with no Python work per label.
 
 Each batch of entities is parsed by Arrow's JSON reader against an explicit schema (strict: a float where an
-integer belongs, a string for a number, a duplicated key all fail the batch), then every rule of
+integer belongs, a boolean or a string for a number, a duplicated key all fail the batch -- polars' reader was
+measured faster but coerces all of these silently, see bench/bench_ingest.py), then every rule of
 :mod:`pipeline.curation.validate` is checked with vectorised operations. The path is all-or-nothing per flight:
 if anything at all is off, it returns ``None`` and the flight goes through the exact per-record path, which
 names each problem. So the fast path never decides a reject; it only proves that there is none.
+
+Cheap by construction: a batch is read once into a buffer already wrapped for the reader, bare ``NaN`` tokens are
+overwritten in place by ``null`` (``" NaN"`` and ``"null"`` have the same length), and the string rules
+(``flight_id``, ``img_name``) are compared as fixed-width byte matrices instead of formatted strings.
 """
 
 from __future__ import annotations
 
-import io
 import os
 
 import numpy as np
@@ -17,7 +21,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.json as pj
 
-from pipeline.aot.stream import FlightEntry, batch_body
+from pipeline.aot.stream import EntityBatch, FlightEntry, batch_body
+from pipeline.curation.downloaded import fetched_frames
 from pipeline.curation.tables import FRAMES, OBJECTS
 from pipeline.curation.validate import ABOVE_HORIZON_VALUES, RecordProblem, _class_of
 
@@ -32,35 +37,111 @@ ENTITY = pa.struct([
 ])
 _WRAPPED = pa.schema([("e", pa.list_(ENTITY))])
 _PARSE = pj.ParseOptions(explicit_schema=_WRAPPED, unexpected_field_behavior="ignore", newlines_in_values=True)
+_PREFIX, _SUFFIX = b'{"e": [', b"]}"
+_WHITESPACE = np.zeros(256, bool)
+_WHITESPACE[[9, 10, 13, 32]] = True
+_N, _A, _COMMA = ord("N"), ord("a"), ord(",")
+_TIME_DIGITS = 19  # 10**18 <= time < 2**63
+_POW10 = 10 ** np.arange(_TIME_DIGITS - 1, -1, -1, dtype=np.int64)
 
 
-def parse_batch(body: bytes) -> pa.StructArray | None:
-    """The entities of one batch as a struct array, or None where Arrow's strict reader refuses them."""
-    text = b'{"e": [' + body.replace(b"NaN", b"null") + b"]}"
+def batch_text(fd: int, ref: EntityBatch) -> bytes | bytearray | None:
+    """One batch as ``{"e": [...]}`` with bare NaN as null, or None where the bytes cannot be valid JSON.
+
+    The batch must have no 'N' inside a string (``ref.n_in_strings`` false), so every 'N' is part of a token.
+    """
+    n = ref.end - ref.start
+    buf = bytearray(len(_PREFIX) + n + len(_SUFFIX))
+    buf[:len(_PREFIX)] = _PREFIX
+    if os.preadv(fd, [memoryview(buf)[len(_PREFIX):len(_PREFIX) + n]], ref.start) != n:
+        return None
+    buf[len(buf) - len(_SUFFIX):] = _SUFFIX
+    a = np.frombuffer(buf, np.uint8)
+    first = len(_PREFIX)
+    while first < len(_PREFIX) + n and _WHITESPACE[buf[first]]:
+        first += 1
+    if first < len(_PREFIX) + n and buf[first] == _COMMA:  # a continuation batch starts with the separator
+        buf[first] = 32
+    n_pos = np.flatnonzero(a == _N)  # the suffix guarantees n_pos + 2 is inside the buffer
+    if not len(n_pos):
+        return buf
+    nan = n_pos[(a[n_pos + 1] == _A) & (a[n_pos + 2] == _N)]
+    if 2 * len(nan) != len(n_pos):
+        return None  # an 'N' that belongs to no NaN token: not JSON
+    if not _WHITESPACE[a[nan - 1]].all():  # compact JSON (":NaN"): no room for "null" in place
+        return _PREFIX + batch_body(bytes(buf[len(_PREFIX):len(buf) - len(_SUFFIX)])).replace(b"NaN", b"null") + _SUFFIX
+    for k, c in enumerate(b"null"):
+        a[nan - 1 + k] = c
+    return buf
+
+
+def parse_batch(text: bytes | bytearray) -> pa.StructArray | None:
+    """The entities of one wrapped batch as a struct array, or None where Arrow's strict reader refuses them."""
     try:
-        table = pj.read_json(io.BytesIO(text), read_options=pj.ReadOptions(block_size=len(text) + 1, use_threads=False),
+        table = pj.read_json(pa.BufferReader(pa.py_buffer(text)),
+                             read_options=pj.ReadOptions(block_size=len(text) + 1, use_threads=False),
                              parse_options=_PARSE)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         return None
     return table.column("e").chunk(0).flatten() if table.num_rows == 1 else None
 
 
-def _all(mask: pa.Array | np.ndarray) -> bool:
-    if isinstance(mask, np.ndarray):
-        return bool(mask.all())
-    return mask.null_count == 0 and bool(pc.all(mask).as_py() is not False)
-
-
-def _repeat(value: str, n: int) -> pa.Array:
-    return pa.array([value] * n, pa.string())
+_VIEWS = {pa.int64(): np.int64, pa.float64(): np.float64, pa.int32(): np.int32}
 
 
 def _np(a: pa.Array) -> np.ndarray:
+    """The values as numpy; null-free numbers as a view of the data buffer (``to_numpy`` was measured ~500x slower
+    on the 19-digit time column)."""
+    if a.type in _VIEWS and not a.null_count:
+        return _slots(a)
     return a.to_numpy(zero_copy_only=False)
 
 
+def _slots(a: pa.Array) -> np.ndarray:
+    """The data buffer of a fixed-width array, null slots included (their values are undefined)."""
+    dtype = _VIEWS[a.type]
+    return np.frombuffer(a.buffers()[1], dtype, len(a), a.offset * np.dtype(dtype).itemsize)
+
+
+def _arrow(values: np.ndarray, type_: pa.DataType, valid: np.ndarray | None = None) -> pa.Array:
+    """A numpy array as an Arrow array over its buffer (``pa.array`` on numpy imports pandas); ``valid``: nulls."""
+    n = len(values)
+    bitmap = None if valid is None or valid.all() else pa.py_buffer(np.packbits(valid, bitorder="little"))
+    if type_ == pa.bool_():
+        data = pa.py_buffer(np.packbits(values.astype(bool, copy=False), bitorder="little"))
+    else:
+        data = pa.py_buffer(np.ascontiguousarray(values, dtype=type_.to_pandas_dtype()))
+    return pa.Array.from_buffers(type_, n, [bitmap, data], null_count=-1 if bitmap is not None else 0)
+
+
+def _valid(a: pa.Array) -> np.ndarray:
+    """Which values are not null, as a bool array, straight from the validity bitmap (``to_numpy`` on a boolean
+    array imports pandas: 0.2 s and ~50 MiB)."""
+    bitmap = a.buffers()[0]
+    if bitmap is None or not a.null_count:
+        return np.full(len(a), not (a.null_count and bitmap is None), bool)
+    bits = np.unpackbits(np.frombuffer(bitmap, np.uint8), count=a.offset + len(a), bitorder="little")
+    return bits[a.offset:].view(bool)
+
+
+def _fixed_width(a: pa.Array, width: int) -> np.ndarray | None:
+    """A null-free string array whose values all have ``width`` bytes, as an (n, width) uint8 matrix; else None."""
+    if a.null_count or a.type != pa.string():
+        return None
+    offsets = np.frombuffer(a.buffers()[1], np.int32, len(a) + 1, a.offset * 4)
+    if not (np.diff(offsets) == width).all():
+        return None
+    data = np.frombuffer(a.buffers()[2], np.uint8) if a.buffers()[2] is not None else np.zeros(0, np.uint8)
+    return data[offsets[0]:offsets[-1]].reshape(len(a), width)
+
+
+def _digits(values: np.ndarray) -> np.ndarray:
+    """The 19 decimal digits of each value (all 19-digit, as ``10**18 <= time < 2**63`` was checked) as bytes."""
+    return ((values[:, None] // _POW10) % 10 + 48).astype(np.uint8)
+
+
 class _Columns:
-    """The checked columns of one batch (objects and empty-frame records together)."""
+    """The checked columns of one batch (objects and empty-frame records together); ``ok`` false: not proven."""
 
     def __init__(self, e: pa.StructArray, flight_id: str, width: int, height: int, tol: float):
         self.ok = False
@@ -72,67 +153,85 @@ class _Columns:
         self.time, self.frame = _np(time), _np(blob.field("frame"))
         if not ((self.time >= 10**18).all() and (self.frame >= 0).all()):
             return
-        fid = e.field("flight_id")
-        if fid.null_count or not _all(pc.equal(fid, flight_id)):
+        name = f"{flight_id}.png".encode()
+        fid, img = _fixed_width(e.field("flight_id"), len(flight_id)), _fixed_width(e.field("img_name"),
+                                                                                    _TIME_DIGITS + len(name))
+        if fid is None or img is None or not (fid == np.frombuffer(flight_id.encode(), np.uint8)).all():
             return
-        expected = pc.binary_join_element_wise(pc.cast(time, pa.string()), f"{flight_id}.png", "")
-        img = e.field("img_name")
-        if img.null_count or not _all(pc.equal(img, expected)):
+        if not ((img[:, _TIME_DIGITS:] == np.frombuffer(name, np.uint8)).all()
+                and (img[:, :_TIME_DIGITS] == _digits(self.time)).all()):
             return
-        is_obj = _np(ids.is_valid())
-        if not (is_obj == _np(bb.is_valid())).all():
+        is_obj = _valid(ids)
+        if not (is_obj == _valid(bb)).all():
             return
         self.is_obj = is_obj
-        obj = pa.array(is_obj)
-        ids, bb = ids.filter(obj), bb.filter(obj)
-        if len(ids):
-            if not _all(pc.equal(pc.list_value_length(bb), 4)):
-                return
-            values = bb.flatten()
-            if values.null_count:
-                return
-            box = _np(values).reshape(-1, 4)
-            if not np.isfinite(box).all():
-                return
-            x, y, w, h = box.T
-            if not ((w > 0) & (h > 0) & (x >= -tol) & (y >= -tol) & (x + w <= width + tol)
-                    & (y + h <= height + tol)).all():
-                return
-            aoh = labels.filter(obj)
-            if aoh.null_count or aoh.field("is_above_horizon").null_count:
-                return
-            aoh = _np(aoh.field("is_above_horizon"))
-            if not np.isin(aoh, ABOVE_HORIZON_VALUES).all():
-                return
-            rng = blob.field("range_distance_m").filter(obj)
-            known = _np(rng.is_valid())
-            r = _np(rng.fill_null(0.0))
-            if not (np.isfinite(r) & (r >= 0)).all():
-                return
-            encoded = ids.dictionary_encode()
-            try:
-                names = [_class_of(i, 0) for i in encoded.dictionary.to_pylist()]
-            except RecordProblem:
-                return
-            self.ids = ids
-            self.classes = pa.array(names, pa.string()).take(encoded.indices)
-            self.box, self.range, self.known, self.aoh = box, r, known, aoh
-        else:
+        all_obj = bool(is_obj.all())
+        obj = None if all_obj else _arrow(is_obj, pa.bool_())
+        if not all_obj:
+            ids, bb = ids.filter(obj), bb.filter(obj)
+        if not len(ids):
             self.ids, self.classes = pa.array([], pa.string()), pa.array([], pa.string())
             self.box, self.range = np.zeros((0, 4)), np.zeros(0)
             self.known, self.aoh = np.zeros(0, bool), np.zeros(0, np.int64)
+            self.ok = True
+            return
+        offsets = _np(bb.offsets)
+        if not (np.diff(offsets) == 4).all():
+            return
+        values = bb.values.slice(int(offsets[0]), int(offsets[-1] - offsets[0]))
+        if values.null_count:
+            return
+        box = _np(values).reshape(-1, 4)
+        if not np.isfinite(box).all():
+            return
+        x, y, w, h = box.T
+        if not ((w > 0) & (h > 0) & (x >= -tol) & (y >= -tol) & (x + w <= width + tol) & (y + h <= height + tol)).all():
+            return
+        aoh = labels if all_obj else labels.filter(obj)
+        if aoh.null_count or aoh.field("is_above_horizon").null_count:
+            return
+        aoh = _np(aoh.field("is_above_horizon"))
+        if not np.isin(aoh, ABOVE_HORIZON_VALUES).all():
+            return
+        rng = blob.field("range_distance_m")
+        rng = rng if all_obj else rng.filter(obj)
+        known = _valid(rng)
+        r = np.where(known, _slots(rng), 0.0)  # unknown ranges (NaN, null or no key) as 0 for the checks
+        if not (np.isfinite(r) & (r >= 0)).all():
+            return
+        encoded = ids.dictionary_encode()
+        try:
+            names = [_class_of(i, 0) for i in encoded.dictionary.to_pylist()]
+        except RecordProblem:
+            return
+        self.ids, self.id_codes, self.id_names = ids, _np(encoded.indices), encoded.dictionary.to_pylist()
+        self.classes = pa.array(names, pa.string()).take(encoded.indices)
+        self.box, self.range, self.known, self.aoh = box, r, known, aoh
         self.ok = True
 
 
+def _id_ranks(parts: list[_Columns]) -> np.ndarray:
+    """Each object's id as its rank among the flight's distinct ids (code point order = Arrow's UTF-8 order)."""
+    names = sorted({n for c in parts if len(c.ids) for n in c.id_names})
+    rank = {n: k for k, n in enumerate(names)}
+    return np.concatenate([np.array([rank[n] for n in c.id_names], np.int64)[c.id_codes] if len(c.ids)
+                           else np.zeros(0, np.int64) for c in parts])
+
+
 def read_flight(fd: int, entry: FlightEntry, part: str, width: int, height: int, tolerance_px: float,
-                spans: list[tuple[int, int]] | None) -> tuple[pa.Table, pa.Table, int, int] | None:
-    """-> (frames, objects, entities read, entities outside the partial set), or None: use the exact path."""
+                spans: list[tuple[int, int]] | None, downloaded: np.ndarray | None = None,
+                ) -> tuple[pa.Table, pa.Table, int, int, int] | None:
+    """-> (frames, objects, entities read, outside the partial set, not downloaded), or None: use the exact path.
+
+    ``downloaded``: the times of the flight's fetched images (None: every frame counts as downloaded).
+    """
     if entry.truncated is not None or any(b.n_in_strings for b in entry.batches):
         return None
     fid = entry.flight_id
     parts = []
     for ref in entry.batches:
-        e = parse_batch(batch_body(os.pread(fd, ref.end - ref.start, ref.start)))
+        text = batch_text(fd, ref)
+        e = parse_batch(text) if text is not None else None
         if e is None:
             return None
         cols = _Columns(e, fid, width, height, tolerance_px)
@@ -140,16 +239,22 @@ def read_flight(fd: int, entry: FlightEntry, part: str, width: int, height: int,
             return None
         parts.append(cols)
     if not parts:
-        return FRAMES.empty_table(), OBJECTS.empty_table(), 0, 0
-    n = sum(len(c.frame) for c in parts)
+        return FRAMES.empty_table(), OBJECTS.empty_table(), 0, 0, 0
     frame = np.concatenate([c.frame for c in parts])
     time = np.concatenate([c.time for c in parts])
     is_obj = np.concatenate([c.is_obj for c in parts])
+    n = len(frame)
     keep = np.ones(n, bool)
     if spans is not None:
         keep = np.zeros(n, bool)
         for lo, hi in spans:
             keep |= (frame >= lo) & (frame <= hi)
+    not_selected = int(n - keep.sum())
+    not_downloaded = 0
+    if downloaded is not None:
+        got = np.isin(frame, fetched_frames(frame, time, downloaded))
+        not_downloaded = int((keep & ~got).sum())
+        keep &= got
     # Frame/time consistency: one time per frame, increasing with the frame number.
     order = np.argsort(frame[keep], kind="stable")
     f, t = frame[keep][order], time[keep][order]
@@ -160,34 +265,34 @@ def read_flight(fd: int, entry: FlightEntry, part: str, width: int, height: int,
     frames_u, times_u = f[first], t[first]
     if not (np.diff(times_u) > 0).all():
         return None
-    # The objects: kept ones only, then one record per (frame, object).
+    # The objects: kept ones only, sorted by (frame, object id), then one record per (frame, object).
     obj_keep = keep[is_obj]
-    ids = pa.concat_arrays([c.ids for c in parts]).filter(pa.array(obj_keep))
-    classes = pa.concat_arrays([c.classes for c in parts]).filter(pa.array(obj_keep))
     obj_frame = frame[is_obj][obj_keep]
-    table = pa.Table.from_arrays([
-        _repeat(part, len(ids)), _repeat(fid, len(ids)),
-        pa.array(obj_frame, pa.int64()), pa.array(time[is_obj][obj_keep], pa.int64()), ids, classes,
-        *(pa.array(col, pa.float64()) for col in np.concatenate([c.box for c in parts])[obj_keep].T),
-        pa.array(np.concatenate([c.range for c in parts])[obj_keep], pa.float64(),
-                 mask=~np.concatenate([c.known for c in parts])[obj_keep]),
-        pa.array(np.concatenate([c.known for c in parts])[obj_keep], pa.bool_()),
-        pa.array(np.concatenate([c.aoh for c in parts])[obj_keep].astype(np.int8), pa.int8()),
+    ranks = _id_ranks(parts)[obj_keep]
+    order = np.lexsort((ranks, obj_frame))
+    if len(order) > 1 and ((obj_frame[order][1:] == obj_frame[order][:-1]) & (ranks[order][1:] == ranks[order][:-1])).any():
+        return None
+    sel = np.flatnonzero(obj_keep)[order]  # positions among the flight's objects, in output order
+    take = _arrow(sel, pa.int64())
+    known = np.concatenate([c.known for c in parts])[sel]
+    box = np.concatenate([c.box for c in parts])[sel]
+    n_obj = len(sel)
+    objects = pa.Table.from_arrays([
+        pa.repeat(part, n_obj).cast(pa.string()), pa.repeat(fid, n_obj).cast(pa.string()),
+        _arrow(obj_frame[order], pa.int64()), _arrow(time[is_obj][sel], pa.int64()),
+        pa.concat_arrays([c.ids for c in parts]).take(take), pa.concat_arrays([c.classes for c in parts]).take(take),
+        *(_arrow(col, pa.float64()) for col in box.T),
+        _arrow(np.where(known, np.concatenate([c.range for c in parts])[sel], 0.0), pa.float64(), valid=known),
+        _arrow(known, pa.bool_()),
+        _arrow(np.concatenate([c.aoh for c in parts])[sel], pa.int8()),
     ], schema=OBJECTS)
-    objects = table.take(pc.sort_indices(table, [("frame", "ascending"), ("object_id", "ascending")]))
-    if objects.num_rows > 1:
-        of, oi = _np(objects.column("frame")), objects.column("object_id")
-        dup = (of[1:] == of[:-1]) & _np(pc.equal(oi.slice(1), oi.slice(0, len(oi) - 1)))
-        if dup.any():
-            return None
-    n_objects = np.zeros(len(frames_u), np.int32)
-    np.add.at(n_objects, np.searchsorted(frames_u, obj_frame), 1)
     nf = len(frames_u)
+    n_objects = np.bincount(np.searchsorted(frames_u, obj_frame), minlength=nf).astype(np.int32)
     frames = pa.Table.from_arrays([
-        _repeat(part, nf), _repeat(fid, nf),
-        pa.array(frames_u, pa.int64()), pa.array(times_u, pa.int64()),
-        pc.binary_join_element_wise(pc.cast(pa.array(times_u, pa.int64()), pa.string()), f"{fid}.png", ""),
-        pa.array(np.full(nf, width, np.int32), pa.int32()), pa.array(np.full(nf, height, np.int32), pa.int32()),
-        pa.array(n_objects, pa.int32()),
+        pa.repeat(part, nf).cast(pa.string()), pa.repeat(fid, nf).cast(pa.string()),
+        _arrow(frames_u, pa.int64()), _arrow(times_u, pa.int64()),
+        pc.binary_join_element_wise(pc.cast(_arrow(times_u, pa.int64()), pa.string()), f"{fid}.png", ""),
+        _arrow(np.full(nf, width), pa.int32()), _arrow(np.full(nf, height), pa.int32()),
+        _arrow(n_objects, pa.int32()),
     ], schema=FRAMES)
-    return frames, objects, n, int(n - keep.sum())
+    return frames, objects, n, not_selected, not_downloaded

@@ -9,6 +9,9 @@ Flight checks (:class:`FlightRecords`): one record per (frame, object) (later du
 all records of a frame share its time (that of its first record); time increases with the frame number.
 
 Every problem becomes a reject with its reason; nothing is repaired silently.
+
+Scope comes first: :meth:`FlightRecords.finish` keeps the frames of the partial set (``spans``) whose image was
+downloaded (``fetched``), and only those records meet the flight checks; the others are counted, not judged.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ class RecordProblem(Exception):
     def __init__(self, reason: str, frame: int | None = None, object_id: str | None = None):
         super().__init__(reason)
         self.reason, self.frame, self.object_id = reason, frame, object_id
+        self.time_ns: int | None = None  # the record's time where it was readable (names the frame's image)
 
 
 def _class_of(object_id: Any, frame: int) -> str:
@@ -68,6 +72,16 @@ def check_entity(e: Any, flight_id: str, width: int, height: int, tolerance_px: 
     t = e.get("time")
     if type(t) is not int or not 10**18 <= t < 2**63:
         raise RecordProblem(f"time is {t!r}, not a 19-digit integer (ns)", frame, oid_seen)
+    try:
+        return _check_rest(e, blob, frame, t, oid, flight_id, width, height, tolerance_px)
+    except RecordProblem as p:
+        p.time_ns = t
+        raise
+
+
+def _check_rest(e: dict, blob: dict, frame: int, t: int, oid: Any, flight_id: str, width: int, height: int,
+                tolerance_px: float) -> Record:
+    oid_seen = oid if type(oid) is str else None
     if e.get("flight_id") != flight_id:
         raise RecordProblem(f"flight_id {e.get('flight_id')!r} differs from its samples key {flight_id!r}",
                             frame, oid_seen)
@@ -125,13 +139,20 @@ class FlightRecords:
     def add(self, index: int, record: Record) -> None:
         self.records.append((index, record))
 
-    def finish(self, spans: list[tuple[int, int]] | None = None) -> tuple[pa.Table, pa.Table, list[Reject], int]:
-        """-> (frames, objects, rejects, n outside the selection). ``spans``: the partial set's frame ranges."""
+    def finish(self, spans: list[tuple[int, int]] | None = None, fetched: set[int] | None = None,
+               ) -> tuple[pa.Table, pa.Table, list[Reject], int, int]:
+        """-> (frames, objects, rejects, n outside the selection, n not downloaded).
+
+        ``spans``: the partial set's frame ranges; ``fetched``: the frames whose image was downloaded (None: all).
+        """
         records = self.records
-        outside = 0
+        outside = not_downloaded = 0
         if spans is not None:
             kept = [r for r in records if any(lo <= r[1][0] <= hi for lo, hi in spans)]
             outside, records = len(records) - len(kept), kept
+        if fetched is not None:
+            kept = [r for r in records if r[1][0] in fetched]
+            not_downloaded, records = len(records) - len(kept), kept
         rejects: list[Reject] = []
         bad: set[int] = set()
         seen: set[tuple[int, str]] = set()
@@ -160,7 +181,7 @@ class FlightRecords:
                     rejects.append(Reject(idx, frame, oid, f"time of frame {frame} does not increase with the frame number"))
                     bad.add(idx)
         good = [r for idx, r in records if idx not in bad] if bad else [r for _, r in records]
-        return self._frames(good), self._objects(good), rejects, outside
+        return self._frames(good), self._objects(good), rejects, outside, not_downloaded
 
     def _frames(self, good: list[Record]) -> pa.Table:
         counts: dict[int, list[int]] = {}

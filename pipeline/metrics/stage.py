@@ -16,6 +16,7 @@ import numpy as np
 from pipeline.metrics.evaluate import Evaluation, run_evaluation
 from pipeline.metrics.fitness import tc_grid
 from pipeline.metrics.groundtruth import load_groundtruth
+from pipeline.metrics.male import male
 from pipeline.plots import write_plots
 from pipeline.predictions import read_predictions
 
@@ -46,6 +47,11 @@ def evaluate_variant(variant: str, params: dict[str, Any], *, curated: Path, pre
     main = run_evaluation(table, gt, t_c=t_c, t_iou=t_iou, file=str(path))
     metrics: dict[str, Any] = {"variant": variant, "split": split, **main.summary["counts"]}
     metrics.update({k: main.summary[k] for k in SCALARS})
+    if main.summary["male"] is not None:
+        # the bar every depth model must clear: one constant (the median training range) for every object
+        constant = train_median_range(curated)
+        metrics["constant_range_m"] = round(constant, 3)
+        metrics["male_constant"] = round(float(male(main.true_m, np.full_like(main.true_m, constant))), 6)
     if variant in (params.get("interpolate_variants") or []):
         interp = {}
         for name in params.get("interpolations") or []:
@@ -53,6 +59,13 @@ def evaluate_variant(variant: str, params: dict[str, Any], *, curated: Path, pre
             interp[name] = {k: s[k] for k in INTERPOLATION_SCALARS}
         metrics["interpolation"] = interp
     return VariantResult(variant, metrics, main)
+
+
+def train_median_range(curated: Path) -> float:
+    """Median known range of the training split's objects: the constant predictor's answer."""
+    ranges = load_groundtruth(curated, "train").range_m
+    ranges = ranges[np.isfinite(ranges)]
+    return float(np.median(ranges)) if len(ranges) else float("nan")
 
 
 def write_outputs(result: VariantResult, metrics_dir: Path, plots_dir: Path) -> tuple[Path, list[Path]]:

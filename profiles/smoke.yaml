@@ -1,0 +1,22 @@
+# The tiny profile of `make smoke` and the end-to-end test: the whole DVC pipeline, every variant, in minutes.
+# Deep-merged onto params.yaml (pipeline/profiles.py); it proves that the stages fit together, not that models learn.
+download:
+  synthetic:
+    flights: 5               # 3 + 2 over two parts -> 3/1/1 flights in train/val/test
+    seconds: 12
+    width: 256               # AOT's pixel pitch kept: half the default frame, half its field of view
+    height: 216
+    hfov_deg: 7.09
+    vfov_deg: 5.99
+split:
+  candidates: 20
+train:
+  input_size: 64
+  epochs: 1
+  batch: 4
+  warmup_epochs: 0.5
+  no_aug_epochs: 0
+  workers: 0
+runtime:
+  runs: 3
+  warmup: 1
