@@ -83,6 +83,20 @@ def _operating_points(metrics: dict[str, dict], variants: list[str]) -> list[str
     return lines
 
 
+def _against_constant(metrics: dict[str, dict], variants: list[str]) -> list[str]:
+    """Each depth model's MALE beside the constant predictor's (the median training range) on the same objects."""
+    lines = ["| variant | MALE | constant predictor | ratio | objects | source |",
+             "| :--- | :---: | :---: | :---: | :---: | :--- |"]
+    for v in variants:
+        m = metrics.get(v) or {}
+        if m.get("male") is None or m.get("male_constant") is None:
+            continue
+        ratio = m["male"] / m["male_constant"] if m["male_constant"] else float("nan")
+        lines.append(f"| {v} | {m['male']:.1f} m | {m['male_constant']:.1f} m ({m['constant_range_m']:.0f} m) | "
+                     f"{ratio:.2f} | {m['male_pairs']} | `results/metrics/{v}.json` |")
+    return lines if len(lines) > 2 else ["(no depth model evaluated)"]
+
+
 def _demote(markdown: str) -> str:
     """Datasheet headings two levels down, so that its title nests under the report's "## Datasheet"."""
     return "\n".join("##" + ln if ln.startswith("#") else ln for ln in markdown.splitlines())
@@ -122,6 +136,11 @@ def render_report(
         "Operating points of the Fitness score (the arg-max over t_c and t_IoU):",
         "",
         *_operating_points(metrics, variants),
+        "",
+        "Depth error against a constant predictor that answers the median training range for every object, on the",
+        "same matched objects (MALE at each model's Fitness operating point; ratio < 1: the model beats it):",
+        "",
+        *_against_constant(metrics, variants),
         "",
         "## Table 2: bin interpolation (paper table 01_results_interpolation)",
         "",

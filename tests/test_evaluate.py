@@ -133,3 +133,14 @@ def test_stage_outputs_are_deterministic(tmp_path):
     assert grid[0] == "t_c,t_iou,f1_comb,mf1_od,mf1_de" and len(grid) == 1 + 101 * 10
     confusion = (plots / "depth_confusion.csv").read_text().splitlines()
     assert confusion == ["actual,predicted", '"[100,200)","[100,200)"']
+
+
+def test_depth_models_are_set_against_the_median_training_range(tmp_path):
+    cur = _curated(tmp_path)   # train: one Helicopter at 420 m; test: the Airplane at 150 m has a range
+    _predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet")
+    _predictions(tmp_path / "pred" / "2d_only" / "test.parquet", depth=False)
+    res = evaluate_variant("cls_sa_sl1", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred")
+    assert res.metrics["constant_range_m"] == 420.0
+    assert res.metrics["male_constant"] == 270.0 and res.metrics["male"] == 0.0
+    two_d = evaluate_variant("2d_only", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred")
+    assert "male_constant" not in two_d.metrics

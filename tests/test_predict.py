@@ -77,3 +77,17 @@ def test_predictions_round_trip_through_the_parquet_contract(tmp_path, codec):
     assert df["depth_probs"].isna().all()
     # deterministic: the same model and frames give the same rows
     assert to_table(list(predict_samples(model, samples, cfg, codec=codec, progress=False))).equals(table)
+
+
+def test_runtime_benchmark_reports_the_contract_fields_and_times_interpolation():
+    from models.depth.codec import build_codec
+    from models.runtime import benchmark
+
+    codec = build_codec({"head": "classification", "loss": "sa_sl1"})
+    model = build_yolox(codec.num_outputs)
+    cfg = PredictConfig(input_size=64, conf_threshold=0.0)
+    plain = benchmark(model, cfg, codec=codec, runs=2, warmup=1, device="cpu")
+    with_fit = benchmark(model, cfg, codec=codec, runs=2, warmup=1, device="cpu", interpolation="sinfit")
+    assert plain["parameters"] == 5_201_369 and plain["precision"] == "fp32" and plain["input_size"] == 64
+    assert plain["interpolation"] == "none" and with_fit["interpolation"] == "sinfit"
+    assert plain["inference_ms"] > 0 and with_fit["postprocess_ms"] > 0

@@ -26,7 +26,8 @@ from pipeline.sources.download import (
     multipart_etag,
     select_flights,
 )
-from pipeline.sources.manifest import MANIFEST_NAME, md5_file
+from pipeline.hashing import md5_file
+from pipeline.sources.manifest import MANIFEST_NAME
 from pipeline.sources.s3 import make_client
 from tests.faultproxy import FaultProxy
 from tests.s3server import TEST_BUCKET, MotoServer, free_port, build_tiny_tree, make_public_bucket, tree_files, upload_tree

@@ -16,7 +16,8 @@ import webdataset as wds
 
 from pipeline.errors import AOTFormatError
 from pipeline.shards import quarantine as q
-from pipeline.shards.manifest import read_manifest, sha256_file, verify_shards
+from pipeline.hashing import sha256_file
+from pipeline.shards.manifest import read_manifest, verify_shards
 from pipeline.shards.records import build_split_records, read_curated, read_raw_paths
 from pipeline.shards.tarwriter import TarWriter, tar_size
 from pipeline.shards.writer import ShardOptions, plan_shards, shard_dataset, shard_metrics, write_split

@@ -180,3 +180,14 @@ def test_report_gathers_tables_figures_datasheet_without_absolute_paths():
     assert "`results/metrics/sigmoid_sl1.json`" in report and "`results/runtime/cls_sa_sl1_sinfit.json`" in report
     assert "**53.6 %**" in report and "NVIDIA GeForce RTX 3090" in report
     assert "/work/" not in report and "/tmp/" not in report
+
+
+def test_report_sets_each_depth_model_against_the_constant_predictor():
+    inputs = _paper_inputs()
+    metrics = dict(inputs.metrics)
+    metrics["sigmoid_sl1"] = {**metrics["sigmoid_sl1"], "male": 30.0, "male_constant": 120.0,
+                              "constant_range_m": 310.0, "male_pairs": 40}
+    report = render_report(build_tables(inputs), metrics, inputs.runtime, {}, [], None)
+    assert "| sigmoid_sl1 | 30.0 m | 120.0 m (310 m) | 0.25 | 40 | `results/metrics/sigmoid_sl1.json` |" in report
+    # variants without a constant baseline in their metrics are not listed
+    assert "| direct_sl1 | 52.7 m | " not in report

@@ -153,3 +153,25 @@ def test_coco_weights_load_everything_but_the_class_layers(tmp_path):
     assert torch.equal(model.state_dict()["backbone.backbone.stem.conv.conv.weight"],
                        coco.state_dict()["backbone.backbone.stem.conv.conv.weight"])
     assert torch.allclose(model.head.cls_preds[0].bias, torch.full((6,), -4.59512), atol=1e-4)  # prior re-set
+
+
+def test_depth_head_fine_tune_leaves_the_detector_untouched(tmp_path):
+    torch.manual_seed(0)
+    model = build_yolox(1)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    fit(model, list_source(blob_samples(4, seed=2), 0), _cfg(epochs=1, no_aug_epochs=0, trainable="depth_head"),
+        tmp_path, codec=RegressionCodec(), w_de=1.0, progress=False)
+    after = model.state_dict()
+    changed = {k for k in before if not torch.equal(before[k], after[k])}
+    assert changed, "the depth head did not learn"
+    # weights and BN statistics of everything but the depth head are bit-identical
+    assert all(k.startswith(("head.depth_convs.", "head.depth_pred.")) for k in changed), sorted(changed)[:5]
+    assert any(k.startswith("head.depth_pred.") for k in changed)
+
+
+def test_trainable_must_be_known_and_match_the_model(tmp_path):
+    with pytest.raises(ValueError, match="trainable"):
+        TrainConfig.from_params({"trainable": "backbone"})
+    with pytest.raises(ValueError, match="no such parameters"):
+        fit(build_yolox(0), list_source(blob_samples(2), 0), _cfg(epochs=1, trainable="depth_head"), tmp_path,
+            progress=False)

@@ -6,23 +6,17 @@ Written with sorted keys and a fixed indent, so equal shards give equal bytes.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
 
 from pipeline.errors import AOTFormatError
+from pipeline.hashing import sha256_file
 
 MANIFEST_NAME = "manifest.json"
 FORMAT_VERSION = 1
 
 
-def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 def build_manifest(

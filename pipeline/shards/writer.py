@@ -17,7 +17,8 @@ from typing import Any
 from tqdm import tqdm
 
 from pipeline.errors import AOTFormatError
-from pipeline.shards.manifest import MANIFEST_NAME, build_manifest, sha256_file, write_manifest
+from pipeline.hashing import sha256_file
+from pipeline.shards.manifest import MANIFEST_NAME, build_manifest, write_manifest
 from pipeline.shards.parquet import parquet_name, write_parquet_shard
 from pipeline.shards.quarantine import check_png
 from pipeline.shards.records import SPLITS, SampleRecord, build_split_records, read_curated, read_raw_paths

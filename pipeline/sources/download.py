@@ -47,7 +47,8 @@ from pipeline.aot.layout import (
 )
 from pipeline.aot.stream import index_groundtruth, iter_batches
 from pipeline.errors import AOTFormatError
-from pipeline.sources.manifest import MANIFEST_NAME, md5_file, write_manifest
+from pipeline.hashing import md5_file
+from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
 from pipeline.sources.s3 import is_plain_md5_etag, make_client, strip_etag
 
 DEFAULT_PARTS = ("part1",)

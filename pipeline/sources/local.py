@@ -33,7 +33,8 @@ from pipeline.sources.download import (
     partial_image_names,
     select_flights,
 )
-from pipeline.sources.manifest import MANIFEST_NAME, md5_file, write_manifest
+from pipeline.hashing import md5_file
+from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"

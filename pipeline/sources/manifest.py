@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+
 
 SCHEMA = pa.schema([
     ("key", pa.string()),
@@ -21,12 +21,6 @@ SCHEMA = pa.schema([
 MANIFEST_NAME = "manifest.parquet"
 
 
-def md5_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    h = hashlib.md5()
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 def write_manifest(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> pa.Table:
