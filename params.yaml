@@ -170,7 +170,7 @@ variants:
     train: *depth_finetune
   inverse_sl1:
     depth: {head: regression, encoding: inverse, loss: sl1, scale_m: 100.0}
-    w_de: 3.0
+    w_de: 30.0               # chosen on val: 3 -> val MALE 76.9 m, 30 -> 65.8 m (test: 149 m -> 81 m)
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
     train: *depth_finetune
@@ -224,13 +224,13 @@ variants:
     train: *depth_finetune
   cls_sa_sl1:
     depth: {head: classification, encoding: bins, loss: sa_sl1, beta: 3.0}
-    w_de: 1.0
+    w_de: 5.0                # chosen on val: 1 -> val Fitness 13.5 %, 5 -> 14.8 % (and MALE 118 m vs 163 m constant)
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
     train: *depth_finetune
   cls_sa_mse:
     depth: {head: classification, encoding: bins, loss: sa_mse, beta: 3.0}
-    w_de: 0.25
+    w_de: 3.0                # chosen on val: 0.25 -> val Fitness 13.5 %, MALE above the constant's; 3 -> 14.9 %
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
     train: *depth_finetune
