@@ -28,3 +28,22 @@ train:
 runtime:
   runs: 100
   warmup: 10
+# Every depth variant trains jointly with the detector, as the paper does (the CPU default freezes the detector and
+# fine-tunes the depth head only); starting from the 2d_only checkpoint stands in for the paper's COCO weights.
+joint_training: &joint {epochs: 15, warmup_epochs: 1, no_aug_epochs: 2, trainable: all}
+variants:
+  direct_sl1: {train: *joint}
+  direct_mse: {train: *joint}
+  direct_berhu: {train: *joint}
+  inverse_sl1: {train: *joint}
+  inverse_mse: {train: *joint}
+  log_sl1: {train: *joint}
+  log_mse: {train: *joint}
+  sigmoid_sl1: {train: *joint}
+  sigmoid_mse: {train: *joint}
+  relu_sl1: {train: *joint}
+  relu_mse: {train: *joint}
+  cls_ce: {train: *joint}
+  cls_sa_sl1: {train: *joint}
+  cls_sa_mse: {train: *joint}
+  ordinal: {train: *joint}
