@@ -1,0 +1,35 @@
+"""Profiles merge onto params.yaml and still describe valid runs (a typo in a profile fails here, not after hours)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from models.train import TrainConfig
+from models.variants import load_variants
+from pipeline.profiles import apply_profile, deep_merge
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_deep_merge_merges_mappings_and_replaces_the_rest():
+    base = {"a": {"b": 1, "c": [1, 2]}, "d": 1}
+    out = deep_merge(base, {"a": {"c": [3]}, "e": 2})
+    assert out == {"a": {"b": 1, "c": [3]}, "d": 1, "e": 2}
+    assert base == {"a": {"b": 1, "c": [1, 2]}, "d": 1}   # the base is left alone
+
+
+@pytest.mark.parametrize("profile", ["smoke", "paper"])
+def test_profile_gives_valid_training_for_every_variant(profile, tmp_path):
+    merged = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / f"{profile}.yaml", tmp_path / "params.yaml")
+    assert yaml.safe_load((tmp_path / "params.yaml").read_text()) == merged
+    variants = load_variants(merged)
+    assert len(variants) == 16
+    configs = {name: TrainConfig.from_params(v.train) for name, v in variants.items()}
+    if profile == "paper":
+        assert merged["download"]["source"] == "s3" and configs["2d_only"].input_size == 2464
+        assert all(c.trainable == "all" and c.epochs == 15 for c in configs.values())
+    else:
+        assert configs["ordinal"].trainable == "depth_head"
