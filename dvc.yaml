@@ -181,6 +181,7 @@ stages:
         - data/curated/splits.csv
       params:
         - evaluate
+        - variants.${key}.depth
       metrics:
         - results/metrics/${key}.json:
             cache: false

@@ -27,8 +27,12 @@ def main(argv: list[str] | None = None) -> int:
     from pipeline.metrics.stage import evaluate_variant, write_outputs
 
     try:
-        params = load_params(args.params).get("evaluate") or {}
-        result = evaluate_variant(args.variant, params, curated=CURATED, predictions_dir=PREDICTIONS)
+        all_params = load_params(args.params)
+        variant = (all_params.get("variants") or {}).get(args.variant)
+        if variant is None:
+            raise AOTFormatError(f"unknown variant {args.variant!r}", file=args.params)
+        result = evaluate_variant(args.variant, all_params.get("evaluate") or {}, curated=CURATED,
+                                  predictions_dir=PREDICTIONS, has_depth=variant.get("depth") is not None)
     except AOTFormatError as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2

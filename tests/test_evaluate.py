@@ -144,3 +144,14 @@ def test_depth_models_are_set_against_the_median_training_range(tmp_path):
     assert res.metrics["male_constant"] == 270.0 and res.metrics["male"] == 0.0
     two_d = evaluate_variant("2d_only", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred")
     assert "male_constant" not in two_d.metrics
+
+
+def test_a_2d_only_model_without_detections_has_no_fitness(tmp_path):
+    cur = _curated(tmp_path)
+    write_predictions(tmp_path / "pred" / "2d_only" / "test.parquet", to_table([]))
+    two_d = evaluate_variant("2d_only", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred",
+                             has_depth=False)
+    assert two_d.metrics["fitness"] is None and two_d.metrics["male"] is None
+    # without the registry's word an empty table is scored as a depth model that found nothing
+    unknown = evaluate_variant("2d_only", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred")
+    assert unknown.metrics["fitness"] == 0.0

@@ -56,7 +56,10 @@ def run_evaluation(
     t_c: np.ndarray = TC_GRID,
     t_iou: np.ndarray = IOU_THRESHOLDS,
     file: str = "<predictions>",
+    has_depth: bool | None = None,
 ) -> Evaluation:
+    """``has_depth``: whether the model estimates depth (None: read it from the table; an empty table then counts
+    as a depth model that scores 0, since nothing says otherwise)."""
     det = detections_from_table(predictions, gt, file=file)
     if interpolation is not None:
         det = interpolate_depth(det, interpolation, file=file)
@@ -64,7 +67,9 @@ def run_evaluation(
     matches = match(gt.obj_frame * n_cls + gt.labels, gt.boxes, det.frame * n_cls + det.labels, det.boxes,
                     det.scores, t_iou)
     # A model with depth writes it on every detection; an empty table of a depth model still scores 0.
-    depth = det.depth_m if (det.has_depth or len(det) == 0) else None
+    if has_depth is None:
+        has_depth = det.has_depth or len(det) == 0
+    depth = det.depth_m if has_depth else None
     grid = fitness_grid(gt.labels, gt.range_m, det.labels, det.scores, depth, matches, t_iou, n_cls, t_c)
 
     summary: dict[str, Any] = {

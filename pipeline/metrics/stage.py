@@ -38,13 +38,15 @@ def grids(params: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     return tc_grid(float(params.get("t_c_step", 0.01))), t_iou
 
 
-def evaluate_variant(variant: str, params: dict[str, Any], *, curated: Path, predictions_dir: Path) -> VariantResult:
+def evaluate_variant(variant: str, params: dict[str, Any], *, curated: Path, predictions_dir: Path,
+                     has_depth: bool | None = None) -> VariantResult:
+    """``has_depth`` from the variant registry (a 2D-only model has no Fitness even with no detections)."""
     split = params.get("split", "test")
     t_c, t_iou = grids(params)
     path = predictions_dir / variant / f"{split}.parquet"
     gt = load_groundtruth(curated, split)
     table = read_predictions(path)
-    main = run_evaluation(table, gt, t_c=t_c, t_iou=t_iou, file=str(path))
+    main = run_evaluation(table, gt, t_c=t_c, t_iou=t_iou, file=str(path), has_depth=has_depth)
     metrics: dict[str, Any] = {"variant": variant, "split": split, **main.summary["counts"]}
     metrics.update({k: main.summary[k] for k in SCALARS})
     if main.summary["male"] is not None:
