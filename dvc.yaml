@@ -2,11 +2,19 @@
 plots:
   - results/figures/01_class_histograms.png
   - results/figures/02_depth_histograms.png
+# deps: every project file a stage's module imports (directly, lazily inside functions, or through a package
+# __init__) is listed, as the file or a folder above it; params: every params.yaml section its code reads.
+# tests/test_dvc_deps.py checks both, so a change of e.g. pipeline/depthbins.py re-runs every stage it feeds.
 stages:
   download:
     cmd: python -m stages.download
     deps:
       - stages/download.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/errors.py
+      - pipeline/hashing.py
       - pipeline/sources
       - pipeline/aot
     params:
@@ -17,6 +25,13 @@ stages:
     cmd: python -m stages.ingest
     deps:
       - stages/ingest.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/errors.py
+      - pipeline/sources/__init__.py
+      - pipeline/sources/manifest.py
+      - pipeline/curation/__init__.py
       - pipeline/aot
       - pipeline/curation/ingest.py
       - pipeline/curation/validate.py
@@ -36,6 +51,10 @@ stages:
     cmd: python -m stages.fix_labels
     deps:
       - stages/fix_labels.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/curation/__init__.py
       - pipeline/curation/rules.py
       - pipeline/curation/tables.py
       - data/interim/frames.parquet
@@ -51,6 +70,10 @@ stages:
     cmd: python -m stages.subsample
     deps:
       - stages/subsample.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/curation/__init__.py
       - pipeline/curation/subsample.py
       - pipeline/curation/tables.py
       - data/interim/frames.parquet
@@ -66,6 +89,13 @@ stages:
     cmd: python -m stages.split
     deps:
       - stages/split.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/errors.py
+      - pipeline/curation/__init__.py
+      - pipeline/curation/tables.py
+      - pipeline/aot
       - pipeline/curation/split.py
       - pipeline/depthbins.py
       - data/curated/frames.parquet
@@ -81,6 +111,12 @@ stages:
     cmd: python -m stages.shard
     deps:
       - stages/shard.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/errors.py
+      - pipeline/aot
+      - pipeline/hashing.py
       - pipeline/shards
       - data/curated/frames.parquet
       - data/curated/objects.parquet
@@ -97,6 +133,13 @@ stages:
     cmd: python -m stages.histograms
     deps:
       - stages/histograms.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/errors.py
+      - pipeline/shards          # reads the shards' objects
+      - pipeline/aot
+      - pipeline/hashing.py
       - pipeline/figures.py
       - pipeline/datasheet.py
       - pipeline/depthbins.py
@@ -106,8 +149,12 @@ stages:
       - data/curated/splits.csv
       - data/curated/label_fixes.parquet
       - data/raw/manifest.parquet
-    params:
+    params:                               # the datasheet shows every section that shapes the data
       - download
+      - ingest
+      - fix_labels
+      - subsample
+      - split
       - shard
     outs:
       - results/figures
@@ -120,6 +167,15 @@ stages:
       deps:
         - stages/train.py
         - models
+        - stages/__init__.py
+        - pipeline/__init__.py
+        - pipeline/params.py
+        - pipeline/errors.py
+        - pipeline/shards          # decodes the training images
+        - pipeline/aot
+        - pipeline/depthbins.py    # bin targets and decoding
+        - pipeline/hashing.py
+        - pipeline/profiles.py     # merges a variant's train overrides
         - data/shards/train/manifest.json   # stands for the train shards
         - ${item.train_dep}                 # the init checkpoint folder of depth variants (2d_only: the manifest)
       params:
@@ -136,6 +192,15 @@ stages:
         - stages/predict.py
         - models
         - pipeline/predictions.py
+        - stages/__init__.py
+        - pipeline/__init__.py
+        - pipeline/params.py
+        - pipeline/errors.py
+        - pipeline/shards          # reads the val/test shards
+        - pipeline/aot
+        - pipeline/depthbins.py    # bin targets and decoding
+        - pipeline/hashing.py
+        - pipeline/profiles.py     # merges a variant's train overrides
         - results/checkpoints/${key}
         - data/shards/val/manifest.json
         - data/shards/test/manifest.json
@@ -153,6 +218,16 @@ stages:
         - stages/runtime.py
         - models
         - pipeline/interpolation.py
+        - stages/__init__.py
+        - pipeline/__init__.py
+        - pipeline/params.py
+        - pipeline/errors.py
+        - pipeline/shards          # reads the test frame it times
+        - pipeline/aot
+        - pipeline/depthbins.py    # bin targets and decoding
+        - pipeline/hashing.py
+        - pipeline/profiles.py     # merges a variant's train overrides
+        - pipeline/predictions.py
         - results/checkpoints/${item.variant}
         - data/shards/test/manifest.json
       params:
@@ -160,6 +235,7 @@ stages:
         - predict
         - runtime.runs
         - runtime.warmup
+        - variants.${item.variant}          # the variant timed (its depth head and codec)
       outs:
         - results/runtime/${key}.json:
             cache: false
@@ -175,7 +251,13 @@ stages:
         - pipeline/interpolation.py
         - pipeline/depthbins.py
         - pipeline/predictions.py
+        - stages/__init__.py
+        - pipeline/__init__.py
+        - pipeline/params.py
+        - pipeline/errors.py
+        - pipeline/aot
         - results/predictions/${key}
+        - data/shards/${evaluate.split}/manifest.json   # the frames that were predicted (quarantine excluded)
         - data/curated/frames.parquet
         - data/curated/objects.parquet
         - data/curated/splits.csv
@@ -217,6 +299,11 @@ stages:
       - stages/tables.py
       - pipeline/tables.py
       - pipeline/report.py
+      - stages/__init__.py
+      - pipeline/__init__.py
+      - pipeline/params.py
+      - pipeline/interpolation.py
+      - pipeline/depthbins.py
       - results/metrics
       - results/runtime
       - results/figures

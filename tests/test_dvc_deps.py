@@ -1,0 +1,571 @@
+"""Every stage of dvc.yaml declares what it reads: the project code it imports and the params sections it reads.
+
+DVC re-runs a stage only when one of its ``deps`` or ``params`` changes, so a missing entry serves stale numbers
+without any error (change the bin edges in ``pipeline/depthbins.py`` and the metrics would still come from models
+trained with the old bins). Two static checks, on the source, without running a stage:
+
+- **Code.** Each stage's ``cmd`` is ``python -m stages.<name> ...``. From that module the checker walks the
+  transitive closure of project imports (``pipeline``, ``models``, ``stages``): every ``import``/``from ... import``
+  anywhere in a file (inside functions too: stages import lazily), relative imports, ``importlib.import_module``
+  with a literal name, and the ``__init__.py`` of every package on the way (Python runs them). Every file of the
+  closure must be covered by a dep: the file itself or a folder above it. It over-approximates on purpose (a
+  function-level import counts even where the stage never calls that function): a needless re-run is cheap, a
+  stale number is not.
+- **Params.** A small taint walk: the whole params mapping comes from ``load_params(...)``; a top-level section is
+  read by ``section("name")`` / ``project_section("name")``, or by ``X["name"]`` / ``X.get("name")`` on a value
+  holding the whole mapping (also ``X[k] for k in CONSTANT`` with a module-level tuple of names). The mapping is
+  followed through assignments, ``X or {}``, ``dict(X)`` and calls of project functions and class methods (argument
+  -> parameter). Any other use of the whole mapping (iterating it, handing it to code outside the project) is
+  reported, because the checker could not see what it reads. Only sections that exist in the project's
+  params.yaml are required (DVC refuses a declared key that is missing); a declared ``a.b`` counts as declaring
+  section ``a`` (the stage is trusted to read only ``b`` of it).
+
+``foreach`` stages are expanded for every row (``${key}``, ``${item.x}``, ``${section.key}`` from params.yaml),
+and a failure names the stage row, the file or section it misses, and the import chain that reaches it.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import re
+from collections import deque
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+PROJECT_PACKAGES = ("pipeline", "models", "stages")
+STAGE_CMD = re.compile(r"\bpython3?\s+-m\s+(stages(?:\.\w+)+)")
+INTERPOLATION = re.compile(r"\$\{\s*([\w.@-]+)\s*\}")
+# The loader itself (load_params, section): its calls are the sources, its body is not a stage's read.
+LOADER_MODULES = ("pipeline.params",)
+
+
+# ---------------------------------------------------------------------------------------------- dvc.yaml stages
+
+@dataclass(frozen=True)
+class Stage:
+    name: str                      # e.g. "train@2d_only"
+    cmd: str
+    deps: tuple[str, ...]
+    params: tuple[str, ...]
+
+
+def _lookup(context: Mapping[str, Any], dotted: str, where: str) -> Any:
+    value: Any = context
+    for part in dotted.split("."):
+        if not isinstance(value, Mapping) or part not in value:
+            raise KeyError(f"dvc.yaml {where}: ${{{dotted}}} is not defined (params.yaml or foreach row)")
+        value = value[part]
+    return value
+
+
+def _interpolate(value: Any, context: Mapping[str, Any], where: str) -> Any:
+    if isinstance(value, str):
+        whole = INTERPOLATION.fullmatch(value.strip())
+        if whole:
+            return _lookup(context, whole.group(1), where)
+        return INTERPOLATION.sub(lambda m: str(_lookup(context, m.group(1), where)), value)
+    if isinstance(value, list):
+        return [_interpolate(v, context, where) for v in value]
+    if isinstance(value, dict):
+        return {_interpolate(k, context, where): _interpolate(v, context, where) for k, v in value.items()}
+    return value
+
+
+def _entries(items: list | None) -> tuple[str, ...]:
+    """A deps/params list as plain strings (an entry may be a mapping, e.g. ``params.yaml: [a, b]``)."""
+    out: list[str] = []
+    for entry in items or []:
+        if isinstance(entry, Mapping):
+            for key, sub in entry.items():
+                out.extend(str(s) for s in (sub or [])) if str(key).endswith((".yaml", ".yml")) else out.append(str(key))
+        else:
+            out.append(str(entry))
+    return tuple(out)
+
+
+def expand_stages(dvc: Mapping[str, Any], params: Mapping[str, Any]) -> list[Stage]:
+    """Every stage of ``dvc.yaml``, ``foreach`` ones once per row (dict rows: ``name@key``; list rows: ``name@i``)."""
+    stages: list[Stage] = []
+    for name, spec in (dvc.get("stages") or {}).items():
+        if "foreach" in spec:
+            rows = _interpolate(spec["foreach"], params, f"stages.{name}.foreach")
+            pairs = rows.items() if isinstance(rows, Mapping) else enumerate(rows)
+            for key, item in pairs:
+                context = {**params, "key": key, "item": item}
+                body = _interpolate(spec["do"], context, f"stages.{name}@{key}")
+                stages.append(Stage(f"{name}@{key}", body["cmd"], _entries(body.get("deps")),
+                                    _entries(body.get("params"))))
+        else:
+            body = _interpolate(spec, params, f"stages.{name}")
+            stages.append(Stage(name, body["cmd"], _entries(body.get("deps")), _entries(body.get("params"))))
+    return stages
+
+
+def stage_module(stage: Stage) -> str:
+    match = STAGE_CMD.search(stage.cmd)
+    if not match:
+        raise AssertionError(f"dvc.yaml stage {stage.name}: cmd {stage.cmd!r} is not `python -m stages.<name> ...`")
+    return match.group(1)
+
+
+# ---------------------------------------------------------------------------------------------- import closure
+
+def module_file(root: Path, module: str) -> Path | None:
+    """The file that defines project module ``module`` (a .py or a package's __init__.py), or None."""
+    base = root.joinpath(*module.split("."))
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _is_project(module: str) -> bool:
+    return module.split(".")[0] in PROJECT_PACKAGES
+
+
+def _with_parents(module: str) -> list[str]:
+    parts = module.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
+
+
+def from_base(root: Path, module: str, node: ast.ImportFrom) -> str:
+    """The absolute module of ``from X import ...`` in ``module`` (relative imports resolved)."""
+    if not node.level:
+        return node.module or ""
+    path = module_file(root, module)
+    package = module if path is not None and path.name == "__init__.py" else module.rpartition(".")[0]
+    anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+    return ".".join(anchor + ([node.module] if node.module else []))
+
+
+def imported_modules(root: Path, module: str, tree: ast.AST) -> set[str]:
+    """Project modules that ``module`` imports anywhere in its source (parent packages included)."""
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = from_base(root, module, node)
+            names = [base]
+            # `from a import b`: b may be a submodule of a
+            names += [f"{base}.{alias.name}" for alias in node.names
+                      if alias.name != "*" and module_file(root, f"{base}.{alias.name}") is not None]
+        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
+              and isinstance(node.args[0].value, str)
+              and (getattr(node.func, "attr", None) == "import_module"
+                   or getattr(node.func, "id", None) == "import_module")):
+            names = [node.args[0].value]
+        for name in names:
+            if name and _is_project(name):
+                found.update(m for m in _with_parents(name) if module_file(root, m) is not None)
+    found.discard(module)
+    return found
+
+
+@functools.lru_cache(maxsize=None)
+def parse(path: Path) -> ast.AST:
+    return ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+
+
+@functools.lru_cache(maxsize=None)
+def import_closure(root: Path, start: str) -> dict[str, list[str]]:
+    """Project module -> the import chain from ``start`` that reaches it (``start`` and its packages included)."""
+    if module_file(root, start) is None:
+        raise AssertionError(f"module {start} has no file under {root.name}/")
+    chains: dict[str, list[str]] = {}
+    queue: deque[str] = deque()
+    for m in _with_parents(start):   # `python -m a.b` runs a/__init__.py first
+        if module_file(root, m) is not None:
+            chains[m] = [m] if m == start else [start, m]
+            queue.append(m)
+    while queue:
+        current = queue.popleft()
+        for nxt in sorted(imported_modules(root, current, parse(module_file(root, current)))):
+            if nxt not in chains:
+                chains[nxt] = chains[current] + [nxt]
+                queue.append(nxt)
+    return chains
+
+
+def is_covered(rel_file: str, deps: tuple[str, ...]) -> bool:
+    for dep in deps:
+        dep = dep.strip().rstrip("/")
+        if rel_file == dep or rel_file.startswith(dep + "/"):
+            return True
+    return False
+
+
+def missing_code_deps(root: Path, stage: Stage) -> list[str]:
+    """One line per project file the stage imports that none of its deps covers."""
+    problems = []
+    for module, chain in sorted(import_closure(root, stage_module(stage)).items()):
+        rel = module_file(root, module).relative_to(root).as_posix()
+        if not is_covered(rel, stage.deps):
+            problems.append(f"stage {stage.name}: dvc.yaml deps miss {rel} (imported via {' -> '.join(chain)})")
+    return problems
+
+
+# ---------------------------------------------------------------------------------------------- params sections
+
+@dataclass
+class ParamsReads:
+    sections: dict[str, str] = field(default_factory=dict)   # section -> where it is read (module:line)
+    unfollowed: list[str] = field(default_factory=list)      # uses of the whole mapping the checker cannot see into
+
+
+class _Index:
+    """The closure's modules: their ASTs, top-level functions, class methods, constants and imported names."""
+
+    def __init__(self, root: Path, modules: list[str]):
+        self.trees = {m: parse(module_file(root, m)) for m in modules}
+        self.functions: dict[tuple[str, str], ast.FunctionDef] = {}
+        self.constants: dict[tuple[str, str], tuple[str, ...]] = {}
+        self.aliases: dict[str, dict[str, str]] = {}   # module -> local name -> "module:function" or "module"
+        for m, tree in self.trees.items():
+            aliases: dict[str, str] = {}
+            for node in tree.body:
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    self.functions[(m, node.name)] = node
+                elif isinstance(node, ast.ClassDef):
+                    for item in node.body:
+                        if isinstance(item, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                            self.functions[(m, f"{node.name}.{item.name}")] = item
+                elif isinstance(node, ast.Assign) and isinstance(node.value, (ast.Tuple, ast.List)):
+                    values = [e.value for e in node.value.elts if isinstance(e, ast.Constant)]
+                    if len(values) == len(node.value.elts) and all(isinstance(v, str) for v in values):
+                        for target in node.targets:
+                            if isinstance(target, ast.Name):
+                                self.constants[(m, target.id)] = tuple(values)
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom):
+                    base = from_base(root, m, node)
+                    for alias in node.names:
+                        sub = f"{base}.{alias.name}"
+                        aliases[alias.asname or alias.name] = sub if sub in self.trees else f"{base}:{alias.name}"
+                elif isinstance(node, ast.Import):
+                    for alias in node.names:
+                        # `import a.b` binds a (module a); `import a.b as c` binds c (module a.b)
+                        local = alias.asname or alias.name.split(".")[0]
+                        aliases[local] = alias.name if alias.asname else alias.name.split(".")[0]
+            self.aliases[m] = aliases
+
+    def resolve(self, module: str, func: ast.expr) -> tuple[str, str] | None:
+        """The (module, function) a call's ``func`` names, if it is project code the index holds."""
+        if isinstance(func, ast.Name):
+            if (module, func.id) in self.functions:
+                return module, func.id
+            target = self.aliases[module].get(func.id, "")
+            if ":" in target:
+                mod, name = target.split(":")
+                return (mod, name) if (mod, name) in self.functions else None
+            return None
+        if isinstance(func, ast.Attribute):
+            owner = func.value
+            if isinstance(owner, ast.Name):
+                # Class.method of this module or an imported class; function of an imported module
+                target = self.aliases[module].get(owner.id, "")
+                candidates = [(module, f"{owner.id}.{func.attr}")]
+                if ":" in target:
+                    mod, cls = target.split(":")
+                    candidates.append((mod, f"{cls}.{func.attr}"))
+                elif target in self.trees:
+                    candidates.append((target, func.attr))
+                return next((c for c in candidates if c in self.functions), None)
+            if isinstance(owner, ast.Attribute):   # a.b.function after `import a.b`
+                dotted = ast.unparse(owner)
+                return (dotted, func.attr) if (dotted, func.attr) in self.functions else None
+        return None
+
+
+def _call_name(func: ast.expr) -> str | None:
+    return func.id if isinstance(func, ast.Name) else func.attr if isinstance(func, ast.Attribute) else None
+
+
+def _literal(node: ast.expr | None) -> str | None:
+    return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
+
+
+class _ParamsWalk:
+    def __init__(self, index: _Index):
+        self.index = index
+        self.reads = ParamsReads()
+        self.seen: set[tuple[str, str, str]] = set()
+
+    def where(self, module: str, node: ast.AST) -> str:
+        return f"{module}:{getattr(node, 'lineno', '?')}"
+
+    def whole(self, node: ast.expr, tainted: set[str]) -> bool:
+        """Does ``node`` evaluate to the whole params mapping?"""
+        if isinstance(node, ast.Name):
+            return node.id in tainted
+        if isinstance(node, ast.Call):
+            name = _call_name(node.func)
+            if name == "load_params":
+                return True
+            if name in ("dict", "deepcopy") and node.args:
+                return self.whole(node.args[0], tainted)
+        if isinstance(node, ast.BoolOp):
+            return any(self.whole(v, tainted) for v in node.values)
+        return False
+
+    def function(self, module: str, name: str, param: str | None) -> None:
+        """Walk a project function once per parameter holding the mapping (None: reached by a plain call)."""
+        if (module, name, param) in self.seen or module in LOADER_MODULES:
+            return
+        self.seen.add((module, name, param))
+        self.body(module, self.index.functions[(module, name)], {param} if param else set())
+
+    def body(self, module: str, scope: ast.AST, tainted: set[str]) -> None:
+        tainted = set(tainted)
+        nodes = list(ast.walk(scope))
+        for _ in range(3):   # names assigned from the mapping (a few passes settle chains of assignments)
+            for node in nodes:
+                if isinstance(node, (ast.Assign, ast.AnnAssign)) and node.value is not None:
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    if self.whole(node.value, tainted):
+                        tainted.update(t.id for t in targets if isinstance(t, ast.Name))
+        loop_vars = self.loop_constants(module, nodes)
+        handled: set[int] = set()
+        for node in nodes:
+            if isinstance(node, ast.Call) and _call_name(node.func) in ("section", "project_section"):
+                name = _literal(node.args[0]) if node.args else None
+                if name is None:
+                    self.reads.unfollowed.append(f"{self.where(module, node)}: section() with a computed name")
+                else:
+                    self.reads.sections.setdefault(name, self.where(module, node))
+            elif isinstance(node, ast.Subscript) and self.whole(node.value, tainted):
+                handled.add(id(node.value))
+                key = _literal(node.slice)
+                if key is not None:
+                    self.reads.sections.setdefault(key, self.where(module, node))
+                elif isinstance(node.slice, ast.Name) and node.slice.id in loop_vars:
+                    for key in loop_vars[node.slice.id]:
+                        self.reads.sections.setdefault(key, self.where(module, node))
+                else:
+                    self.reads.unfollowed.append(f"{self.where(module, node)}: params[{ast.unparse(node.slice)}]")
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and self.whole(node.func.value, tainted):
+                handled.add(id(node.func.value))
+                key = _literal(node.args[0]) if node.args else None
+                if node.func.attr == "get" and key is not None:
+                    self.reads.sections.setdefault(key, self.where(module, node))
+                else:
+                    self.reads.unfollowed.append(f"{self.where(module, node)}: {ast.unparse(node)[:80]}")
+            elif isinstance(node, ast.Call):
+                self.call(module, node, tainted, handled)
+            elif isinstance(node, ast.Compare) and any(isinstance(op, (ast.In, ast.NotIn)) for op in node.ops):
+                handled.update(id(c) for c in node.comparators if self.whole(c, tainted))
+        # any other appearance of the whole mapping (iterated, returned, stored) is a read the checker cannot see
+        for node in nodes:
+            if (isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load) and node.id in tainted
+                    and id(node) not in handled and not self.is_assignment_source(node, nodes, tainted)):
+                self.reads.unfollowed.append(f"{self.where(module, node)}: the params mapping {node.id!r} is used "
+                                             f"in a way the checker does not follow")
+
+    def is_assignment_source(self, name: ast.Name, nodes: list[ast.AST], tainted: set[str]) -> bool:
+        for node in nodes:
+            if isinstance(node, (ast.Assign, ast.AnnAssign)) and node.value is not None:
+                if any(n is name for n in ast.walk(node.value)) and self.whole(node.value, tainted):
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    return all(isinstance(t, ast.Name) for t in targets)
+        return False
+
+    def loop_constants(self, module: str, nodes: list[ast.AST]) -> dict[str, tuple[str, ...]]:
+        """Loop variables that run over a module-level tuple of names (``for k in SECTIONS``)."""
+        out = {}
+        for node in nodes:
+            if isinstance(node, (ast.For, ast.comprehension)) and isinstance(node.target, ast.Name):
+                if isinstance(node.iter, ast.Name):
+                    const = self.index.constants.get((module, node.iter.id))
+                    target = self.index.aliases[module].get(node.iter.id, "")
+                    if const is None and ":" in target:
+                        const = self.index.constants.get(tuple(target.split(":")))
+                    if const is not None:
+                        out[node.target.id] = const
+        return out
+
+    def call(self, module: str, node: ast.Call, tainted: set[str], handled: set[int]) -> None:
+        """Follow a call into project code: with the parameter that receives the mapping, or plainly (the callee
+        may load params itself, e.g. ``get_variant``)."""
+        passed = [(i, a) for i, a in enumerate(node.args) if self.whole(a, tainted)]
+        passed += [(k.arg, k.value) for k in node.keywords if k.arg and self.whole(k.value, tainted)]
+        if passed and _call_name(node.func) in ("dict", "deepcopy"):
+            return   # a copy: the assignment it feeds is followed
+        target = self.index.resolve(module, node.func)
+        if target is None:
+            if passed:
+                self.reads.unfollowed.append(f"{self.where(module, node)}: the params mapping goes to "
+                                             f"{ast.unparse(node.func)}(), outside the code the checker follows")
+            return
+        if not passed:
+            self.function(*target, None)
+            return
+        fn = self.index.functions[target]
+        names = [a.arg for a in fn.args.posonlyargs + fn.args.args]
+        if "." in target[1] and names and names[0] in ("self", "cls"):
+            names = names[1:]
+        for slot, arg in passed:
+            handled.update(id(n) for n in ast.walk(arg))
+            param = names[slot] if isinstance(slot, int) and slot < len(names) else slot
+            if isinstance(param, str):
+                self.function(*target, param)
+
+
+def params_reads(root: Path, stage: Stage) -> ParamsReads:
+    """The top-level params sections the stage's code reads (see the module docstring for how)."""
+    return _module_params_reads(root, stage_module(stage))
+
+
+@functools.lru_cache(maxsize=None)
+def _module_params_reads(root: Path, module: str) -> ParamsReads:
+    walk = _ParamsWalk(_Index(root, sorted(import_closure(root, module))))
+    # the stage module is the entry: its module-level code and every function in it
+    walk.body(module, walk.index.trees[module], set())
+    return walk.reads
+
+
+def missing_params(root: Path, stage: Stage, known_sections: set[str]) -> list[str]:
+    reads = params_reads(root, stage)
+    declared = {p.split(".")[0] for p in stage.params}
+    problems = [f"stage {stage.name}: dvc.yaml params miss section {name!r} (read at {where})"
+                for name, where in sorted(reads.sections.items()) if name in known_sections and name not in declared]
+    problems += [f"stage {stage.name}: cannot tell which params sections are read at {u}"
+                 for u in sorted(set(reads.unfollowed))]
+    return problems
+
+
+# ---------------------------------------------------------------------------------------------- the project
+
+def project_stages(root: Path = ROOT) -> tuple[list[Stage], dict]:
+    params = yaml.safe_load((root / "params.yaml").read_text(encoding="utf-8")) or {}
+    dvc = yaml.safe_load((root / "dvc.yaml").read_text(encoding="utf-8")) or {}
+    return expand_stages(dvc, params), params
+
+
+def _grouped(problems: list[str], stages: list[Stage]) -> str:
+    """Identical problems of a foreach stage's rows on one line: ``train@* (every row)`` or ``train@{a, b}``."""
+    rows_of: dict[str, int] = {}
+    for s in stages:
+        rows_of[s.name.split("@")[0]] = rows_of.get(s.name.split("@")[0], 0) + 1
+    groups: dict[tuple[str, str], list[str]] = {}
+    for line in problems:
+        m = re.match(r"stage ([^@:\s]+)(?:@(\S+?))?: (.*)", line)
+        groups.setdefault((m.group(1), m.group(3)), []).append(m.group(2) or "")
+    out = []
+    for (base, rest), rows in groups.items():
+        if rows == [""]:
+            name = base
+        elif len(rows) == rows_of.get(base) and len(rows) > 1:
+            name = f"{base}@* (every row)"
+        else:
+            name = f"{base}@{{{', '.join(rows)}}}"
+        out.append(f"  {name}: {rest}")
+    return "\n".join(out)
+
+
+def test_every_stage_declares_every_project_file_it_imports():
+    stages, _ = project_stages()
+    assert len(stages) > 12, "dvc.yaml expanded to too few stages"
+    problems = [p for s in stages for p in missing_code_deps(ROOT, s)]
+    assert not problems, "dvc.yaml: stages import project code they do not depend on:\n" + _grouped(problems, stages)
+
+
+def test_every_stage_declares_the_params_sections_it_reads():
+    stages, params = project_stages()
+    problems = [p for s in stages for p in missing_params(ROOT, s, set(params))]
+    assert not problems, "dvc.yaml: stages read params they do not declare:\n" + _grouped(problems, stages)
+
+
+def test_every_stage_reads_some_params_it_declares():
+    # the walk must see something for every stage, or it has stopped following the code
+    stages, params = project_stages()
+    for stage in stages:
+        reads = params_reads(ROOT, stage)
+        assert set(reads.sections) & set(params), f"stage {stage.name}: the checker found no params read"
+
+
+# ---------------------------------------------------------------------------------------------- the checker itself
+
+def _write(root: Path, files: dict[str, str]) -> None:
+    for rel, text in files.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(text, encoding="utf-8")
+
+
+@pytest.fixture
+def mini(tmp_path):
+    """A tiny project: stages.go imports pipeline.a, which imports pipeline.sub.b inside a function."""
+    _write(tmp_path, {
+        "stages/__init__.py": "",
+        "stages/go.py": ("from pipeline.params import load_params, section\nfrom pipeline import a\n"
+                         "def main():\n    p = load_params('params.yaml')\n    a.run(p, cfg=section('alpha'))\n"),
+        "pipeline/__init__.py": "",
+        "pipeline/params.py": "def load_params(path):\n    return {}\ndef section(name):\n    return {}\n",
+        "pipeline/a.py": ("from .helpers import SECTIONS\n"
+                          "def run(params, cfg):\n    from pipeline.sub import b\n"
+                          "    return b.use(params.get('beta'), {k: params[k] for k in SECTIONS})\n"),
+        "pipeline/helpers.py": "SECTIONS = ('gamma', 'delta')\n",
+        "pipeline/sub/__init__.py": "from pipeline.sub.c import X\n",
+        "pipeline/sub/b.py": "def use(x, y):\n    return x\n",
+        "pipeline/sub/c.py": "X = 1\n",
+    })
+    return tmp_path
+
+
+def test_checker_names_the_stage_and_every_file_a_dep_misses(mini):
+    stage = Stage("go", "python -m stages.go --x 1", ("stages/go.py", "pipeline/a.py", "pipeline/params.py"), ())
+    problems = missing_code_deps(mini, stage)
+    missed = sorted(re.search(r"deps miss (\S+)", p).group(1) for p in problems)
+    assert missed == ["pipeline/__init__.py", "pipeline/helpers.py", "pipeline/sub/__init__.py", "pipeline/sub/b.py",
+                      "pipeline/sub/c.py", "stages/__init__.py"]
+    assert any("stage go: dvc.yaml deps miss pipeline/sub/b.py (imported via stages.go -> pipeline.a -> "
+               "pipeline.sub.b)" == p for p in problems), problems
+    # a folder above a file covers it
+    covered = Stage("go", stage.cmd, ("stages", "pipeline"), ())
+    assert missing_code_deps(mini, covered) == []
+
+
+def test_checker_finds_the_params_sections_read_through_calls(mini):
+    stage = Stage("go", "python -m stages.go", (), ("alpha", "beta.x"))
+    reads = params_reads(mini, stage)
+    assert set(reads.sections) == {"alpha", "beta", "gamma", "delta"} and reads.unfollowed == []
+    problems = missing_params(mini, stage, {"alpha", "beta", "gamma", "delta"})
+    assert [re.search(r"section '(\w+)'", p).group(1) for p in problems] == ["delta", "gamma"]
+    assert "stage go: dvc.yaml params miss section 'delta' (read at pipeline.a:" in problems[0]
+    # a section params.yaml does not have cannot be declared, so it is not asked for
+    assert missing_params(mini, stage, {"alpha", "beta"}) == []
+
+
+def test_checker_reports_a_params_mapping_it_cannot_follow(mini):
+    _write(mini, {"stages/go.py": ("import json\nfrom pipeline.params import load_params\n"
+                                   "def main():\n    print(json.dumps(load_params('params.yaml')))\n")})
+    problems = missing_params(mini, Stage("go", "python -m stages.go", (), ()), set())
+    assert len(problems) == 1 and "json.dumps()" in problems[0] and "stages.go:4" in problems[0]
+
+
+def test_foreach_stages_expand_per_row_with_key_item_and_params():
+    dvc = {"stages": {
+        "one": {"cmd": "python -m stages.one", "deps": ["stages/one.py"], "params": ["one"]},
+        "many": {"foreach": "${rows}", "do": {"cmd": "python -m stages.many --v ${item.v} --n ${key}",
+                                              "deps": ["results/${item.v}", "${shared.dir}"],
+                                              "params": ["rows.${key}", {"params.yaml": ["extra"]}]}},
+    }}
+    params = {"rows": {"r1": {"v": "a"}, "r2": {"v": "b"}}, "shared": {"dir": "data/x"}}
+    stages = expand_stages(dvc, params)
+    assert [s.name for s in stages] == ["one", "many@r1", "many@r2"]
+    assert stages[2] == Stage("many@r2", "python -m stages.many --v b --n r2", ("results/b", "data/x"),
+                              ("rows.r2", "extra"))
+    with pytest.raises(KeyError, match=r"stages.many@r1.*\$\{item.w\}"):
+        expand_stages({"stages": {"many": {"foreach": "${rows}", "do": {"cmd": "${item.w}"}}}}, params)
+
+
+def test_a_stage_cmd_that_is_not_a_stage_module_is_refused():
+    with pytest.raises(AssertionError, match="stage odd: cmd 'bash run.sh'"):
+        stage_module(Stage("odd", "bash run.sh", (), ()))
