@@ -1,9 +1,19 @@
-"""``aotdepth model-info``: parameters and GFLOPs of a variant."""
+"""``aotdepth model-info`` (parameters and GFLOPs of a variant), and the ``aotdepth`` console script itself.
+
+The script lives here, not in ``pipeline.cli``, because models sit above pipeline: ``pipeline`` never imports
+``models``, so the model commands are added to pipeline's commands from this side.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
+
+# The model commands of ``aotdepth`` (name -> module, as pipeline.cli.COMMANDS).
+MODEL_COMMANDS = {
+    "model-info": "models.cli",
+}
 
 HELP = "print a model variant's parameter count and GFLOPs (torch FLOP counter, multiply-add = 2 FLOPs)"
 
@@ -27,3 +37,14 @@ def main(args: argparse.Namespace) -> int:
         print(f"{info['variant']}: {info['parameters']:,} parameters, {info['gflops']:.2f} GFLOPs "
               f"({info['gflops_convention']})")
     return 0
+
+
+def run_aotdepth(argv: list[str] | None = None) -> int:
+    """The ``aotdepth`` console script: every curation command of pipeline.cli and the model commands."""
+    from pipeline import cli
+
+    return cli.main(argv, commands={**cli.COMMANDS, **MODEL_COMMANDS})
+
+
+if __name__ == "__main__":
+    sys.exit(run_aotdepth())

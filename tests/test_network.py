@@ -74,7 +74,7 @@ def test_gflops_at_416_match_paper_md():
 
 
 def test_model_info_cli(tmp_path, capsys):
-    from pipeline.cli import main
+    from models.cli import run_aotdepth as main
 
     params = tmp_path / "params.yaml"
     params.write_text("train: {input_size: 64}\nvariants:\n  2d_only: {depth: null, w_de: 0.0, init: null}\n")

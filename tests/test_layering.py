@@ -1,0 +1,148 @@
+"""The layers: ``pipeline`` (curation, metrics) never imports ``models`` (torch); ``models`` and ``stages`` sit above.
+
+Checked on the source (an AST walk of every file under pipeline/: ``import``/``from`` anywhere, and module names
+handed to ``importlib.import_module`` or kept in command tables), and at run time (building the curation parser
+loads no ``models`` module). The console script still offers every command: it is ``models.cli:run_aotdepth``,
+which adds the model commands to pipeline's. Test-only packages (``webdataset``) stay out of the runtime code
+and the runtime dependencies.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TEST_ONLY_PACKAGES = ("webdataset",)
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                out.add(id(first.value))
+    return out
+
+
+def imports_of(path: Path, package: str, root: Path = ROOT) -> list[str]:
+    """``file:line: what`` for every place ``path`` imports ``package`` (statically or by a module-name string)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    rel = path.relative_to(root).as_posix()
+    skip = _docstrings(tree)
+    name_re = re.compile(rf"{re.escape(package)}(\.[A-Za-z_]\w*)*")
+    found = []
+    for node in ast.walk(tree):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        elif (isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skip
+              and name_re.fullmatch(node.value)):
+            # a module name kept as a string (importlib.import_module, a command table): only real modules count
+            parts = node.value.split(".")
+            target = root.joinpath(*parts)
+            if target.with_suffix(".py").is_file() or (target / "__init__.py").is_file():
+                names = [node.value]
+        found += [f"{rel}:{node.lineno}: {n}" for n in names if n == package or n.startswith(package + ".")]
+    return found
+
+
+def python_files(folder: str, root: Path = ROOT) -> list[Path]:
+    return sorted((root / folder).rglob("*.py"))
+
+
+def test_pipeline_never_imports_models():
+    files = python_files("pipeline")
+    assert len(files) > 40
+    found = [hit for f in files for hit in imports_of(f, "models")]
+    assert not found, "pipeline/ imports models/ (the layers go models -> pipeline):\n" + "\n".join(found)
+
+
+def test_the_checker_sees_every_kind_of_import(tmp_path):
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "__init__.py").write_text("")
+    (tmp_path / "models" / "cli.py").write_text("")
+    src = tmp_path / "bad.py"
+    src.write_text('"""models.cli is named in a docstring, which is fine."""\nimport importlib\n'
+                   "def f():\n    from models import cli\n    import models.cli as c\n"
+                   "TABLE = {'x': 'models.cli', 'y': 'models.yaml', 'z': 'models'}\n"
+                   "importlib.import_module('models.cli')\n")
+    assert imports_of(src, "models", tmp_path) == [
+        "bad.py:4: models", "bad.py:5: models.cli", "bad.py:6: models.cli", "bad.py:6: models", "bad.py:7: models.cli"]
+
+
+def test_building_the_curation_parser_loads_no_model_code():
+    code = ("import sys\nfrom pipeline import cli\ncli.build_parser()\n"
+            "print(sorted(m for m in sys.modules if m == 'models' or m.startswith(('models.', 'torch'))))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_the_console_script_offers_every_command(capsys):
+    from models.cli import MODEL_COMMANDS, run_aotdepth
+    from pipeline.cli import COMMANDS
+
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]["scripts"]
+    assert scripts["aotdepth"] == "models.cli:run_aotdepth"
+    with pytest.raises(SystemExit) as exit_:
+        run_aotdepth(["--help"])
+    assert exit_.value.code == 0
+    shown = capsys.readouterr().out
+    names = [*COMMANDS, *MODEL_COMMANDS]
+    assert "model-info" in names and "evaluate" in names and not set(COMMANDS) & set(MODEL_COMMANDS)
+    for name in names:
+        assert re.search(rf"^\s+{re.escape(name)}\b", shown, re.M), f"aotdepth --help does not list {name}"
+    # a model command reaches its module through the script, and fails cleanly on bad input
+    assert run_aotdepth(["model-info", "--variant", "no_such_variant", "--params", str(ROOT / "params.yaml")]) == 2
+    assert "unknown variant 'no_such_variant'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("package", TEST_ONLY_PACKAGES)
+def test_test_only_packages_stay_out_of_the_runtime(package):
+    found = [hit for folder in ("pipeline", "models", "stages") for f in python_files(folder)
+             for hit in imports_of(f, package)]
+    assert not found, f"{package} is a test/bench dependency, but runtime code imports it:\n" + "\n".join(found)
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    names = lambda reqs: {re.split(r"[\s<>=!~\[;]", r, maxsplit=1)[0].lower() for r in reqs}  # noqa: E731
+    assert package not in names(project["dependencies"])
+    assert package in names(project["optional-dependencies"]["test"])
+    assert package in names(project["optional-dependencies"]["bench"])
+
+
+def _lock() -> dict[str, str]:
+    pins = {}
+    for line in (ROOT / "requirements.lock").read_text(encoding="utf-8").splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep, f"requirements.lock: {line!r} is not an exact `name==version` pin"
+            pins[re.sub(r"[-_.]+", "-", name).lower()] = version
+    return pins
+
+
+def test_the_lock_pins_every_declared_dependency():
+    # `make test` on a fresh clone installs requirements.lock only (then the project with --no-deps): every runtime,
+    # test and bench dependency of pyproject.toml must be pinned there, at a version its range accepts
+    from packaging.requirements import Requirement
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    declared = list(project["dependencies"]) + [r for reqs in project["optional-dependencies"].values() for r in reqs]
+    pins = _lock()
+    problems = []
+    for text in declared:
+        req = Requirement(text)
+        name = re.sub(r"[-_.]+", "-", req.name).lower()
+        if name not in pins:
+            problems.append(f"{req.name}: not in requirements.lock")
+        elif not req.specifier.contains(pins[name], prereleases=True):
+            problems.append(f"{req.name}: requirements.lock pins {pins[name]}, outside {req.specifier}")
+    assert not problems, "pyproject.toml and requirements.lock disagree:\n" + "\n".join(problems)
