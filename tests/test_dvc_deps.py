@@ -257,16 +257,24 @@ class _Index:
                         aliases[local] = alias.name if alias.asname else alias.name.split(".")[0]
             self.aliases[m] = aliases
 
+    def defined(self, module: str, name: str, hops: int = 4) -> tuple[str, str] | None:
+        """Where ``module.name`` is defined, following re-exports (``from .reader import iter_samples``)."""
+        if (module, name) in self.functions:
+            return module, name
+        head, _, rest = name.partition(".")
+        target = self.aliases.get(module, {}).get(head, "")
+        if hops and ":" in target:
+            mod, real = target.split(":")
+            return self.defined(mod, f"{real}.{rest}" if rest else real, hops - 1)
+        return None
+
     def resolve(self, module: str, func: ast.expr) -> tuple[str, str] | None:
         """The (module, function) a call's ``func`` names, if it is project code the index holds."""
         if isinstance(func, ast.Name):
             if (module, func.id) in self.functions:
                 return module, func.id
             target = self.aliases[module].get(func.id, "")
-            if ":" in target:
-                mod, name = target.split(":")
-                return (mod, name) if (mod, name) in self.functions else None
-            return None
+            return self.defined(*target.split(":")) if ":" in target else None
         if isinstance(func, ast.Attribute):
             owner = func.value
             if isinstance(owner, ast.Name):
@@ -275,7 +283,8 @@ class _Index:
                 candidates = [(module, f"{owner.id}.{func.attr}")]
                 if ":" in target:
                     mod, cls = target.split(":")
-                    candidates.append((mod, f"{cls}.{func.attr}"))
+                    found = self.defined(mod, f"{cls}.{func.attr}")
+                    candidates += [found] if found else []
                 elif target in self.trees:
                     candidates.append((target, func.attr))
                 return next((c for c in candidates if c in self.functions), None)
@@ -505,16 +514,19 @@ def mini(tmp_path):
     _write(tmp_path, {
         "stages/__init__.py": "",
         "stages/go.py": ("from pipeline.params import load_params, section\nfrom pipeline import a\n"
-                         "def main():\n    p = load_params('params.yaml')\n    a.run(p, cfg=section('alpha'))\n"),
+                         "from pipeline.sub import load_more\n"
+                         "def main():\n    p = load_params('params.yaml')\n    a.run(p, cfg=section('alpha'))\n"
+                         "    load_more()\n"),
         "pipeline/__init__.py": "",
         "pipeline/params.py": "def load_params(path):\n    return {}\ndef section(name):\n    return {}\n",
         "pipeline/a.py": ("from .helpers import SECTIONS\n"
                           "def run(params, cfg):\n    from pipeline.sub import b\n"
                           "    return b.use(params.get('beta'), {k: params[k] for k in SECTIONS})\n"),
         "pipeline/helpers.py": "SECTIONS = ('gamma', 'delta')\n",
-        "pipeline/sub/__init__.py": "from pipeline.sub.c import X\n",
+        "pipeline/sub/__init__.py": "from pipeline.sub.c import X, load_more\n",
         "pipeline/sub/b.py": "def use(x, y):\n    return x\n",
-        "pipeline/sub/c.py": "X = 1\n",
+        "pipeline/sub/c.py": ("from pipeline.params import load_params\nX = 1\n"
+                              "def load_more():\n    return load_params('params.yaml')['epsilon']\n"),
     })
     return tmp_path
 
@@ -535,9 +547,10 @@ def test_checker_names_the_stage_and_every_file_a_dep_misses(mini):
 def test_checker_finds_the_params_sections_read_through_calls(mini):
     stage = Stage("go", "python -m stages.go", (), ("alpha", "beta.x"))
     reads = params_reads(mini, stage)
-    assert set(reads.sections) == {"alpha", "beta", "gamma", "delta"} and reads.unfollowed == []
-    problems = missing_params(mini, stage, {"alpha", "beta", "gamma", "delta"})
-    assert [re.search(r"section '(\w+)'", p).group(1) for p in problems] == ["delta", "gamma"]
+    # epsilon: read by a function the stage calls plainly, re-exported by a package __init__
+    assert set(reads.sections) == {"alpha", "beta", "gamma", "delta", "epsilon"} and reads.unfollowed == []
+    problems = missing_params(mini, stage, {"alpha", "beta", "gamma", "delta", "epsilon"})
+    assert [re.search(r"section '(\w+)'", p).group(1) for p in problems] == ["delta", "epsilon", "gamma"]
     assert "stage go: dvc.yaml params miss section 'delta' (read at pipeline.a:" in problems[0]
     # a section params.yaml does not have cannot be declared, so it is not asked for
     assert missing_params(mini, stage, {"alpha", "beta"}) == []
