@@ -1,6 +1,8 @@
 """DVC stage ``evaluate@<variant>``: the variant's predictions on params ``evaluate.split`` against the curated
-labels -> ``results/metrics/<variant>.json`` (DVC metrics), ``results/plots/<variant>/`` (DVC plots and PNGs, plus
-``evaluation.json``: everything ``aotdepth evaluate --json`` prints). Variants listed in
+labels of the frames that were predicted (the split's shard manifest: quarantined frames left out) ->
+``results/metrics/<variant>.json`` (DVC metrics, with 95 % flight-bootstrap intervals), ``results/plots/<variant>/``
+(DVC plots and PNGs, plus ``evaluation.json``: everything ``aotdepth evaluate --json`` prints, and every interval),
+``results/bootstrap/<variant>.json`` (every resample's values, for paired comparisons). Variants listed in
 ``evaluate.interpolate_variants`` get every function of ``evaluate.interpolations`` evaluated too.
 """
 
@@ -11,12 +13,14 @@ import sys
 from pathlib import Path
 
 from pipeline.errors import AOTFormatError
-from pipeline.params import load_params
+from pipeline.params import ParamsError, load_params
 
 CURATED = Path("data/curated")
+SHARDS = Path("data/shards")
 PREDICTIONS = Path("results/predictions")
 METRICS = Path("results/metrics")
 PLOTS = Path("results/plots")
+BOOTSTRAP = Path("results/bootstrap")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -24,24 +28,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variant", required=True, help="a name from params.yaml 'variants'")
     parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
     args = parser.parse_args(argv)
-    from pipeline.metrics.stage import evaluate_variant, write_outputs
+    from pipeline.metrics.config import evaluate_config
+    from pipeline.metrics.stage import evaluate_variant, is_2d_only, write_outputs
 
     try:
         all_params = load_params(args.params)
-        variant = (all_params.get("variants") or {}).get(args.variant)
-        if variant is None:
-            raise AOTFormatError(f"unknown variant {args.variant!r}", file=args.params)
-        result = evaluate_variant(args.variant, all_params.get("evaluate") or {}, curated=CURATED,
-                                  predictions_dir=PREDICTIONS, has_depth=variant.get("depth") is not None)
-    except AOTFormatError as exc:
+        variants = all_params.get("variants") or {}
+        two_d = is_2d_only(variants, args.variant, file=args.params)
+        cfg = evaluate_config(all_params.get("evaluate"), variants=set(variants), file=args.params)
+        result = evaluate_variant(args.variant, cfg, curated=CURATED, predictions_dir=PREDICTIONS,
+                                  shards_dir=SHARDS, has_depth=not two_d)
+    except (AOTFormatError, ParamsError) as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)
         return 2
-    metrics_path, plot_paths = write_outputs(result, METRICS, PLOTS)
+    metrics_path, plot_paths = write_outputs(result, METRICS, PLOTS, BOOTSTRAP)
     m = result.metrics
-    fit = "--" if m["fitness"] is None else f"{100 * m['fitness']:.1f} %"
-    male = "--" if m["male"] is None else f"{m['male']:.1f} m"
-    print(f"evaluate@{args.variant}: mAP {100 * (m['map'] or 0):.1f} %, Fitness {fit}, MALE {male} -> "
-          f"{metrics_path}, {len(plot_paths)} plots")
+
+    def ci(name: str, scale: float, unit: str) -> str:
+        if m[name] is None:
+            return "--"
+        lo, hi = m[f"{name}_lo"], m[f"{name}_hi"]
+        span = "" if lo is None else f" [{scale * lo:.1f}, {scale * hi:.1f}]"
+        return f"{scale * m[name]:.1f}{unit}{span}"
+
+    print(f"evaluate@{args.variant}: {m['frames_evaluated']} frames ({m['frames_quarantined']} quarantined left "
+          f"out), {m['matching']} matching; mAP {ci('map', 100, ' %')}, Fitness {ci('fitness', 100, ' %')}, "
+          f"MALE {ci('male', 1, ' m')} (95 % over {m['bootstrap_samples']} resamples of "
+          f"{m['bootstrap_flights']} flights) -> {metrics_path}, {len(plot_paths)} files")
     for name, r in (m.get("interpolation") or {}).items():
         print(f"  interpolation {name}: MALE {'--' if r['male'] is None else format(r['male'], '.1f') + ' m'}")
     return 0

@@ -13,9 +13,12 @@ import pytest
 from pipeline.cli import main as cli_main
 from pipeline.depthbins import NUM_CLASSES
 from pipeline.metrics.groundtruth import load_groundtruth
-from pipeline.metrics.stage import evaluate_variant, write_outputs
+from pipeline.errors import AOTFormatError
+from pipeline.metrics.config import BootstrapConfig, EvaluateConfig
+from pipeline.metrics.stage import evaluate_variant, is_2d_only, write_outputs
 from pipeline.plots import PLOT_FILES
-from pipeline.predictions import to_table, write_predictions
+from pipeline.predictions import read_predictions, to_table, write_predictions
+from pipeline.shards.manifest import build_manifest, write_manifest
 
 FLIGHT_A, FLIGHT_B = "a" * 32, "b" * 32
 
@@ -109,49 +112,143 @@ def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
     assert "needs depth_probs" in capsys.readouterr().err
 
 
+def _manifest(tmp_path, samples: int, quarantined=()) -> None:
+    """The test split's shard manifest: ``samples`` predicted frames, ``quarantined`` keys left out."""
+    shard = {"tar": {"name": "t.tar", "bytes": 1, "sha256": "0"}, "parquet": {"name": "t.parquet", "bytes": 1,
+             "sha256": "0"}, "samples": samples, "objects": 0, "first_key": "", "last_key": ""}
+    q = [{"key": k, "part": "part1", "flight_id": FLIGHT_A, "frame": 0, "img_name": "x.png", "reason": "missing",
+          "detail": ""} for k in quarantined]
+    (tmp_path / "shards" / "test").mkdir(parents=True, exist_ok=True)
+    write_manifest(tmp_path / "shards" / "test", build_manifest("test", [shard], q, {}))
+
+
+CFG = EvaluateConfig(interpolations=("equiangular", "sinfit"), interpolate_variants=("cls_sa_sl1",),
+                     bootstrap=BootstrapConfig(samples=50, seed=0))
+
+
+def _evaluate(tmp_path, variant, cfg=CFG, has_depth=None):
+    has_depth = variant != "2d_only" if has_depth is None else has_depth
+    return evaluate_variant(variant, cfg, curated=tmp_path / "curated", predictions_dir=tmp_path / "pred",
+                            shards_dir=tmp_path / "shards", has_depth=has_depth)
+
+
 def test_stage_outputs_are_deterministic(tmp_path):
-    cur = _curated(tmp_path)
+    _curated(tmp_path)
+    _manifest(tmp_path, 3)
     _predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet")
     _predictions(tmp_path / "pred" / "2d_only" / "test.parquet", depth=False)
-    params = {"split": "test", "interpolations": ["equiangular", "sinfit"], "interpolate_variants": ["cls_sa_sl1"]}
     outputs = {}
     for run in ("a", "b"):
         for variant in ("cls_sa_sl1", "2d_only"):
-            res = evaluate_variant(variant, params, curated=cur, predictions_dir=tmp_path / "pred")
-            metrics_path, paths = write_outputs(res, tmp_path / run / "metrics", tmp_path / run / "plots")
+            res = _evaluate(tmp_path, variant)
+            metrics_path, paths = write_outputs(res, tmp_path / run / "metrics", tmp_path / run / "plots",
+                                                tmp_path / run / "bootstrap")
             outputs[(run, variant)] = [metrics_path.read_bytes()] + [p.read_bytes() for p in paths]
     assert outputs[("a", "cls_sa_sl1")] == outputs[("b", "cls_sa_sl1")]
     assert outputs[("a", "2d_only")] == outputs[("b", "2d_only")]
     m = json.loads((tmp_path / "a" / "metrics" / "cls_sa_sl1.json").read_text())
     assert set(m["interpolation"]) == {"equiangular", "sinfit"} and m["fitness"] == 1.0
-    assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k != "interpolation")
+    assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k not in ("interpolation", "by_matching"))
+    # one test flight: every resample is the whole split, the interval is the point
+    assert (m["fitness_lo"], m["fitness_hi"], m["bootstrap_flights"]) == (1.0, 1.0, 1)
+    assert m["frames_evaluated"] == 3 and m["frames_quarantined"] == 0
+    assert set(m["by_matching"]) == {"iou", "centre"} and m["by_matching"]["centre"]["fitness"] == 1.0
     two_d = json.loads((tmp_path / "a" / "metrics" / "2d_only.json").read_text())
     assert two_d["fitness"] is None and two_d["male"] is None and two_d["map"] > 0.99
+    assert two_d["map_lo"] == two_d["map_hi"] == pytest.approx(two_d["map"], abs=1e-6)
     plots = tmp_path / "a" / "plots" / "cls_sa_sl1"
     assert sorted(p.name for p in plots.iterdir()) == sorted([*PLOT_FILES, "evaluation.json"])
     grid = (plots / "f1_comb.csv").read_text().splitlines()
     assert grid[0] == "t_c,t_iou,f1_comb,mf1_od,mf1_de" and len(grid) == 1 + 101 * 10
     confusion = (plots / "depth_confusion.csv").read_text().splitlines()
     assert confusion == ["actual,predicted", '"[100,200)","[100,200)"']
+    boot = json.loads((tmp_path / "a" / "bootstrap" / "cls_sa_sl1.json").read_text())
+    assert boot["samples"] == 50 and boot["flights"] == [FLIGHT_A] and len(boot["values"]["fitness"]) == 50
+    assert set(boot["interpolation"]) == {"equiangular", "sinfit"}
 
 
 def test_depth_models_are_set_against_the_median_training_range(tmp_path):
-    cur = _curated(tmp_path)   # train: one Helicopter at 420 m; test: the Airplane at 150 m has a range
+    _curated(tmp_path)   # train: one Helicopter at 420 m; test: the Airplane at 150 m has a range
+    _manifest(tmp_path, 3)
     _predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet")
     _predictions(tmp_path / "pred" / "2d_only" / "test.parquet", depth=False)
-    res = evaluate_variant("cls_sa_sl1", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred")
+    res = _evaluate(tmp_path, "cls_sa_sl1")
     assert res.metrics["constant_range_m"] == 420.0
     assert res.metrics["male_constant"] == 270.0 and res.metrics["male"] == 0.0
-    two_d = evaluate_variant("2d_only", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred")
+    assert set(res.bootstrap["values"]["male_constant"]) == {270.0}
+    two_d = _evaluate(tmp_path, "2d_only")
     assert "male_constant" not in two_d.metrics
 
 
 def test_a_2d_only_model_without_detections_has_no_fitness(tmp_path):
-    cur = _curated(tmp_path)
+    _curated(tmp_path)
+    _manifest(tmp_path, 3)
     write_predictions(tmp_path / "pred" / "2d_only" / "test.parquet", to_table([]))
-    two_d = evaluate_variant("2d_only", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred",
-                             has_depth=False)
+    two_d = _evaluate(tmp_path, "2d_only")
     assert two_d.metrics["fitness"] is None and two_d.metrics["male"] is None
-    # without the registry's word an empty table is scored as a depth model that found nothing
-    unknown = evaluate_variant("2d_only", {"split": "test"}, curated=cur, predictions_dir=tmp_path / "pred")
-    assert unknown.metrics["fitness"] == 0.0
+    # the same table from a depth model scores 0: the registry decides, as the CLI's --variant does
+    depth = _evaluate(tmp_path, "2d_only", has_depth=True)
+    assert depth.metrics["fitness"] == 0.0
+    assert is_2d_only({"2d_only": {"depth": None}, "x": {"depth": {"head": "ordinal"}}}, "2d_only")
+    assert not is_2d_only({"x": {"depth": {"head": "ordinal"}}}, "x")
+    with pytest.raises(AOTFormatError, match="unknown variant 'y'"):
+        is_2d_only({"x": {}}, "y")
+
+
+def test_cli_reads_2d_only_from_the_registry(tmp_path, capsys):
+    cur = _curated(tmp_path)
+    empty = tmp_path / "empty.parquet"
+    write_predictions(empty, to_table([]))
+    params = tmp_path / "params.yaml"
+    params.write_text("variants:\n  two: {depth: null}\n  deep: {depth: {head: ordinal}}\n")
+    assert cli_main(["evaluate", "--predictions", str(empty), "--curated", str(cur)]) == 2
+    assert "no detections" in capsys.readouterr().err
+    base = ["evaluate", "--predictions", str(empty), "--curated", str(cur), "--params", str(params), "--json"]
+    assert cli_main(base + ["--variant", "two"]) == 0
+    assert json.loads(capsys.readouterr().out)["fitness"] is None
+    assert cli_main(base + ["--variant", "deep"]) == 0
+    assert json.loads(capsys.readouterr().out)["fitness"] == 0.0
+
+
+def test_quarantined_frames_are_not_evaluated(tmp_path):
+    """A quarantined frame was never predicted: its object must not count as a miss."""
+    _curated(tmp_path)
+    quarantined = f"part1_{FLIGHT_A}_000005"     # holds the Bird
+    _manifest(tmp_path, 2, [quarantined])
+    _predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet")
+    table = read_predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet")
+    keep = [k != quarantined for k in table.column("key").to_pylist()]
+    write_predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet", table.filter(pa.array(keep)))
+    res = _evaluate(tmp_path, "cls_sa_sl1")
+    assert res.metrics["frames_evaluated"] == 2 and res.metrics["frames_quarantined"] == 1
+    assert res.metrics["objects"] == 1 and res.metrics["map"] == pytest.approx(1.0, abs=1e-9)
+    # shards that disagree with the curated labels are refused, naming the manifest
+    _manifest(tmp_path, 3, [quarantined])
+    with pytest.raises(AOTFormatError, match=r"manifest.json.*2 curated frames less 1 quarantined"):
+        _evaluate(tmp_path, "cls_sa_sl1")
+
+
+def test_stage_main_writes_metrics_and_refuses_bad_params(tmp_path, monkeypatch, capsys):
+    from stages import evaluate as stage
+
+    _curated(tmp_path)
+    _manifest(tmp_path, 3)
+    _predictions(tmp_path / "pred" / "ordinal" / "test.parquet")
+    monkeypatch.setattr(stage, "CURATED", tmp_path / "curated")
+    monkeypatch.setattr(stage, "SHARDS", tmp_path / "shards")
+    monkeypatch.setattr(stage, "PREDICTIONS", tmp_path / "pred")
+    monkeypatch.setattr(stage, "METRICS", tmp_path / "metrics")
+    monkeypatch.setattr(stage, "PLOTS", tmp_path / "plots")
+    monkeypatch.setattr(stage, "BOOTSTRAP", tmp_path / "bootstrap")
+    params = tmp_path / "params.yaml"
+    params.write_text("variants:\n  ordinal: {depth: {head: ordinal}}\n"
+                      "evaluate: {interpolate_variants: [], bootstrap: {samples: 20, seed: 3}}\n")
+    assert stage.main(["--variant", "ordinal", "--params", str(params)]) == 0
+    m = json.loads((tmp_path / "metrics" / "ordinal.json").read_text())
+    assert m["fitness"] == 1.0 and m["bootstrap_samples"] == 20
+    assert "95 % over 20 resamples of 1 flights" in capsys.readouterr().out
+    params.write_text("variants:\n  ordinal: {depth: {head: ordinal}}\nevaluate: {bootstrap: {sample: 20}}\n")
+    assert stage.main(["--variant", "ordinal", "--params", str(params)]) == 2
+    assert "evaluate.bootstrap: unknown key(s) ['sample']" in capsys.readouterr().err
+    assert stage.main(["--variant", "nope", "--params", str(params)]) == 2
+    assert "unknown variant 'nope'" in capsys.readouterr().err

@@ -10,6 +10,7 @@ import pytest
 from pycocotools.cocoeval import COCOeval
 
 from pipeline.aot.classes import CLASSES
+from pipeline.errors import AOTFormatError
 from pipeline.metrics.coco import detections_coco, gt_coco
 from pipeline.metrics.detections import detections_from_table
 from pipeline.metrics.evaluate import evaluate
@@ -106,8 +107,12 @@ def test_perfect_detector_scores_one():
 
 def test_no_detections_score_zero():
     gt = make_gt([(0, "Airplane", 10, 10, 20, 20, 150.0)], n_frames=2)
-    res = evaluate(make_predictions(gt, []), gt, with_map=False)
+    res = evaluate(make_predictions(gt, []), gt, with_map=False, has_depth=True)
     assert res["fitness"] == 0.0 and res["male"] is None
+    assert evaluate(make_predictions(gt, []), gt, with_map=False, has_depth=False)["fitness"] is None
+    # an empty table says nothing about depth: without the registry's word it is refused, never guessed
+    with pytest.raises(AOTFormatError, match="no detections"):
+        evaluate(make_predictions(gt, []), gt, with_map=False)
 
 
 def test_every_depth_one_bin_off_gives_zero_depth_f1():

@@ -23,6 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--interpolation", default=None,
                         help="replace depth_m by a bin interpolation of depth_probs: none, equiangular, parabola, "
                              "sinfit, maxfit, sinatanfit (classification models)")
+    parser.add_argument("--variant", default=None,
+                        help="the variant of params.yaml 'variants' that made the predictions: its registry entry "
+                             "says whether it is 2D-only (needed for an empty table; otherwise read from the table)")
+    parser.add_argument("--params", default="params.yaml", help="params file with 'variants' (default: params.yaml)")
+    parser.add_argument("--matching", default="iou", choices=("iou", "centre"),
+                        help="iou (the paper's) or centre distance (radius from params 'evaluate.centre')")
     parser.add_argument("--json", action="store_true", help="print everything as JSON, the F1_comb grid included")
 
 
@@ -51,7 +57,8 @@ def format_report(res: dict, predictions: str) -> str:
         lines.append("Fitness       -- (no depth predicted)")
         return "\n".join(lines) + "\n"
     lines += [
-        f"Fitness       {_pct(res['fitness'])} at t_c {res['t_c']:.2f}, t_IoU {res['t_iou']:.2f} "
+        f"Fitness       {_pct(res['fitness'])} at t_c {res['t_c']:.2f}, "
+        f"{'centre matching' if res['t_iou'] is None else format(res['t_iou'], '.2f').join(['t_IoU ', ''])} "
         f"(mF1_OD {_pct(res['mf1_od'])}, mF1_DE {_pct(res['mf1_de'])})",
         f"MALE          {_m(res['male'])} over {res['male_pairs']} matched detections with a range",
         "",
@@ -68,7 +75,25 @@ def format_report(res: dict, predictions: str) -> str:
 def main(args: argparse.Namespace) -> int:
     gt = load_groundtruth(args.curated, args.split)
     table = read_predictions(args.predictions)
-    res = evaluate(table, gt, args.interpolation, file=str(args.predictions))
+    has_depth, radius = None, (8.0, 0.5)
+    if args.variant is not None or args.matching == "centre":
+        from pipeline.metrics.config import evaluate_config
+        from pipeline.metrics.stage import is_2d_only
+        from pipeline.params import load_params
+
+        from pipeline.errors import AOTFormatError
+        from pipeline.params import ParamsError
+
+        try:
+            params = load_params(args.params)
+            c = evaluate_config(params.get("evaluate"), file=args.params).centre
+        except (OSError, ParamsError) as exc:
+            raise AOTFormatError(str(exc), file=args.params) from None
+        if args.variant is not None:
+            has_depth = not is_2d_only(params.get("variants") or {}, args.variant, file=args.params)
+        radius = (c.radius_px, c.radius_factor)
+    res = evaluate(table, gt, args.interpolation, file=str(args.predictions), has_depth=has_depth,
+                   matching=args.matching, centre_radius=radius)
     if args.json:
         json.dump(res, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -70,14 +70,21 @@ def _in_split(cols: dict[str, np.ndarray], flights: set[tuple[str, str]]) -> np.
     return np.fromiter(((p, f) in flights for p, f in zip(cols["part"], cols["flight_id"])), bool, len(cols["part"]))
 
 
-def load_groundtruth(curated_dir: str | Path, split: str) -> GroundTruth:
-    """Reads ``frames.parquet``, ``objects.parquet`` and ``splits.csv`` of ``curated_dir`` for one split."""
+def load_groundtruth(curated_dir: str | Path, split: str, exclude: set[str] | frozenset[str] = frozenset()
+                     ) -> GroundTruth:
+    """Reads ``frames.parquet``, ``objects.parquet`` and ``splits.csv`` of ``curated_dir`` for one split.
+
+    ``exclude``: sample keys left out with their objects (the frames the shard stage quarantined, which were never
+    predicted: their objects must not count as misses)."""
     curated = Path(curated_dir)
     flights = read_split_flights(curated / "splits.csv", split)
     frames = _read_columns(curated / "frames.parquet", FRAME_COLUMNS)
     objects = _read_columns(curated / "objects.parquet", OBJECT_COLUMNS)
 
     keep = _in_split(frames, flights)
+    if exclude:
+        keep &= np.fromiter((sample_key(p, f, n) not in exclude for p, f, n in
+                             zip(frames["part"], frames["flight_id"], frames["frame"])), bool, len(keep))
     keys = [sample_key(p, f, n)
             for p, f, n in zip(frames["part"][keep], frames["flight_id"][keep], frames["frame"][keep])]
     order = np.argsort(np.array(keys, dtype=object), kind="stable") if keys else np.zeros(0, np.int64)
@@ -87,6 +94,9 @@ def load_groundtruth(curated_dir: str | Path, split: str) -> GroundTruth:
     index = {k: i for i, k in enumerate(keys)}
 
     okeep = _in_split(objects, flights)
+    if exclude:
+        okeep &= np.fromiter((sample_key(p, f, n) not in exclude for p, f, n in
+                              zip(objects["part"], objects["flight_id"], objects["frame"])), bool, len(okeep))
     obj_frame = np.empty(int(okeep.sum()), np.int64)
     for j, (p, f, n) in enumerate(zip(objects["part"][okeep], objects["flight_id"][okeep], objects["frame"][okeep])):
         i = index.get(sample_key(p, f, n))

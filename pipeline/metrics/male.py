@@ -33,6 +33,21 @@ def male_per_bin(true_m: np.ndarray, pred_m: np.ndarray) -> dict[str, dict[str, 
     return out
 
 
+def recall_per_bin(gt_range: np.ndarray, det_scores: np.ndarray, det_match_t: np.ndarray,
+                   t_c: float) -> dict[str, dict[str, float | int | None]]:
+    """Share of the ground truth with a range, by its 100 m bin, that a kept detection (score >= t_c) matched."""
+    true_bin = bin_index(gt_range)
+    found = np.zeros(len(true_bin), bool)
+    sel = (np.asarray(det_scores) >= t_c) & (det_match_t >= 0)
+    found[det_match_t[sel]] = True
+    out = {}
+    for b, label in enumerate(LABELS):
+        in_bin = true_bin == b
+        n = int(in_bin.sum())
+        out[label] = {"recall": float(found[in_bin].mean()) if n else None, "n": n}
+    return out
+
+
 def confusion_matrix(true_m: np.ndarray, pred_m: np.ndarray) -> np.ndarray:
     """(NUM_CLASSES, NUM_CLASSES) counts, rows = true bin, columns = predicted bin."""
     cell = bin_index(true_m) * NUM_CLASSES + bin_index(pred_m)

@@ -1,5 +1,9 @@
 """COCO-style greedy matching of detections to ground truth, for all IoU thresholds at once, vectorised.
 
+Two criteria share the greedy walk: IoU (COCO's, the paper's; the default) and centre distance (``centre_similarity``:
+a detection may take a truth whose centre lies within a radius of its own centre). AOT labels far objects with
+fixed 6 x 6 or 16 x 16 px placeholder boxes, against which IoU punishes a correctly placed detection of another size.
+
 Per (frame, class), detections in descending score order (ties keep table order) each take the still unmatched
 ground truth with the highest IoU >= t; equal IoUs go to the later ground truth, as pycocotools decides.
 The greedy walk is sequential only inside one (frame, class) group, so the k-th detection of every group is
@@ -23,6 +27,26 @@ def pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
 
 
+def centre_similarity(radius_px: float, radius_factor: float):
+    """Similarity ``1 - d / r`` of a detection (first argument) to a truth (second): d the distance of the box
+    centres, r = max(radius_px, radius_factor * max(w, h) of the truth). It is >= 0 exactly when d <= r, so
+    matching at threshold 0 takes the truths within the radius, the relatively closest first."""
+    if not (radius_px >= 0 and radius_factor >= 0 and radius_px + radius_factor > 0):
+        raise ValueError(f"centre radius needs radius_px >= 0, radius_factor >= 0, one > 0 "
+                         f"(got {radius_px}, {radius_factor})")
+
+    def similarity(det: np.ndarray, gt: np.ndarray) -> np.ndarray:
+        d = np.hypot(det[:, 0] + det[:, 2] / 2 - gt[:, 0] - gt[:, 2] / 2,
+                     det[:, 1] + det[:, 3] / 2 - gt[:, 1] - gt[:, 3] / 2)
+        r = np.maximum(radius_px, radius_factor * np.maximum(gt[:, 2], gt[:, 3]))
+        return 1.0 - d / r
+
+    return similarity
+
+
+CENTRE_THRESHOLDS = np.array([0.0])   # centre matching has one criterion: within the radius
+
+
 def _candidate_pairs(gt_group: np.ndarray, det_group: np.ndarray, det_order: np.ndarray):
     """Every (detection, ground truth) pair of the same group: positions in ``det_order`` and gt indices."""
     gt_order = np.argsort(gt_group, kind="stable")
@@ -44,10 +68,12 @@ def match(
     det_boxes: np.ndarray,
     det_scores: np.ndarray,
     thresholds: np.ndarray = IOU_THRESHOLDS,
+    similarity=pair_iou,
 ) -> np.ndarray:
     """Matched ground-truth index of each detection at each threshold, (N, T) int64, -1 when unmatched.
 
-    ``*_group`` is any integer id of (frame, class), e.g. ``frame * num_classes + label``.
+    ``*_group`` is any integer id of (frame, class), e.g. ``frame * num_classes + label``. ``similarity(det_boxes,
+    gt_boxes)`` of row-aligned pairs: IoU by default, or ``centre_similarity(...)`` with ``CENTRE_THRESHOLDS``.
     """
     thresholds = np.asarray(thresholds, np.float64)
     n_det, n_thr = len(det_scores), len(thresholds)
@@ -56,7 +82,7 @@ def match(
         return out
     det_order = np.lexsort((-np.asarray(det_scores, np.float64), det_group))   # stable: ties keep table order
     det_pos, pair_gt, pair_gt_rank = _candidate_pairs(np.asarray(gt_group), np.asarray(det_group), det_order)
-    iou = pair_iou(det_boxes[det_order[det_pos]], gt_boxes[pair_gt])
+    iou = similarity(det_boxes[det_order[det_pos]], gt_boxes[pair_gt])
     keep = iou >= thresholds.min()
     det_pos, pair_gt, pair_gt_rank, iou = det_pos[keep], pair_gt[keep], pair_gt_rank[keep], iou[keep]
     if len(iou) == 0:

@@ -1,7 +1,12 @@
 """What the ``evaluate@<variant>`` stage computes and writes, as functions a test can call.
 
-The metrics JSON is the small DVC metrics file (scalars only, so that ``dvc metrics show`` lists every variant's
-Fitness, mAP and MALE); the full evaluation (grid, per-bin MALE, confusion) goes beside the plots.
+The metrics JSON is the small DVC metrics file (``dvc metrics show`` lists every variant's Fitness, mAP, MALE and
+their 95 % intervals); the full evaluation (grid, per-bin MALE and recall, confusion, every interval) goes beside
+the plots; every bootstrap resample's values go to ``results/bootstrap/<variant>.json`` for the paired
+comparisons of the tables stage.
+
+The frames evaluated are exactly the frames that were predicted: the split's curated frames less the ones the
+shard stage quarantined (``data/shards/<split>/manifest.json``); their number must be the manifest's.
 """
 
 from __future__ import annotations
@@ -13,15 +18,19 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.metrics.evaluate import Evaluation, run_evaluation
-from pipeline.metrics.fitness import tc_grid
-from pipeline.metrics.groundtruth import load_groundtruth
+from pipeline.errors import AOTFormatError
+from pipeline.metrics.config import EvaluateConfig
+from pipeline.metrics.evaluate import MATCHINGS, Evaluation, run_evaluation
+from pipeline.metrics.groundtruth import GroundTruth, load_groundtruth
 from pipeline.metrics.male import male
 from pipeline.plots import write_plots
 from pipeline.predictions import read_predictions
+from pipeline.shards.manifest import read_manifest
 
 SCALARS = ("map", "map50", "fitness", "t_c", "t_iou", "mf1_od", "mf1_de", "male", "male_pairs")
+INTERVAL_SCALARS = ("fitness", "map", "male")          # metrics JSON: <name>_lo, <name>_hi
 INTERPOLATION_SCALARS = ("fitness", "male")   # the bins barely move: mAP unchanged, Fitness nearly so
+OTHER_MATCHING_SCALARS = ("fitness", "male", "male_pairs", "ap_centre", "map")
 
 
 @dataclass(frozen=True)
@@ -29,38 +38,75 @@ class VariantResult:
     variant: str
     metrics: dict[str, Any]
     evaluation: Evaluation
+    bootstrap: dict[str, Any] | None = None   # results/bootstrap/<variant>.json
 
 
-def grids(params: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """(t_c, t_IoU) from the ``evaluate`` params (defaults: the paper's 0.01 step and COCO's 10 thresholds)."""
-    iou = params.get("iou_thresholds") or {}
-    t_iou = np.linspace(float(iou.get("start", 0.5)), float(iou.get("stop", 0.95)), int(iou.get("num", 10)))
-    return tc_grid(float(params.get("t_c_step", 0.01))), t_iou
+def is_2d_only(variants: dict[str, Any], name: str, *, file: str = "params.yaml") -> bool:
+    """The one rule: a variant is 2D-only when its ``depth`` in the params.yaml registry is null."""
+    if name not in (variants or {}):
+        raise AOTFormatError(f"unknown variant {name!r} (params 'variants': {', '.join(sorted(variants or {}))})",
+                             file=file)
+    return (variants[name] or {}).get("depth") is None
 
 
-def evaluate_variant(variant: str, params: dict[str, Any], *, curated: Path, predictions_dir: Path,
-                     has_depth: bool | None = None) -> VariantResult:
-    """``has_depth`` from the variant registry (a 2D-only model has no Fitness even with no detections)."""
-    split = params.get("split", "test")
-    t_c, t_iou = grids(params)
-    path = predictions_dir / variant / f"{split}.parquet"
-    gt = load_groundtruth(curated, split)
+def predicted_groundtruth(curated: Path, shards_dir: Path, split: str) -> tuple[GroundTruth, int]:
+    """(ground truth of the predicted frames, number of quarantined frames left out)."""
+    manifest = read_manifest(shards_dir / split)
+    quarantined = {q["key"] for q in manifest.get("quarantined") or []}
+    gt = load_groundtruth(curated, split, exclude=quarantined)
+    if len(gt.keys) != int(manifest["samples"]):
+        raise AOTFormatError(
+            f"split {split!r}: {len(gt.keys)} curated frames less {len(quarantined)} quarantined, but the shard "
+            f"manifest has {manifest['samples']} samples (shards and curated labels disagree: rerun the shard stage)",
+            file=str(shards_dir / split / "manifest.json"))
+    return gt, len(quarantined)
+
+
+def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predictions_dir: Path, shards_dir: Path,
+                     has_depth: bool) -> VariantResult:
+    """``has_depth`` from the variant registry (``is_2d_only``): a 2D-only model has no Fitness even when it
+    found nothing."""
+    t_c, t_iou = cfg.t_c(), cfg.t_iou()
+    path = predictions_dir / variant / f"{cfg.split}.parquet"
+    gt, n_quarantined = predicted_groundtruth(curated, shards_dir, cfg.split)
     table = read_predictions(path)
-    main = run_evaluation(table, gt, t_c=t_c, t_iou=t_iou, file=str(path), has_depth=has_depth)
-    metrics: dict[str, Any] = {"variant": variant, "split": split, **main.summary["counts"]}
-    metrics.update({k: main.summary[k] for k in SCALARS})
-    if main.summary["male"] is not None:
+    constant = train_median_range(curated) if has_depth else None
+    radius = (cfg.centre.radius_px, cfg.centre.radius_factor)
+    common = dict(t_c=t_c, t_iou=t_iou, file=str(path), centre_radius=radius)
+    boot = (cfg.bootstrap.samples, cfg.bootstrap.seed)
+    main = run_evaluation(table, gt, has_depth=has_depth, matching=cfg.matching, bootstrap=boot,
+                          constant_m=constant, **common)
+    metrics: dict[str, Any] = {"variant": variant, "split": cfg.split, **main.summary["counts"],
+                               "frames_evaluated": len(gt.keys), "frames_quarantined": n_quarantined,
+                               "matching": cfg.matching}
+    metrics.update({k: main.summary.get(k) for k in SCALARS})
+    intervals = main.summary["bootstrap"]["intervals"]
+    for k in INTERVAL_SCALARS:
+        ci = intervals.get(k) or {"lo": None, "hi": None}
+        metrics[f"{k}_lo"], metrics[f"{k}_hi"] = ci["lo"], ci["hi"]
+    metrics["bootstrap_samples"], metrics["bootstrap_flights"] = cfg.bootstrap.samples, len(main.bootstrap.flights)
+    if main.summary["male"] is not None and np.isfinite(constant):
         # the bar every depth model must clear: one constant (the median training range) for every object
-        constant = train_median_range(curated)
         metrics["constant_range_m"] = round(constant, 3)
         metrics["male_constant"] = round(float(male(main.true_m, np.full_like(main.true_m, constant))), 6)
-    if variant in (params.get("interpolate_variants") or []):
-        interp = {}
-        for name in params.get("interpolations") or []:
-            s = run_evaluation(table, gt, name, with_map=False, t_c=t_c, t_iou=t_iou, file=str(path)).summary
-            interp[name] = {k: s[k] for k in INTERPOLATION_SCALARS}
+    # REPORT.md shows both matchings for every variant: the other one, without bootstrap
+    other = next(m for m in MATCHINGS if m != cfg.matching)
+    alt = run_evaluation(table, gt, has_depth=has_depth, matching=other, **common).summary
+    metrics["by_matching"] = {cfg.matching: {k: main.summary.get(k) for k in OTHER_MATCHING_SCALARS},
+                              other: {k: alt.get(k) for k in OTHER_MATCHING_SCALARS}}
+    boot_json = {"variant": variant, "split": cfg.split, "matching": cfg.matching, **main.bootstrap.to_json()}
+    if has_depth and variant in cfg.interpolate_variants:
+        interp, boot_json["interpolation"] = {}, {}
+        for name in cfg.interpolations:
+            ev = run_evaluation(table, gt, name, with_map=False, has_depth=True, matching=cfg.matching,
+                                bootstrap=boot, **common)
+            interp[name] = {k: ev.summary[k] for k in INTERPOLATION_SCALARS}
+            ci = ev.summary["bootstrap"]["intervals"]["male"]
+            interp[name].update({"male_lo": ci["lo"], "male_hi": ci["hi"]})
+            boot_json["interpolation"][name] = {k: v for k, v in ev.bootstrap.to_json()["values"].items()
+                                                if k in INTERPOLATION_SCALARS}
         metrics["interpolation"] = interp
-    return VariantResult(variant, metrics, main)
+    return VariantResult(variant, metrics, main, boot_json)
 
 
 def train_median_range(curated: Path) -> float:
@@ -70,13 +116,22 @@ def train_median_range(curated: Path) -> float:
     return float(np.median(ranges)) if len(ranges) else float("nan")
 
 
-def write_outputs(result: VariantResult, metrics_dir: Path, plots_dir: Path) -> tuple[Path, list[Path]]:
-    metrics_dir.mkdir(parents=True, exist_ok=True)
+def _dump(path: Path, data: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def write_outputs(result: VariantResult, metrics_dir: Path, plots_dir: Path,
+                  bootstrap_dir: Path | None = None) -> tuple[Path, list[Path]]:
     metrics_path = metrics_dir / f"{result.variant}.json"
-    metrics_path.write_text(json.dumps(result.metrics, indent=2) + "\n", encoding="utf-8")
+    _dump(metrics_path, result.metrics)
     out = plots_dir / result.variant
     paths = write_plots(result.evaluation, out, result.variant)
     full = out / "evaluation.json"
-    full.write_text(json.dumps({"variant": result.variant, **result.evaluation.summary}, indent=2) + "\n",
-                    encoding="utf-8")
-    return metrics_path, paths + [full]
+    _dump(full, {"variant": result.variant, **result.evaluation.summary})
+    paths.append(full)
+    if bootstrap_dir is not None and result.bootstrap is not None:
+        boot = bootstrap_dir / f"{result.variant}.json"
+        _dump(boot, result.bootstrap)
+        paths.append(boot)
+    return metrics_path, paths
