@@ -2,6 +2,13 @@
 plots:
   - results/figures/01_class_histograms.png
   - results/figures/02_depth_histograms.png
+  # MALE and detection recall per 100 m bin of every variant with 95 % flight-bootstrap intervals (stage tables)
+  - results/per_range/per_range.png
+  - results/per_range/per_range.csv:
+      template: linear
+      x: bin_m
+      y: male_m
+      title: MALE per 100 m bin (every variant)
 stages:
   download:
     cmd: python -m stages.download
@@ -175,18 +182,25 @@ stages:
         - pipeline/interpolation.py
         - pipeline/depthbins.py
         - pipeline/predictions.py
+        - pipeline/params.py
+        - pipeline/errors.py
+        - pipeline/aot
+        - pipeline/shards/manifest.py
         - results/predictions/${key}
         - data/curated/frames.parquet
         - data/curated/objects.parquet
         - data/curated/splits.csv
+        - data/shards/${evaluate.split}/manifest.json   # the predicted frames (quarantined ones left out)
       params:
         - evaluate
-        - variants.${key}.depth
+        - variants
       metrics:
         - results/metrics/${key}.json:
             cache: false
       outs:
         - results/plots/${key}/evaluation.json:    # everything `aotdepth evaluate --json` prints
+            cache: false
+        - results/bootstrap/${key}.json:          # every flight resample's values (paired comparisons)
             cache: false
       plots:
         - results/plots/${key}/f1_comb.csv:
@@ -217,15 +231,30 @@ stages:
       - stages/tables.py
       - pipeline/tables.py
       - pipeline/report.py
+      - pipeline/claims.py
+      - pipeline/claims.yaml
+      - pipeline/comparisons.py
+      - pipeline/plots.py
+      - pipeline/depthbins.py
+      - pipeline/interpolation.py
+      - pipeline/params.py
       - results/metrics
+      - results/bootstrap
       - results/runtime
       - results/figures
       - results/datasheet.md
     params:
       - tables
       - download
+      - variants
+      - evaluate.split
+      - evaluate.interpolate_variants
+      - profile
+      - train.trainable
     outs:
       - results/tables:
           cache: false
       - results/REPORT.md:
+          cache: false
+      - results/per_range:
           cache: false

@@ -1,6 +1,10 @@
 # The embedded default profile: a synthetic AOT tree, sized so that the whole pipeline (every variant) runs on a
 # 2-core CPU machine in well under an hour. profiles/paper.yaml records the paper's protocol.
 
+# The profile applied to this file (written by `python -m pipeline.profiles`, e.g. paper); null: the embedded
+# default. REPORT.md names it.
+profile: null
+
 download:
   source: synthetic        # synthetic | s3 | local
   out: data/raw
@@ -251,8 +255,17 @@ evaluate:
   iou_thresholds: {start: 0.50, stop: 0.95, num: 10}
   interpolations: [equiangular, parabola, sinfit, maxfit, sinatanfit]   # pipeline/interpolation.py names
   interpolate_variants: [cls_ce, cls_sa_sl1, cls_sa_mse]                # depth_probs re-decoded with each
+  matching: iou            # iou (COCO's, the paper's) | centre: a detection matches a truth whose centre lies
+                           # within the radius below (AOT's 6 x 6 / 16 x 16 placeholder boxes); both are reported
+  centre:                  # radius = max(radius_px, radius_factor x the truth box's larger side)
+    radius_px: 8.0
+    radius_factor: 0.5
+  bootstrap:               # 95 % intervals by resampling the test FLIGHTS (flight id) with replacement
+    samples: 1000          # resamples (the same draws for every variant: paired comparisons)
+    seed: 0
 
 # tables: the paper's tables 00_results, 01_results_interpolation, 02_performance and results/REPORT.md.
 tables:
   interpolation_variant: cls_sa_sl1      # the model of table 01 (the paper's SA/SL1)
   sinfit_runtime: cls_sa_sl1_sinfit      # results/runtime/<name>.json of table 02's "SA/SL1 & SinFit" row
+  latex_intervals: false   # true: also results/tables/<table>_pm.tex with the 95 % half-widths as \pm

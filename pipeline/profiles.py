@@ -1,4 +1,8 @@
-"""Profiles: a YAML of overrides deep-merged onto params.yaml (``profiles/smoke.yaml``, ``profiles/paper.yaml``)."""
+"""Profiles: a YAML of overrides deep-merged onto params.yaml (``profiles/smoke.yaml``, ``profiles/paper.yaml``).
+
+The merged file records what was applied in its top-level ``profile`` key (the profile file's stem; several in
+the order applied, joined by " + "), which REPORT.md names; ``profile: null`` is the embedded default.
+"""
 
 from __future__ import annotations
 
@@ -26,7 +30,11 @@ def apply_profile(params_path: str | Path, profile_path: str | Path, out_path: s
         base = yaml.safe_load(fh) or {}
     with open(profile_path, encoding="utf-8") as fh:
         override = yaml.safe_load(fh) or {}
+    if "profile" in override:
+        raise ValueError(f"{profile_path}: a profile must not set 'profile' (apply_profile records it)")
     merged = deep_merge(base, override)
+    name = Path(profile_path).stem
+    merged["profile"] = f"{base['profile']} + {name}" if base.get("profile") else name
     with open(out_path or params_path, "w", encoding="utf-8") as fh:
         yaml.safe_dump(merged, fh, sort_keys=False)
     return merged

@@ -33,3 +33,17 @@ def test_profile_gives_valid_training_for_every_variant(profile, tmp_path):
         assert all(c.trainable == "all" and c.epochs == 15 for c in configs.values())
     else:
         assert configs["ordinal"].trainable == "depth_head"
+
+
+def test_the_applied_profile_is_recorded(tmp_path):
+    """REPORT.md names the profile from the key apply_profile writes (none: the embedded default)."""
+    base = tmp_path / "params.yaml"
+    base.write_text("profile: null\na: {b: 1}\n")
+    (tmp_path / "paper.yaml").write_text("a: {b: 2}\n")
+    (tmp_path / "extra.yaml").write_text("c: 3\n")
+    assert apply_profile(base, tmp_path / "paper.yaml")["profile"] == "paper"
+    assert apply_profile(base, tmp_path / "extra.yaml")["profile"] == "paper + extra"
+    assert yaml.safe_load(base.read_text()) == {"profile": "paper + extra", "a": {"b": 2}, "c": 3}
+    (tmp_path / "bad.yaml").write_text("profile: x\n")
+    with pytest.raises(ValueError, match="must not set 'profile'"):
+        apply_profile(base, tmp_path / "bad.yaml")
