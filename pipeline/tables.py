@@ -2,9 +2,19 @@
 the paper's layout (booktabs, siunitx, the same rows, \\multirow groups and [4px] gaps, best values in bold),
 Markdown and CSV. A row whose variant has no metrics prints "--" (an empty cell in the CSV).
 
-Bold follows the paper: best Fitness, best mAP and best MALE over all rows (interpolation table: best MALE);
-runtime table: best inference and post-processing among the depth models (the paper does not bold the 2D-only
-reference). Best is decided on the printed (rounded) value, so ties are all bold (SinFit and MaxFit in the paper).
+Rows come from the variant registry (params.yaml ``variants``): a layout naming a variant the registry lacks is an
+error, and a registered variant the paper's layout does not place gets a row of its own in a last section.
+
+Intervals: Markdown and CSV carry each value's 95 % flight-bootstrap interval (``results/metrics/*.json``
+``<metric>_lo``/``_hi``); the LaTeX keeps the paper's exact layout, and ``to_latex(table, pm=True)`` writes the
+``\\pm`` half-width (half the interval's width) inside each ``\\SI``.
+
+Bold: the best Fitness, mAP and MALE over all rows (interpolation table: best MALE); runtime table: best inference
+and post-processing among the depth models (the paper does not bold the 2D-only reference). Best is decided on
+the printed (rounded) value. Where the resamples of the rows are known (``results/bootstrap``), the best is bold
+only when it is distinguishable from the runner-up: the paired difference's 95 % interval excludes 0 (a tie is
+never distinguishable). Without them (the runtime table, or tables fed the paper's numbers) the paper's rule:
+ties are all bold (SinFit and MaxFit in the paper).
 """
 
 from __future__ import annotations
@@ -16,6 +26,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from pipeline.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES
 
 # name -> (LaTeX, Markdown suffix): how a value of each kind is printed.
@@ -30,6 +41,8 @@ class Cell:
     kind: str                 # percent (value is a fraction) | meter | ms | int | num
     decimals: int = 1
     bold: bool = False
+    lo: float | None = None   # the 95 % interval, in the value's units (fractions for percent)
+    hi: float | None = None
 
     @property
     def shown(self) -> float | None:
@@ -38,24 +51,36 @@ class Cell:
         v = self.value * 100.0 if self.kind == "percent" else float(self.value)
         return round(v) if self.kind == "int" else round(v, self.decimals)
 
+    def _scaled(self, v: float | None) -> float | None:
+        return None if v is None else (v * 100.0 if self.kind == "percent" else float(v))
+
     def text(self) -> str:
         v = self.shown
         return "" if v is None else (str(int(v)) if self.kind == "int" else f"{v:.{self.decimals}f}")
 
-    def latex(self) -> str:
+    def bound(self, which: str) -> str:
+        """The interval's low or high end as printed (empty without one)."""
+        v = self._scaled(self.lo if which == "lo" else self.hi)
+        return "" if v is None or self.value is None else f"{v:.{self.decimals}f}"
+
+    def latex(self, pm: bool = False) -> str:
         if self.value is None:
             return "--"
+        number = self.text()
+        if pm and self.lo is not None and self.hi is not None:
+            number += rf" \pm {(self._scaled(self.hi) - self._scaled(self.lo)) / 2:.{self.decimals}f}"
         if self.kind in UNITS:
-            s = rf"\SI{{{self.text()}}}{{{UNITS[self.kind][0]}}}"
+            s = rf"\SI{{{number}}}{{{UNITS[self.kind][0]}}}"
         else:
-            s = rf"\num{{{self.text()}}}"
+            s = rf"\num{{{number}}}"
         return rf"\textbf{{{s}}}" if self.bold else s
 
     def markdown(self) -> str:
         if self.value is None:
             return "--"
         s = f"{int(self.shown):,}" if self.kind == "int" else self.text() + UNITS.get(self.kind, ("", ""))[1]
-        return f"**{s}**" if self.bold else s
+        s = f"**{s}**" if self.bold else s
+        return s + (f" [{self.bound('lo')}, {self.bound('hi')}]" if self.bound("lo") else "")
 
 
 @dataclass(frozen=True)
@@ -65,6 +90,7 @@ class Row:
     cells: tuple[Cell, ...]
     source: str                    # where the numbers come from, e.g. results/metrics/sigmoid_sl1.json
     variant: str = ""
+    subject: str = ""              # whose resamples (pipeline.claims): the variant, or <variant>@<interpolation>
 
 
 @dataclass(frozen=True)
@@ -77,17 +103,34 @@ class Table:
     align: str
     sections: tuple[tuple[tuple[Row, ...], ...], ...]   # sections (\midrule) of groups ([4px]) of rows
     keys: str = ""                                    # which JSON keys the cells read (for REPORT.md)
+    intervals: bool = False                           # CSV: a _lo and _hi column after each value column
+
+    @property
+    def csv_columns(self) -> list[str]:
+        """``csv_header``, with ``<column>_lo``, ``<column>_hi`` after each value column when ``intervals``."""
+        head = list(self.csv_header)
+        n_values = len(self.header) - len(self.rows[0].labels) if self.rows else 0
+        if not self.intervals or not n_values:
+            return head
+        return head[:-n_values] + [f"{v}{end}" for v in head[-n_values:] for end in ("", "_lo", "_hi")]
 
     @property
     def rows(self) -> list[Row]:
         return [r for s in self.sections for g in s for r in g]
 
 
-def _bold_best(table: Table, column: int, mode: str, eligible=lambda row: True) -> Table:
-    shown = [r.cells[column].shown for r in table.rows if eligible(r) and r.cells[column].shown is not None]
-    if not shown:
+def _bold_best(table: Table, column: int, mode: str, eligible=lambda row: True, distinct=None) -> Table:
+    """``distinct(best_row, runner_up_row)``: True/False when the paired resamples decide, None when unknown
+    (then the paper's rule: every row with the best printed value)."""
+    rows = [r for r in table.rows if eligible(r) and r.cells[column].shown is not None]
+    if not rows:
         return table
-    best = max(shown) if mode == "max" else min(shown)
+    ranked = sorted(rows, key=lambda r: r.cells[column].shown, reverse=mode == "max")
+    best = ranked[0].cells[column].shown
+    if distinct is not None and len(ranked) > 1:
+        decided = distinct(ranked[0], ranked[1])
+        if decided is not None and (not decided or ranked[1].cells[column].shown == best):
+            return table          # not distinguishable from the runner-up: nothing bold
 
     def mark(row: Row) -> Row:
         c = row.cells[column]
@@ -121,20 +164,42 @@ def _split_of(metrics: dict[str, dict]) -> str:
     return ", ".join(splits) or "test"
 
 
-def results_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics") -> Table:
+def check_layout(layout_variants: list[str], variants: dict[str, Any] | None, what: str) -> None:
+    """A layout may only name registered variants (a renamed variant must fail, not print --)."""
+    if variants is None:
+        return
+    unknown = [v for v in layout_variants if v not in variants]
+    if unknown:
+        raise AOTFormatError(f"{what} names variant(s) {unknown} that params.yaml 'variants' does not register "
+                             f"(registered: {', '.join(variants)})", file="params.yaml")
+
+
+def _ci_cell(m: dict, key: str, kind: str) -> Cell:
+    return Cell(m.get(key), kind, lo=m.get(f"{key}_lo"), hi=m.get(f"{key}_hi"))
+
+
+def results_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics",
+                  variants: dict[str, Any] | None = None, distinct=None) -> Table:
+    """``variants``: the registry (rows for registered variants outside the paper's layout; layout checked);
+    ``distinct(metric, a, b)``: whether variant a's and b's values differ distinguishably (None: unknown)."""
+    layout_variants = [v for s in RESULTS_LAYOUT for _, rows in s for *_, v in rows]
+    check_layout(layout_variants, variants, "the results table's layout (pipeline/tables.py)")
+    extra = [v for v in (variants or {}) if v not in layout_variants]
+    layout = RESULTS_LAYOUT + ((("Other", tuple((v, v, v) for v in extra)),),) if extra else RESULTS_LAYOUT
     sections = []
-    for section in RESULTS_LAYOUT:
+    for section in layout:
         groups = []
         for method, rows in section:
             out = []
             for i, (loss_tex, loss, variant) in enumerate(rows):
                 m = metrics.get(variant, {})
-                cells = (Cell(m.get("fitness"), "percent"), Cell(m.get("map"), "percent"), Cell(m.get("male"), "meter"))
-                out.append(Row((method if i == 0 else "", loss_tex), (method, loss), cells,
-                               f"{metrics_dir}/{variant}.json", variant))
+                cells = (_ci_cell(m, "fitness", "percent"), _ci_cell(m, "map", "percent"),
+                         _ci_cell(m, "male", "meter"))
+                out.append(Row((method if i == 0 else "", latex_escape(loss_tex) if method == "Other" else loss_tex),
+                               (method, loss), cells, f"{metrics_dir}/{variant}.json", variant, variant))
             groups.append(tuple(out))
         sections.append(tuple(groups))
-    split = _split_of({v: metrics[v] for s in RESULTS_LAYOUT for _, rows in s for *_, v in rows if v in metrics})
+    split = _split_of({v: metrics[v] for v in layout_variants + extra if v in metrics})
     table = Table(
         name="00_results",
         caption=(rf"Experiment results obtained on the \emph{{{split}}} set. Object detection and depth estimation "
@@ -145,24 +210,28 @@ def results_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics"
         csv_header=("method", "loss_function", "variant", "fitness_percent", "map_percent", "male_m"),
         align="l l c c c",
         sections=tuple(sections),
-        keys="fitness, map, male",
+        keys="fitness, map, male (and their _lo, _hi)",
+        intervals=True,
     )
-    table = _bold_best(table, 0, "max")
-    table = _bold_best(table, 1, "max")
-    return _bold_best(table, 2, "min")
+    for column, (metric, mode) in enumerate((("fitness", "max"), ("map", "max"), ("male", "min"))):
+        decide = None if distinct is None else (lambda a, b, metric=metric: distinct(metric, a.subject, b.subject))
+        table = _bold_best(table, column, mode, distinct=decide)
+    return table
 
 
 # ---------------------------------------------------------------- table 01: interpolation
 
 def interpolation_table(metrics: dict[str, dict], variant: str = "cls_sa_sl1",
-                        metrics_dir: str = "results/metrics") -> Table:
+                        metrics_dir: str = "results/metrics", distinct=None) -> Table:
     m = metrics.get(variant, {})
     source = f"{metrics_dir}/{variant}.json"
-    rows = [Row(("None (baseline)",), ("None (baseline)",), (Cell(m.get("male"), "meter"),), source, variant)]
+    rows = [Row(("None (baseline)",), ("None (baseline)",), (_ci_cell(m, "male", "meter"),), source, variant,
+                variant)]
     for name in INTERPOLATION_ROWS:
         label = DISPLAY_NAMES[name]
-        value = (m.get("interpolation") or {}).get(name, {}).get("male")
-        rows.append(Row((label,), (label,), (Cell(value, "meter"),), source, f"{variant}+{name}"))
+        r = (m.get("interpolation") or {}).get(name, {})
+        rows.append(Row((label,), (label,), (_ci_cell(r, "male", "meter"),), source, f"{variant}+{name}",
+                        f"{variant}@{name}"))
     table = Table(
         name="01_results_interpolation",
         caption=("Results of the different bin interpolation functions evaluated on mean absolute localization "
@@ -172,9 +241,11 @@ def interpolation_table(metrics: dict[str, dict], variant: str = "cls_sa_sl1",
         csv_header=("function", "variant", "male_m"),
         align="l c",
         sections=((tuple(rows),),),
-        keys="male (baseline), interpolation.<function>.male",
+        keys="male (baseline), interpolation.<function>.male (and their _lo, _hi)",
+        intervals=True,
     )
-    return _bold_best(table, 0, "min")
+    decide = None if distinct is None else (lambda a, b: distinct("male", a.subject, b.subject))
+    return _bold_best(table, 0, "min", distinct=decide)
 
 
 # ---------------------------------------------------------------- table 02: runtime
@@ -250,7 +321,7 @@ def latex_escape(text: str) -> str:
     return "".join(_LATEX_SPECIALS.get(ch, ch) for ch in text)
 
 
-def to_latex(table: Table) -> str:
+def to_latex(table: Table, pm: bool = False) -> str:
     n_labels = len(table.rows[0].labels)
     lines: list[list[str]] = [[rf"\textbf{{{h}}}" for h in table.header]]
     ends = [r" \\ \midrule"]
@@ -260,7 +331,7 @@ def to_latex(table: Table) -> str:
                 labels = list(row.labels)
                 if ri == 0:
                     labels[0] = _latex_label(labels[0], len(group), n_labels)
-                lines.append(labels + [c.latex() for c in row.cells])
+                lines.append(labels + [c.latex(pm) for c in row.cells])
                 last_row = ri == len(group) - 1
                 if not last_row:
                     ends.append(r" \\")
@@ -304,19 +375,26 @@ def to_markdown(table: Table) -> str:
 def to_csv(table: Table) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(table.csv_header)
+    writer.writerow(table.csv_columns)
     for row in table.rows:
         labels = list(row.plain)
-        writer.writerow(labels + [row.variant] + [c.text() for c in row.cells])
+        cells = [x for c in row.cells for x in ((c.text(), c.bound("lo"), c.bound("hi")) if table.intervals
+                                                else (c.text(),))]
+        writer.writerow(labels + [row.variant] + cells)
     return buf.getvalue()
 
 
-def write_table(table: Table, out_dir: str | Path) -> list[Path]:
+def write_table(table: Table, out_dir: str | Path, latex_intervals: bool = False) -> list[Path]:
+    """``<name>.tex`` (the paper's layout), ``.md``, ``.csv``; with ``latex_intervals`` also ``<name>_pm.tex``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    files = [(f"{table.name}.tex", to_latex(table)), (f"{table.name}.md", to_markdown(table)),
+             (f"{table.name}.csv", to_csv(table))]
+    if latex_intervals and table.intervals:
+        files.append((f"{table.name}_pm.tex", to_latex(table, pm=True)))
     paths = []
-    for ext, text in (("tex", to_latex(table)), ("md", to_markdown(table)), ("csv", to_csv(table))):
-        p = out / f"{table.name}.{ext}"
+    for name, text in files:
+        p = out / name
         p.write_text(text, encoding="utf-8")
         paths.append(p)
     return paths
@@ -340,13 +418,32 @@ class TableInputs:
     runtime_dir: str = "results/runtime"
     interpolation_variant: str = "cls_sa_sl1"
     sinfit_runtime: str = "cls_sa_sl1_sinfit"
+    variants: dict[str, Any] | None = None        # the params.yaml registry (None: the layout is not checked)
+    bootstrap: dict[str, dict] = field(default_factory=dict)   # results/bootstrap/<variant>.json
+
+
+def distinguishable(bootstrap: dict[str, dict], metrics: dict[str, dict]):
+    """``distinct(metric, a, b)`` for the bold rule: None when either has no resamples."""
+    from pipeline.claims import RunResults, difference, resamples
+
+    run = RunResults(metrics=metrics, bootstrap=bootstrap)
+
+    def distinct(metric: str, a: str, b: str) -> bool | None:
+        if resamples(run, a, metric) is None or resamples(run, b, metric) is None:
+            return None
+        return difference(run, a, b, metric).distinguishable
+
+    return distinct
 
 
 def build_tables(inputs: TableInputs) -> list[Table]:
+    if inputs.variants is not None:
+        check_layout([inputs.interpolation_variant], inputs.variants, "tables.interpolation_variant")
     layout = (RUNTIME_LAYOUT[0], tuple((label, inputs.sinfit_runtime if stem == "cls_sa_sl1_sinfit" else stem)
                                        for label, stem in RUNTIME_LAYOUT[1]))
+    distinct = distinguishable(inputs.bootstrap, inputs.metrics) if inputs.bootstrap else None
     return [
-        results_table(inputs.metrics, inputs.metrics_dir),
-        interpolation_table(inputs.metrics, inputs.interpolation_variant, inputs.metrics_dir),
+        results_table(inputs.metrics, inputs.metrics_dir, inputs.variants, distinct),
+        interpolation_table(inputs.metrics, inputs.interpolation_variant, inputs.metrics_dir, distinct),
         runtime_table(inputs.runtime, inputs.runtime_dir, layout),
     ]

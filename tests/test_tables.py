@@ -141,12 +141,13 @@ def test_csv_and_markdown_agree_with_latex(drop):
         latex_rows = [_split_cells(r) for r in _body(to_latex(table)).splitlines()]
         csv_rows = list(csv.reader(io.StringIO(to_csv(table))))
         md_rows = [[c.strip() for c in ln.strip("|").split("|")] for ln in to_markdown(table).splitlines()[2:]]
-        assert list(csv_rows[0]) == list(table.csv_header)
+        assert list(csv_rows[0]) == table.csv_columns
+        step = 3 if table.intervals else 1     # value, its interval's low and high end
         assert len(latex_rows) == len(csv_rows) - 1 == len(md_rows) == len(table.rows)
         n_labels = len(table.rows[0].labels)
         for lx, cs, md, row in zip(latex_rows, csv_rows[1:], md_rows, table.rows):
             values_latex = [_numbers_from_latex(c) for c in lx[n_labels:]]
-            values_csv = cs[n_labels + 1:]
+            values_csv = cs[n_labels + 1::step]
             assert values_latex == values_csv
             assert cs[n_labels] == row.variant
             for lc, mc, cc in zip(lx[n_labels:], md[n_labels:], values_csv):
@@ -156,7 +157,7 @@ def test_csv_and_markdown_agree_with_latex(drop):
                     assert mc.strip("*").replace(",", "").startswith(cc)
         if drop and table.name == "00_results":
             missing = [r for r in csv_rows[1:] if r[2] in drop]
-            assert missing and all(r[3:] == ["", "", ""] for r in missing)
+            assert missing and all(r[3:] == [""] * 9 for r in missing)
 
 
 def test_ties_are_all_bold_and_missing_tables_print_dashes():

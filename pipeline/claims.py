@@ -1,0 +1,193 @@
+"""The paper's claims (``pipeline/claims.yaml``) checked against this run: each gets a verdict -- holds, does not
+hold, or undecided at this sample size -- and the numbers behind it. The rules per kind are in claims.yaml."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from pipeline.comparisons import Difference, paired, values
+from pipeline.errors import AOTFormatError
+
+CLAIMS_FILE = Path(__file__).with_name("claims.yaml")
+HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "undecided"
+KINDS = {"best": ("candidates", "rivals", "metric", "better"), "beats": ("a", "b", "metric", "better"),
+         "unchanged": ("a", "b", "metric", "tolerance"), "runtime": ("a", "b", "paper_ms", "tolerance_ms")}
+COMMON = ("id", "text", "kind", "paper")
+OPTIONAL = ("paper_conditions",)
+
+
+@dataclass(frozen=True)
+class RunResults:
+    metrics: dict[str, dict] = field(default_factory=dict)      # results/metrics/<variant>.json
+    bootstrap: dict[str, dict] = field(default_factory=dict)    # results/bootstrap/<variant>.json
+    runtime: dict[str, dict] = field(default_factory=dict)      # results/runtime/<name>.json
+    frozen: frozenset[str] = frozenset()                        # variants trained with the detector frozen
+
+
+@dataclass(frozen=True)
+class Verdict:
+    id: str
+    text: str
+    verdict: str
+    numbers: str          # this run's numbers behind the verdict
+    paper: str            # the paper's
+
+
+def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None) -> list[dict[str, Any]]:
+    """The claims, checked: known kind, its keys and no others, subjects from the variant registry."""
+    file = str(path)
+    claims = (yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}).get("claims") or []
+    for i, c in enumerate(claims):
+        where = f"claim {c.get('id', i)!r}"
+        kind = c.get("kind")
+        if kind not in KINDS:
+            raise AOTFormatError(f"{where}: unknown kind {kind!r} (known: {', '.join(KINDS)})", file=file)
+        allowed = set(COMMON) | set(KINDS[kind]) | set(OPTIONAL)
+        missing = sorted(set(COMMON) | set(KINDS[kind]) - set(c))
+        extra = sorted(set(c) - allowed)
+        if missing or extra:
+            raise AOTFormatError(f"{where}: missing key(s) {missing}, unknown key(s) {extra}", file=file)
+        if variants is not None:
+            named = [s.split("@")[0] for k in ("candidates", "rivals", "a", "b") if k in c
+                     for s in (c[k] if isinstance(c[k], list) else [c[k]])]
+            unknown = sorted(set(named) - variants)
+            if unknown:
+                raise AOTFormatError(f"{where}: unknown variant(s) {unknown}", file=file)
+    return claims
+
+
+def point(run: RunResults, subject: str, metric: str) -> float | None:
+    variant, _, interp = subject.partition("@")
+    m = run.metrics.get(variant) or {}
+    if interp:
+        return ((m.get("interpolation") or {}).get(interp) or {}).get(metric)
+    return m.get(metric)
+
+
+def resamples(run: RunResults, subject: str, metric: str):
+    variant, _, interp = subject.partition("@")
+    return values(run.bootstrap.get(variant), f"interpolation.{interp}.{metric}" if interp else metric)
+
+
+def difference(run: RunResults, a: str, b: str, metric: str) -> Difference:
+    return paired(resamples(run, a, metric), resamples(run, b, metric), point(run, a, metric), point(run, b, metric))
+
+
+def _fmt(metric: str, v: float | None) -> str:
+    if v is None:
+        return "--"
+    return f"{100 * v:.1f} %" if metric in ("fitness", "map", "map50") else f"{v:.1f} m"
+
+
+def _fmt_diff(metric: str, d: Difference) -> str:
+    scale, unit = (100, " pp") if metric in ("fitness", "map", "map50") else (1, " m")
+    if d.value is None:
+        return "--"
+    ci = "" if d.lo is None else f" [{scale * d.lo:+.1f}, {scale * d.hi:+.1f}]"
+    return f"{scale * d.value:+.1f}{unit}{ci}"
+
+
+def _favours(d: Difference, better: str) -> int:
+    """+1: distinguishably better, -1: distinguishably worse, 0: not distinguishable (or no data)."""
+    if not d.distinguishable:
+        return 0
+    up = d.lo > 0
+    return 1 if up == (better == "higher") else -1
+
+
+def _best(c: dict, run: RunResults) -> tuple[str, str]:
+    metric, better = c["metric"], c["better"]
+    sign = 1 if better == "higher" else -1
+
+    def top(names):   # the best point estimate; a tie keeps the first named
+        best = None
+        for n in names:
+            v = point(run, n, metric)
+            if v is not None and (best is None or sign * v > sign * best[0]):
+                best = (v, n)
+        return None if best is None else best[1]
+
+    cand, rival = top(c["candidates"]), top(c["rivals"])
+    if cand is None or rival is None:
+        return UNDECIDED, f"no {metric} for {'the candidates' if cand is None else 'the rivals'} in this run"
+    d = difference(run, cand, rival, metric)
+    verdict = {1: HOLDS, -1: FAILS, 0: UNDECIDED}[_favours(d, better)]
+    return verdict, (f"best candidate {cand} {_fmt(metric, point(run, cand, metric))}, best rival {rival} "
+                     f"{_fmt(metric, point(run, rival, metric))}: difference {_fmt_diff(metric, d)}")
+
+
+def _beats(c: dict, run: RunResults) -> tuple[str, str]:
+    metric, better = c["metric"], c["better"]
+    results, parts = [], []
+    for a in c["a"]:
+        for b in c["b"]:
+            d = difference(run, a, b, metric)
+            if d.value is None:
+                return UNDECIDED, f"no {metric} for {a if point(run, a, metric) is None else b} in this run"
+            results.append(_favours(d, better))
+            parts.append(f"{a} - {b} {_fmt_diff(metric, d)}")
+    verdict = FAILS if -1 in results else HOLDS if all(r == 1 for r in results) else UNDECIDED
+    return verdict, "; ".join(parts)
+
+
+def _unchanged(c: dict, run: RunResults) -> tuple[str, str]:
+    metric, tol, b = c["metric"], float(c["tolerance"]), c["b"]
+    frozen = sorted(set(c["a"]) & run.frozen)
+    if frozen:
+        return UNDECIDED, (f"undecidable here: {len(frozen)} of the {len(c['a'])} depth variants were trained with "
+                           "the detector frozen (trainable: depth_head), so their 2D boxes are 2d_only's by "
+                           "construction")
+    outcomes, parts = [], []
+    for a in c["a"]:
+        d = difference(run, a, b, metric)
+        if d.value is None or d.lo is None:
+            return UNDECIDED, f"no {metric} interval for {a} or {b} in this run"
+        inside = -tol <= d.lo and d.hi <= tol
+        outside = d.lo > tol or d.hi < -tol
+        outcomes.append(1 if inside else -1 if outside else 0)
+        parts.append(f"{a} {_fmt_diff(metric, d)}")
+    verdict = FAILS if -1 in outcomes else HOLDS if all(o == 1 for o in outcomes) else UNDECIDED
+    return verdict, f"against {b} (tolerance +-{100 * tol:.1f} pp): " + "; ".join(parts)
+
+
+def _runtime(c: dict, run: RunResults) -> tuple[str, str]:
+    base = run.runtime.get(c["b"]) or {}
+    rows = [run.runtime.get(a) or {} for a in c["a"]]
+    if base.get("inference_ms") is None or any(r.get("inference_ms") is None for r in rows):
+        return UNDECIDED, "no runtime measurement of every row in this run"
+    costs = [r["inference_ms"] - base["inference_ms"] for r in rows]
+    mean = sum(costs) / len(costs)
+    numbers = (f"depth head {mean:+.1f} ms on average ({', '.join(f'{a} {x:+.1f}' for a, x in zip(c['a'], costs))}) "
+               f"over {c['b']} {base['inference_ms']:.1f} ms")
+    machines = {(r.get("device"), r.get("precision"), str(r.get("input_size")), r.get("machine"))
+                for r in rows + [base]}
+    if len(machines) > 1:
+        return UNDECIDED, numbers + "; rows timed under different conditions (device, precision, input or machine)"
+    want = c.get("paper_conditions") or {}
+    device, precision, size = next(iter(machines))[:3]
+    same = (str(want.get("device", "")).lower() in str(device or "").lower()
+            and str(want.get("precision", "")).lower() == str(precision or "").lower()
+            and str(want.get("input_size", "")) in str(size))
+    numbers += f"; timed on {device}, {precision}, input {size}"
+    if not same:
+        return UNDECIDED, numbers + (f"; not the paper's conditions ({want.get('device')}, {want.get('precision')}, "
+                                     f"{want.get('input_size')} px): milliseconds do not transfer")
+    ok = abs(mean - float(c["paper_ms"])) <= float(c["tolerance_ms"])
+    return (HOLDS if ok else FAILS), numbers + f" (paper {c['paper_ms']} +- {c['tolerance_ms']} ms)"
+
+
+CHECKS = {"best": _best, "beats": _beats, "unchanged": _unchanged, "runtime": _runtime}
+
+
+def _paper(c: dict) -> str:
+    metric = c.get("metric")
+    fmt = (lambda v: f"{v} ms") if c["kind"] == "runtime" else (lambda v: _fmt(metric, v))  # noqa: E731
+    return ", ".join(f"{k} {fmt(v)}" for k, v in (c.get("paper") or {}).items())
+
+
+def check_claims(claims: list[dict[str, Any]], run: RunResults) -> list[Verdict]:
+    return [Verdict(c["id"], c["text"], *CHECKS[c["kind"]](c, run), _paper(c)) for c in claims]
