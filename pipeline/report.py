@@ -1,18 +1,18 @@
 """``results/REPORT.md``: the three tables (Markdown), the figures and the datasheet, with where they came from.
 
-Every number in it is read from a file it names (results/metrics/<variant>.json, results/runtime/<name>.json,
-results/datasheet.md). No wall-clock time and no absolute path: the same inputs on the same machine give the same
-bytes (the hardware line names the machine, which is part of where the numbers came from).
+Every number in it is read from a file it names (results/metrics/<variant>.json, results/bootstrap/<variant>.json,
+results/runtime/<name>.json, results/datasheet.md). No wall-clock time, no absolute path and nothing about the
+machine that runs ``tables``: the same inputs give the same bytes. The machine of each runtime measurement is the
+one its runtime JSON records.
 """
 
 from __future__ import annotations
 
-import os
-import platform
-import sys
 from pathlib import Path
 from typing import Any
 
+from pipeline.claims import Verdict
+from pipeline.comparisons import paired, values
 from pipeline.tables import Table, to_markdown
 
 
@@ -25,29 +25,32 @@ def describe_source(params: dict[str, Any]) -> str:
                 f"{', '.join(s.get('parts') or [])}, {s.get('seconds')} s each at 10 Hz)")
     if source == "s3":
         s = dl.get("s3") or {}
-        parts = s.get("parts") or dl.get("parts") or []
-        return f"the public AOT S3 bucket (anonymous){' ' + ', '.join(parts) if parts else ''}"
+        parts = s.get("parts") or []
+        signing = f"requests signed with AWS profile {s['profile']!r}" if s.get("profile") else "anonymous requests"
+        where = f", endpoint {s['endpoint_url']}" if s.get("endpoint_url") else ""
+        return (f"the public AOT S3 bucket {s.get('bucket', '')} ({signing}{where})"
+                f"{': ' + ', '.join(parts) if parts else ''}")
     if source == "local":
-        path = (dl.get("local") or {}).get("path") or dl.get("path") or ""
-        return f"a local AOT copy{' (' + Path(str(path)).name + ')' if path else ''}"
+        s = dl.get("local") or {}
+        root = s.get("root")
+        parts = s.get("parts") or []
+        place = f"root {Path(str(root)).name}" if root else f"at download.out ({dl.get('out', 'data/raw')})"
+        return f"a local AOT copy ({place}){': ' + ', '.join(parts) if parts else ''}"
     return str(source)
 
 
-def describe_hardware(runtime: dict[str, dict]) -> list[str]:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            names = [ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")]
-        cpu = names[0] if names else cpu
-    except OSError:
-        pass
-    lines = [f"- Machine: {platform.system()} {platform.machine()}, {cpu}, {os.cpu_count()} logical CPUs; "
-             f"Python {sys.version.split()[0]}"]
-    for key, label in (("device", "Runtime device"), ("precision", "Runtime precision"),
-                       ("input_size", "Runtime input size")):
-        found = sorted({str(r.get(key)) for r in runtime.values() if r.get(key) is not None})
-        if found:
-            lines.append(f"- {label}: {', '.join(found)} (from results/runtime/*.json)")
+RUNTIME_KEYS = ("variant", "device", "precision", "input_size", "machine", "threads", "torch")
+
+
+def describe_runtime(runtime: dict[str, dict]) -> list[str]:
+    """Where each runtime row was timed, from its own JSON (older files may lack the newer keys: shown as --)."""
+    if not runtime:
+        return ["(no results/runtime/*.json)"]
+    lines = ["| name | " + " | ".join(RUNTIME_KEYS) + " | source |",
+             "| :--- | " + " | ".join(":---" for _ in RUNTIME_KEYS) + " | :--- |"]
+    for name, r in runtime.items():
+        cells = ["--" if r.get(k) is None else str(r.get(k)).replace("|", "/") for k in RUNTIME_KEYS]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | `results/runtime/{name}.json` |")
     return lines
 
 
@@ -97,6 +100,87 @@ def _against_constant(metrics: dict[str, dict], variants: list[str]) -> list[str
     return lines if len(lines) > 2 else ["(no depth model evaluated)"]
 
 
+def _pct_or_m(metric: str, v: float | None, signed: bool = False) -> str:
+    if v is None:
+        return "--"
+    scale, unit = (100, " pp" if signed else " %") if metric != "male" else (1, " m")
+    return f"{scale * v:+.1f}{unit}" if signed else f"{scale * v:.1f}{unit}"
+
+
+def _diff_cell(metric: str, a, b, pa, pb) -> str:
+    d = paired(a, b, pa, pb)
+    if d.value is None:
+        return "--"
+    scale = 1 if metric == "male" else 100
+    text = _pct_or_m(metric, d.value, signed=True)
+    if d.lo is not None:
+        text += f" [{scale * d.lo:+.1f}, {scale * d.hi:+.1f}]"
+    return f"**{text}**" if d.distinguishable else text
+
+
+def _best_of(metrics: dict[str, dict], variants: list[str], metric: str, mode: str) -> str | None:
+    have = [(metrics[v][metric], v) for v in variants if (metrics.get(v) or {}).get(metric) is not None]
+    if not have:
+        return None
+    return (max if mode == "max" else min)(have, key=lambda t: t[0])[1]
+
+
+def _paired_comparisons(metrics: dict[str, dict], bootstrap: dict[str, dict], variants: list[str]) -> list[str]:
+    """Each depth variant against the best of the table (Fitness, MALE) and against the constant predictor."""
+    best_fit = _best_of(metrics, variants, "fitness", "max")
+    best_male = _best_of(metrics, variants, "male", "min")
+    lines = [f"| variant | Fitness - best ({best_fit}) | MALE - best ({best_male}) | Fitness - constant | "
+             "MALE - constant |", "| :--- | :---: | :---: | :---: | :---: |"]
+    for v in variants:
+        m, b = metrics.get(v) or {}, bootstrap.get(v)
+        if m.get("fitness") is None:
+            continue
+        bf, bm = metrics.get(best_fit) or {}, metrics.get(best_male) or {}
+        cells = [
+            _diff_cell("fitness", values(b, "fitness"), values(bootstrap.get(best_fit), "fitness"),
+                       m.get("fitness"), bf.get("fitness")),
+            _diff_cell("male", values(b, "male"), values(bootstrap.get(best_male), "male"), m.get("male"),
+                       bm.get("male")),
+            _diff_cell("fitness", values(b, "fitness"), values(b, "fitness_constant"), m.get("fitness"),
+                       m.get("fitness_constant")),
+            _diff_cell("male", values(b, "male"), values(b, "male_constant"), m.get("male"), m.get("male_constant")),
+        ]
+        lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    return lines if len(lines) > 2 else ["(no depth model evaluated)"]
+
+
+def _matchings(metrics: dict[str, dict], variants: list[str]) -> list[str]:
+    lines = ["| variant | IoU: Fitness | IoU: MALE | IoU: mAP | centre: Fitness | centre: MALE | centre: AP |",
+             "| :--- | :---: | :---: | :---: | :---: | :---: | :---: |"]
+    for v in variants:
+        by = (metrics.get(v) or {}).get("by_matching")
+        if not by:
+            continue
+        iou, cen = by.get("iou") or {}, by.get("centre") or {}
+        lines.append(f"| {v} | {_pct_or_m('fitness', iou.get('fitness'))} | {_pct_or_m('male', iou.get('male'))} | "
+                     f"{_pct_or_m('map', iou.get('map'))} | {_pct_or_m('fitness', cen.get('fitness'))} | "
+                     f"{_pct_or_m('male', cen.get('male'))} | {_pct_or_m('map', cen.get('ap_centre'))} |")
+    return lines if len(lines) > 2 else ["(no variant evaluated)"]
+
+
+def _claims(verdicts: list[Verdict]) -> list[str]:
+    if not verdicts:
+        return ["(no claims checked)"]
+    lines = ["| claim | verdict | this run | the paper |", "| :--- | :--- | :--- | :--- |"]
+    for c in verdicts:
+        lines.append(f"| {c.text} | **{c.verdict}** | {c.numbers} | {c.paper} |")
+    return lines
+
+
+def _bootstrap_line(metrics: dict[str, dict], bootstrap: dict[str, dict]) -> str:
+    draws = sorted({(b.get("samples"), len(b.get("flights") or []), b.get("seed")) for b in bootstrap.values()})
+    if not draws:
+        return "Intervals: none (no results/bootstrap/*.json)."
+    text = "; ".join(f"{n} resamples of {f} test flights (seed {s})" for n, f, s in draws)
+    return (f"Intervals in brackets: 95 % percentile intervals of a bootstrap over test flights, {text} "
+            "(`results/bootstrap/<variant>.json`, params `evaluate.bootstrap`).")
+
+
 def _demote(markdown: str) -> str:
     """Datasheet headings two levels down, so that its title nests under the report's "## Datasheet"."""
     return "\n".join("##" + ln if ln.startswith("#") else ln for ln in markdown.splitlines())
@@ -109,11 +193,22 @@ def render_report(
     params: dict[str, Any],
     figures: list[str],
     datasheet: str | None,
+    *,
+    bootstrap: dict[str, dict] | None = None,
+    claims: list[Verdict] | None = None,
+    per_range: str | None = None,
 ) -> str:
-    """``figures``: paths relative to results/ (e.g. ``figures/02_depth_histograms.png``)."""
+    """``figures``: paths relative to results/ (e.g. ``figures/02_depth_histograms.png``); ``per_range``: the
+    per-range figure, relative to results/."""
+    bootstrap = bootstrap or {}
     results, interp, perf = tables
     variants = [r.variant for r in results.rows]
     splits = sorted({metrics[v].get("split") for v in variants if v in metrics and metrics[v].get("split")})
+    frames = sorted({metrics[v].get("frames_evaluated") for v in variants
+                     if v in metrics and metrics[v].get("frames_evaluated") is not None})
+    quarantined = sorted({metrics[v].get("frames_quarantined") for v in variants
+                          if v in metrics and metrics[v].get("frames_quarantined") is not None})
+    matching = sorted({metrics[v].get("matching") for v in variants if v in metrics and metrics[v].get("matching")})
     out = [
         "# aotdepth results",
         "",
@@ -121,12 +216,16 @@ def render_report(
         "",
         "## Where these numbers come from",
         "",
-        f"- Data source: {describe_source(params)}",
-        f"- Profile: {params.get('profile') or 'embedded default (params.yaml)'}",
-        f"- Evaluation split: {', '.join(splits) or '--'} (params.yaml `evaluate.split`)",
-        *describe_hardware(runtime),
+        f"- Data source: {describe_source(params)} (params.yaml `download`)",
+        f"- Profile: {params.get('profile') or 'embedded default (params.yaml)'} (params.yaml `profile`, written by "
+        "`python -m pipeline.profiles`)",
+        f"- Evaluation split: {', '.join(splits) or '--'} (params.yaml `evaluate.split`), "
+        f"{', '.join(map(str, frames)) or '--'} frames evaluated (the predicted ones; "
+        f"{', '.join(map(str, quarantined)) or '--'} quarantined left out)",
+        f"- Matching of detections to truths: {', '.join(matching) or '--'} (params.yaml `evaluate.matching`)",
         f"- Variants evaluated: {sum(1 for v in variants if v in metrics)} of {len(variants)}"
         " (a row without metrics prints --)",
+        f"- {_bootstrap_line(metrics, bootstrap)}",
         "",
         "## Table 1: results (paper table 00_results)",
         "",
@@ -142,6 +241,30 @@ def render_report(
         "",
         *_against_constant(metrics, variants),
         "",
+        "## Paired comparisons",
+        "",
+        "Differences on the same flight resamples (a - b, 95 % interval in brackets); **bold**: distinguishable "
+        "from zero (the interval excludes 0). Fitness - constant: against the same detections with the constant "
+        "range as depth (its own operating point); MALE - constant: on the same objects.",
+        "",
+        *_paired_comparisons(metrics, bootstrap, variants),
+        "",
+        "## The paper's claims, checked",
+        "",
+        "Claims and the paper's numbers: `pipeline/claims.yaml` (its header gives the rule of each verdict). "
+        "Undecided: this run's intervals cannot tell at this sample size, or the run cannot test the claim.",
+        "",
+        *_claims(claims or []),
+        "",
+        "## IoU and centre-distance matching",
+        "",
+        "Most far AOT objects carry fixed 6 x 6 or 16 x 16 px placeholder boxes, against which IoU punishes a "
+        "correct detection; centre matching takes a truth whose centre lies within max(radius_px, radius_factor x "
+        "its larger side) of the detection's (params.yaml `evaluate.centre`). AP with the centre criterion in "
+        "place of IoU.",
+        "",
+        *_matchings(metrics, variants),
+        "",
         "## Table 2: bin interpolation (paper table 01_results_interpolation)",
         "",
         to_markdown(interp),
@@ -151,6 +274,17 @@ def render_report(
         "",
         to_markdown(perf),
         _sources(perf),
+        "",
+        "Where each runtime row was measured (its own JSON):",
+        "",
+        *describe_runtime(runtime),
+        "",
+        "## Per range",
+        "",
+        "MALE and detection recall per 100 m bin of the true range, every variant, with 95 % intervals "
+        "(`results/per_range/per_range.csv`):",
+        "",
+        f"![per_range]({per_range})" if per_range else "(no per-range figure)",
         "",
         "## Figures",
         "",

@@ -447,3 +447,18 @@ def build_tables(inputs: TableInputs) -> list[Table]:
         interpolation_table(inputs.metrics, inputs.interpolation_variant, inputs.metrics_dir, distinct),
         runtime_table(inputs.runtime, inputs.runtime_dir, layout),
     ]
+
+
+@dataclass(frozen=True)
+class TablesConfig:
+    """The ``tables`` params section (read strictly by ``tables_config``; defaults equal params.yaml's)."""
+
+    interpolation_variant: str = "cls_sa_sl1"
+    sinfit_runtime: str = "cls_sa_sl1_sinfit"
+    latex_intervals: bool = False
+
+
+def tables_config(section: Any, file: str = "params.yaml") -> TablesConfig:
+    from pipeline.params import config_from_section
+
+    return config_from_section(TablesConfig, section, "tables", file=file)

@@ -148,11 +148,13 @@ def test_stage_outputs_are_deterministic(tmp_path):
     assert outputs[("a", "2d_only")] == outputs[("b", "2d_only")]
     m = json.loads((tmp_path / "a" / "metrics" / "cls_sa_sl1.json").read_text())
     assert set(m["interpolation"]) == {"equiangular", "sinfit"} and m["fitness"] == 1.0
-    assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k not in ("interpolation", "by_matching"))
+    assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k not in ("interpolation", "by_matching", "per_bin"))
     # one test flight: every resample is the whole split, the interval is the point
     assert (m["fitness_lo"], m["fitness_hi"], m["bootstrap_flights"]) == (1.0, 1.0, 1)
     assert m["frames_evaluated"] == 3 and m["frames_quarantined"] == 0
     assert set(m["by_matching"]) == {"iou", "centre"} and m["by_matching"]["centre"]["fitness"] == 1.0
+    assert m["per_bin"]["[100,200)"] == {"male": 0.0, "male_lo": 0.0, "male_hi": 0.0, "pairs": 1, "recall": 1.0,
+                                         "recall_lo": 1.0, "recall_hi": 1.0, "truths": 1}
     two_d = json.loads((tmp_path / "a" / "metrics" / "2d_only.json").read_text())
     assert two_d["fitness"] is None and two_d["male"] is None and two_d["map"] > 0.99
     assert two_d["map_lo"] == two_d["map_hi"] == pytest.approx(two_d["map"], abs=1e-6)

@@ -168,6 +168,7 @@ class Bootstrap:
     weights: np.ndarray                  # (R, F)
     values: dict[str, np.ndarray]        # fitness, map, map50, male, male_constant, fitness_constant (R,);
                                          # male_per_bin, recall_per_bin (R, 8)
+    point: dict[str, float | None] = None  # fitness_constant on the whole split (every flight once)
 
     def intervals(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -185,7 +186,7 @@ class Bootstrap:
 
         return {
             "seed": self.seed, "samples": int(len(self.weights)), "flights": list(self.flights),
-            "level": LEVEL,
+            "level": LEVEL, "point": dict(sorted((self.point or {}).items())),
             "values": {name: (col(v) if v.ndim == 1 else {label: col(v[:, b]) for b, label in enumerate(LABELS)})
                        for name, v in sorted(self.values.items())},
         }
@@ -203,16 +204,19 @@ def run_bootstrap(*, gt_labels, gt_range, gt_frame, keys, det_labels, det_scores
                   det_scores=det_scores, det_flight=det_flight, det_match=det_match, t_c=t_c,
                   num_classes=num_classes, n_flights=len(flights))
     scores = resample_scores(tally(det_depth=det_depth, **common), weights)
+    point: dict[str, float | None] = {}
     values = {k: scores[k] for k in ("fitness", "male", "male_per_bin", "recall_per_bin")}
     if det_depth is None:
         values = {k: v for k, v in values.items() if k == "recall_per_bin"}
     elif constant_m is not None and np.isfinite(constant_m):
         const_tally = tally(det_depth=np.full(len(det_scores), constant_m), **common)
         values["fitness_constant"] = resample_scores(const_tally, weights)["fitness"]
+        whole = resample_scores(const_tally, np.ones((1, len(flights))))["fitness"][0]
+        point["fitness_constant"] = round(float(whole), 6)
         # MALE on the same objects as the model's: at the model's operating point of each resample
         values["male_constant"] = resample_scores(const_tally, weights, at=(scores["k"], scores["t"]))["male"]
     if ap is not None:
         maps = [mean_ap(average_precision(ap, row[flight_of_frame]), ap_thresholds) for row in weights]
         for key in ("map", "map50"):
             values[key] = np.array([np.nan if m[key] is None else m[key] for m in maps])
-    return Bootstrap(seed, flights, weights, values)
+    return Bootstrap(seed, flights, weights, values, point)

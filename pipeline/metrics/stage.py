@@ -85,10 +85,12 @@ def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predic
         ci = intervals.get(k) or {"lo": None, "hi": None}
         metrics[f"{k}_lo"], metrics[f"{k}_hi"] = ci["lo"], ci["hi"]
     metrics["bootstrap_samples"], metrics["bootstrap_flights"] = cfg.bootstrap.samples, len(main.bootstrap.flights)
+    metrics["per_bin"] = per_bin(main.summary)
     if main.summary["male"] is not None and np.isfinite(constant):
         # the bar every depth model must clear: one constant (the median training range) for every object
         metrics["constant_range_m"] = round(constant, 3)
         metrics["male_constant"] = round(float(male(main.true_m, np.full_like(main.true_m, constant))), 6)
+        metrics["fitness_constant"] = main.bootstrap.point.get("fitness_constant")
     # REPORT.md shows both matchings for every variant: the other one, without bootstrap
     other = next(m for m in MATCHINGS if m != cfg.matching)
     alt = run_evaluation(table, gt, has_depth=has_depth, matching=other, **common).summary
@@ -107,6 +109,20 @@ def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predic
                                                 if k in INTERPOLATION_SCALARS}
         metrics["interpolation"] = interp
     return VariantResult(variant, metrics, main, boot_json)
+
+
+def per_bin(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per 100 m bin of the true range: MALE and detection recall with their intervals (the per-range figure)."""
+    intervals = summary["bootstrap"]["intervals"]
+    male_bins = summary.get("male_per_bin") or {}
+    out = {}
+    for label, r in summary["recall_per_bin"].items():
+        m = male_bins.get(label) or {"male": None, "n": 0}
+        mi = (intervals.get("male_per_bin") or {}).get(label) or {}
+        ri = (intervals.get("recall_per_bin") or {}).get(label) or {}
+        out[label] = {"male": m["male"], "male_lo": mi.get("lo"), "male_hi": mi.get("hi"), "pairs": m["n"],
+                      "recall": r["recall"], "recall_lo": ri.get("lo"), "recall_hi": ri.get("hi"), "truths": r["n"]}
+    return out
 
 
 def train_median_range(curated: Path) -> float:
