@@ -1,5 +1,9 @@
 """Benchmark: the Fitness grid (matching at 10 IoU thresholds + 101 x 10 operating points) and MALE on
-20,000 frames with 50,000 detections. Run: python -m bench.bench_fitness [--frames N --detections M]."""
+20,000 frames with 50,000 detections. Run: python -m bench.bench_fitness [--frames N --detections M].
+
+``--bootstrap R``: instead, the whole evaluation of one variant as evaluate@ runs it (COCO mAP, Fitness grid, the
+flight bootstrap with R resamples incl. mAP and the constant predictor, centre matching) on a test split like the
+default's: e.g. ``--bootstrap 1000 --frames 375 --detections 5000 --flights 5``."""
 
 from __future__ import annotations
 
@@ -42,7 +46,11 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20_000)
     ap.add_argument("--detections", type=int, default=50_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--bootstrap", type=int, default=0, help="resamples (0: the plain grid benchmark)")
+    ap.add_argument("--flights", type=int, default=5, help="flights of the split (bootstrap case)")
     args = ap.parse_args()
+    if args.bootstrap:
+        return bench_bootstrap(args)
     gf, gl, gb, gr, df, dl, db, ds, dd = synthetic(args.frames, args.detections)
     c = len(CLASSES)
     times = []
@@ -75,6 +83,33 @@ def main() -> None:
     res = run_evaluation(table, gt, with_map=False).summary
     print(f"evaluate() without mAP, table to summary: {time.perf_counter() - t0:.3f} s "
           f"(Fitness {res['fitness']:.4f}, MALE {res['male']:.1f} m)")
+
+
+def bench_bootstrap(args) -> None:
+    import pyarrow as pa
+
+    gf, gl, gb, gr, df, dl, db, ds, dd = synthetic(args.frames, args.detections)
+    # frames i belong to flight i * flights // frames (AOT's flights are runs of consecutive frames)
+    keys = tuple(f"part1_{i * args.flights // args.frames:032d}_{i:06d}" for i in range(args.frames))
+    order = np.argsort(gf, kind="stable")
+    gt = GroundTruth("test", keys, np.full(args.frames, 2448), np.full(args.frames, 2048), gf[order], gb[order],
+                     gl[order], gr[order])
+    table = pa.table({"key": [keys[i] for i in df], "x": db[:, 0], "y": db[:, 1], "w": db[:, 2], "h": db[:, 3],
+                      "score": ds, "class": [CLASSES[i] for i in dl], "depth_m": dd,
+                      "depth_probs": pa.nulls(len(ds), pa.list_(pa.float64()))}, schema=SCHEMA)
+    t0 = time.perf_counter()
+    point = run_evaluation(table, gt, has_depth=True)
+    t1 = time.perf_counter()
+    res = run_evaluation(table, gt, has_depth=True, bootstrap=(args.bootstrap, 0), constant_m=300.0)
+    t2 = time.perf_counter()
+    run_evaluation(table, gt, has_depth=True, matching="centre")
+    t3 = time.perf_counter()
+    iv = res.summary["bootstrap"]["intervals"]
+    print(f"{args.frames} frames in {args.flights} flights, {len(gl)} objects, {args.detections} detections")
+    print(f"evaluation without bootstrap {t1 - t0:.2f} s; with {args.bootstrap} flight resamples {t2 - t1:.2f} s "
+          f"(bootstrap {t2 - t1 - (t1 - t0):.2f} s); centre matching evaluation {t3 - t2:.2f} s")
+    print(f"Fitness {point.summary['fitness']:.4f} [{iv['fitness']['lo']:.4f}, {iv['fitness']['hi']:.4f}], "
+          f"mAP {point.summary['map']:.4f} [{iv['map']['lo']:.4f}, {iv['map']['hi']:.4f}]")
 
 
 if __name__ == "__main__":

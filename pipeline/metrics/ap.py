@@ -64,10 +64,13 @@ def average_precision(inputs: APInputs, frame_weight: np.ndarray) -> np.ndarray:
         recall = tps / n_gt
         precision = tps / (tps + fps)
         precision = np.maximum.accumulate(precision[::-1], axis=0)[::-1]   # COCO's envelope
-        for t in range(n_thr):
-            idx = np.searchsorted(recall[:, t], RECALL_THRESHOLDS, side="left")
-            q = np.where(idx < len(recall), precision[np.minimum(idx, len(recall) - 1), t], 0.0)
-            out[t, c] = q.mean()
+        # every threshold's searchsorted at once: column t shifted by 2t keeps the columns apart and sorted
+        n = len(recall)
+        shift = 2.0 * np.arange(n_thr)
+        idx = np.searchsorted((recall + shift).T.ravel(), (RECALL_THRESHOLDS[None, :] + shift[:, None]).ravel(),
+                              side="left").reshape(n_thr, -1) - (n * np.arange(n_thr))[:, None]
+        q = np.where(idx < n, precision.T[np.arange(n_thr)[:, None], np.minimum(idx, n - 1)], 0.0)
+        out[:, c] = q.mean(axis=1)
     return out
 
 

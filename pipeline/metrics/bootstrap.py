@@ -2,7 +2,7 @@
 not independent), for Fitness (its operating point recomputed in every resample), mAP, MALE, per-bin MALE and
 per-bin recall, plus the same numbers of the constant-range predictor on the same detections.
 
-Speed: the per-frame matching is done once. Every count that Fitness, MALE and recall need is a sum over flights,
+Speed: the per-frame matching is done once; a resample drawn several times is scored once. Every count that Fitness, MALE and recall need is a sum over flights,
 so each is tallied once per flight (``FlightTallies``); a resample is a vector of flight multiplicities and its
 counts are one product with it. Only mAP needs a sort, which is done once too (``pipeline.metrics.ap``).
 
@@ -20,10 +20,10 @@ import numpy as np
 
 from pipeline.depthbins import LABELS, NUM_BINS, NUM_CLASSES, bin_index
 from pipeline.metrics.ap import APInputs, average_precision, mean_ap
-from pipeline.metrics.fitness import NO_DEPTH, _counts_above, _mean_f1, depth_f1, harmonic_mean, kept_from
+from pipeline.metrics.fitness import NO_DEPTH, _counts_above, _mean_f1, harmonic_mean, kept_from
 
 LEVEL = 0.95   # the interval's coverage: the 2.5th and 97.5th percentiles of the resamples
-CHUNK = 64     # resamples evaluated together (bounds memory: CHUNK x K x T x 72 floats)
+CHUNK = 64     # resamples evaluated together (bounds memory: CHUNK x K x T x C floats)
 
 
 def flight_of_key(key: str) -> str:
@@ -60,7 +60,8 @@ class FlightTallies:
     n_gt: np.ndarray         # (F, C) ground-truth objects per class
     kept: np.ndarray         # (F, K, C) kept detections per class
     tp: np.ndarray           # (F, K, T, C) kept matched detections per class
-    confusion: np.ndarray    # (F, K, T, 8, 9) depth-bin confusion of kept matches (None: no depth model)
+    de_tp: np.ndarray | None  # (F, K, T, 7) kept matches in the true in-range bin (None: no depth model)
+    de_den: np.ndarray | None  # (F, K, T, 7) truths + predictions per in-range bin among kept matches
     err_sum: np.ndarray      # (F, K, T, 8) sum of |depth error| of kept matches with range, by true bin
     err_n: np.ndarray        # (F, K, T, 8) their number
     gt_bin: np.ndarray       # (F, 8) ground-truth objects with a range, by bin
@@ -69,14 +70,15 @@ class FlightTallies:
 
 def tally(gt_labels, gt_range, gt_flight, det_labels, det_scores, det_depth, det_flight, det_match, t_c,
           num_classes: int, n_flights: int) -> FlightTallies:
-    """``det_depth`` None: a 2D-only model (no confusion, no depth error)."""
+    """``det_depth`` None: a 2D-only model (no depth F1, no depth error)."""
     level = kept_from(det_scores, t_c)
     n_levels, n_thr = len(t_c), det_match.shape[1]
     F = n_flights
     n_gt = np.bincount(gt_flight * num_classes + gt_labels, minlength=F * num_classes).reshape(F, num_classes)
     kept = _per_flight(level, det_labels, det_flight, num_classes, F, n_levels)
     tp = np.zeros((F, n_levels, n_thr, num_classes))
-    confusion = np.zeros((F, n_levels, n_thr, NUM_CLASSES, NUM_CLASSES + 1))
+    de_tp = np.zeros((F, n_levels, n_thr, NUM_BINS))
+    de_den = np.zeros_like(de_tp)
     err_sum = np.zeros((F, n_levels, n_thr, NUM_CLASSES))
     err_n = np.zeros_like(err_sum)
     found = np.zeros_like(err_sum)
@@ -95,58 +97,71 @@ def tally(gt_labels, gt_range, gt_flight, det_labels, det_scores, det_depth, det
         found[:, :, t] = _per_flight(lv, tb, fl, NUM_CLASSES, F, n_levels)
         if pred_bin is None:
             continue
+        # mF1_DE as fitness.depth_f1 reads the confusion: per in-range bin, 2 x diagonal / (row + column sum),
+        # where a missing depth or one >= 700 m is a miss of the true bin and no prediction of a bin of its own
         pb = np.where(pred_bin < 0, NO_DEPTH, pred_bin)[sel][known]
-        cells = NUM_CLASSES * (NUM_CLASSES + 1)
-        confusion[:, :, t] = _per_flight(lv, tb * (NUM_CLASSES + 1) + pb, fl, cells, F, n_levels).reshape(
-            F, n_levels, NUM_CLASSES, NUM_CLASSES + 1)
+        hit = (pb == tb) & (tb < NUM_BINS)
+        de_tp[:, :, t] = _per_flight(lv[hit], tb[hit], fl[hit], NUM_BINS, F, n_levels)
+        rows = tb < NUM_BINS
+        cols = pb < NUM_BINS
+        de_den[:, :, t] = (_per_flight(lv[rows], tb[rows], fl[rows], NUM_BINS, F, n_levels)
+                           + _per_flight(lv[cols], pb[cols], fl[cols], NUM_BINS, F, n_levels))
         depth = np.asarray(det_depth, np.float64)[sel][known]
         truth = np.asarray(gt_range, np.float64)[m[sel]][known]
         ok = np.isfinite(depth)
         err = np.abs(depth - truth)
         err_sum[:, :, t] = _per_flight(lv[ok], tb[ok], fl[ok], NUM_CLASSES, F, n_levels, err[ok])
         err_n[:, :, t] = _per_flight(lv[ok], tb[ok], fl[ok], NUM_CLASSES, F, n_levels)
-    return FlightTallies(n_gt.astype(np.float64), kept, tp, None if det_depth is None else confusion,
-                         err_sum, err_n, gt_bin, found)
+    depth_model = det_depth is not None
+    return FlightTallies(n_gt.astype(np.float64), kept, tp, de_tp if depth_model else None,
+                         de_den if depth_model else None, err_sum, err_n, gt_bin, found)
 
 
 def _ratio(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.divide(a, b, out=np.full(np.broadcast(a, b).shape, np.nan), where=b > 0)
 
 
-def resample_scores(tallies: FlightTallies, weights: np.ndarray, at=None) -> dict[str, np.ndarray]:
-    """Per resample (rows of ``weights``, (R, F)): Fitness, its operating point, MALE, per-bin MALE and recall
-    (at that resample's operating point; a 2D-only model: recall at the best mF1_OD; ``at``: (k, t) arrays)."""
-    out: dict[str, list] = {k: [] for k in ("fitness", "k", "t", "male", "male_per_bin", "recall_per_bin")}
+def _sum_flights(w: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(r, ...) = sum over flights of w[r, f] * x[f, ...], as one matrix product."""
+    return (w @ x.reshape(len(x), -1)).reshape((len(w),) + x.shape[1:])
+
+
+def best_points(tallies: FlightTallies, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per resample: (Fitness, k, t) of the arg-max of F1_comb (a 2D-only model: of mF1_OD, Fitness NaN)."""
+    fit, ks, ts = [], [], []
     for s in range(0, len(weights), CHUNK):
         w = np.asarray(weights[s:s + CHUNK], np.float64)
-        kept = np.einsum("rf,fkc->rkc", w, tallies.kept)
-        tp = np.einsum("rf,fktc->rktc", w, tallies.tp)
-        n_gt = w @ tallies.n_gt
-        denom = np.broadcast_to(kept[:, :, None, :] + n_gt[:, None, None, :], tp.shape)
-        mf1_od = _mean_f1(tp, denom)                                                  # (r, K, T)
-        if tallies.confusion is None:
-            score, fitness = mf1_od, np.full(len(w), np.nan)
-        else:
-            conf = np.einsum("rf,fktab->rktab", w, tallies.confusion)
-            score = harmonic_mean(mf1_od, depth_f1(conf))
-            fitness = None
+        tp = _sum_flights(w, tallies.tp)
+        denom = _sum_flights(w, tallies.kept)[:, :, None, :] + (w @ tallies.n_gt)[:, None, None, :]
+        score = _mean_f1(tp, np.broadcast_to(denom, tp.shape))                       # mF1_OD (r, K, T)
+        if tallies.de_tp is not None:
+            score = harmonic_mean(score, _mean_f1(_sum_flights(w, tallies.de_tp), _sum_flights(w, tallies.de_den)))
+        flat = score.reshape(len(w), -1)
+        best = np.argmax(flat, axis=1)   # the first maximum: lowest t_c, then lowest t_IoU, as FitnessGrid.best
         n_t = score.shape[2]
-        best = np.argmax(score.reshape(len(w), -1), axis=1)   # first maximum: lowest t_c, then lowest t_IoU
-        k, t = best // n_t, best % n_t
-        if fitness is None:
-            fitness = score.reshape(len(w), -1)[np.arange(len(w)), best]
-        if at is not None:   # MALE and recall at given operating points (the same objects as another model)
-            k, t = at[0][s:s + CHUNK], at[1][s:s + CHUNK]
-        err = np.einsum("rf,frb->rb", w, tallies.err_sum[:, k, t])
-        n = np.einsum("rf,frb->rb", w, tallies.err_n[:, k, t])
-        found = np.einsum("rf,frb->rb", w, tallies.found_bin[:, k, t])
-        out["fitness"].append(fitness)
-        out["k"].append(k)
-        out["t"].append(t)
-        out["male"].append(_ratio(err.sum(1), n.sum(1)))
-        out["male_per_bin"].append(_ratio(err, n))
-        out["recall_per_bin"].append(_ratio(found, w @ tallies.gt_bin))
-    return {key: np.concatenate(v) for key, v in out.items()}
+        fit.append(flat[np.arange(len(w)), best] if tallies.de_tp is not None else np.full(len(w), np.nan))
+        ks.append(best // n_t)
+        ts.append(best % n_t)
+    return np.concatenate(fit), np.concatenate(ks), np.concatenate(ts)
+
+
+def scores_at(tallies: FlightTallies, weights: np.ndarray, k: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
+    """Per resample at its operating point (k, t): MALE, per-bin MALE, per-bin recall."""
+    w = np.asarray(weights, np.float64)
+
+    def at(x: np.ndarray) -> np.ndarray:   # (F, K, T, B) -> (R, B): row r at (k[r], t[r])
+        return np.einsum("rf,frb->rb", w, x[:, k, t])
+
+    err, n, found = at(tallies.err_sum), at(tallies.err_n), at(tallies.found_bin)
+    return {"male": _ratio(err.sum(1), n.sum(1)), "male_per_bin": _ratio(err, n),
+            "recall_per_bin": _ratio(found, w @ tallies.gt_bin)}
+
+
+def resample_scores(tallies: FlightTallies, weights: np.ndarray) -> dict[str, np.ndarray]:
+    """Per resample (rows of ``weights``, (R, F)): Fitness, its operating point (k, t), MALE, per-bin MALE and
+    recall at that operating point."""
+    fitness, k, t = best_points(tallies, weights)
+    return {"fitness": fitness, "k": k, "t": t, **scores_at(tallies, weights, k, t)}
 
 
 def interval(values: np.ndarray) -> dict[str, Any]:
@@ -198,7 +213,11 @@ def run_bootstrap(*, gt_labels, gt_range, gt_frame, keys, det_labels, det_scores
     """``det_match`` (N, T) on the Fitness grid's t_IoU; ``ap`` (with ``ap_thresholds``) for mAP per resample;
     ``constant_m``: the constant-range predictor scored on the same detections (depth models only)."""
     flights, flight_of_frame = frame_flights(keys)
-    weights = draw(len(flights), samples, seed)
+    drawn = draw(len(flights), samples, seed)
+    # A resample is a multiset of flights: with few flights many repeat (5 flights: at most 126 distinct), so
+    # each distinct one is scored once and copied back to its resamples.
+    weights, inverse = np.unique(drawn, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
     gt_flight, det_flight = flight_of_frame[gt_frame], flight_of_frame[det_frame]
     common = dict(gt_labels=gt_labels, gt_range=gt_range, gt_flight=gt_flight, det_labels=det_labels,
                   det_scores=det_scores, det_flight=det_flight, det_match=det_match, t_c=t_c,
@@ -210,13 +229,13 @@ def run_bootstrap(*, gt_labels, gt_range, gt_frame, keys, det_labels, det_scores
         values = {k: v for k, v in values.items() if k == "recall_per_bin"}
     elif constant_m is not None and np.isfinite(constant_m):
         const_tally = tally(det_depth=np.full(len(det_scores), constant_m), **common)
-        values["fitness_constant"] = resample_scores(const_tally, weights)["fitness"]
-        whole = resample_scores(const_tally, np.ones((1, len(flights))))["fitness"][0]
-        point["fitness_constant"] = round(float(whole), 6)
+        values["fitness_constant"] = best_points(const_tally, weights)[0]
+        point["fitness_constant"] = round(float(best_points(const_tally, np.ones((1, len(flights))))[0][0]), 6)
         # MALE on the same objects as the model's: at the model's operating point of each resample
-        values["male_constant"] = resample_scores(const_tally, weights, at=(scores["k"], scores["t"]))["male"]
+        values["male_constant"] = scores_at(const_tally, weights, scores["k"], scores["t"])["male"]
     if ap is not None:
         maps = [mean_ap(average_precision(ap, row[flight_of_frame]), ap_thresholds) for row in weights]
         for key in ("map", "map50"):
             values[key] = np.array([np.nan if m[key] is None else m[key] for m in maps])
-    return Bootstrap(seed, flights, weights, values, point)
+    values = {k: v[inverse] for k, v in values.items()}
+    return Bootstrap(seed, flights, drawn, values, point)
