@@ -47,7 +47,7 @@ def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None
         if kind not in KINDS:
             raise AOTFormatError(f"{where}: unknown kind {kind!r} (known: {', '.join(KINDS)})", file=file)
         allowed = set(COMMON) | set(KINDS[kind]) | set(OPTIONAL)
-        missing = sorted(set(COMMON) | set(KINDS[kind]) - set(c))
+        missing = sorted((set(COMMON) | set(KINDS[kind])) - set(c))
         extra = sorted(set(c) - allowed)
         if missing or extra:
             raise AOTFormatError(f"{where}: missing key(s) {missing}, unknown key(s) {extra}", file=file)

@@ -130,9 +130,11 @@ def write_per_range(metrics: dict[str, dict], variants: list[str], out_dir: str 
         per = metrics[v]["per_bin"]
         x = np.arange(NUM_CLASSES) * BIN_WIDTH_M + BIN_WIDTH_M / 2 + (i - len(drawn) / 2) * 3.0   # side by side
         for ax, key in ((ax_male, "male"), (ax_rec, "recall")):
-            y = np.array([np.nan if per[lab].get(key) is None else per[lab][key] for lab in LABELS], float)
-            lo = np.array([np.nan if per[lab].get(f"{key}_lo") is None else per[lab][f"{key}_lo"] for lab in LABELS])
-            hi = np.array([np.nan if per[lab].get(f"{key}_hi") is None else per[lab][f"{key}_hi"] for lab in LABELS])
+            def col(name: str) -> np.ndarray:
+                return np.array([np.nan if (per.get(lab) or {}).get(name) is None else per[lab][name]
+                                 for lab in LABELS], np.float64)
+
+            y, lo, hi = col(key), col(f"{key}_lo"), col(f"{key}_hi")
             err = np.vstack([np.nan_to_num(y - lo), np.nan_to_num(hi - y)])
             ax.errorbar(x, y, yerr=err, fmt="o-", ms=3, lw=1, capsize=2, color=f"C{i % 10}", label=v)
     ax_male.set_ylabel("MALE [m]")

@@ -51,7 +51,11 @@ class EvaluateConfig:
         return np.linspace(g.start, g.stop, g.num)
 
 
-def _names(value: Any, where: str, file: str, known: set[str] | None = None) -> tuple[str, ...]:
+def _names(value: Any, where: str, file: str, known: set[str] | None = None,
+           default: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """A list of names (absent: ``default``; null: none)."""
+    if value is _ABSENT:
+        return default
     if value is None:
         return ()
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
@@ -63,18 +67,25 @@ def _names(value: Any, where: str, file: str, known: set[str] | None = None) -> 
     return tuple(value)
 
 
+_ABSENT = object()
+
+
 def evaluate_config(section: Any, *, variants: set[str] | None = None, file: str = "params.yaml") -> EvaluateConfig:
     """``variants``: the registry's names, which ``interpolate_variants`` must come from (None: not checked)."""
     from pipeline.interpolation import INTERPOLATIONS
 
     where = "evaluate"
+    section = dict(section or {})
+    for key in ("interpolations", "interpolate_variants"):   # config_from_section builds absent fields from None
+        section.setdefault(key, _ABSENT)
     cfg = config_from_section(EvaluateConfig, section, where, file=file, nested={
         "iou_thresholds": lambda v: config_from_section(IouGrid, v, f"{where}.iou_thresholds", file=file),
         "centre": lambda v: config_from_section(CentreRadius, v, f"{where}.centre", file=file),
         "bootstrap": lambda v: config_from_section(BootstrapConfig, v, f"{where}.bootstrap", file=file),
-        "interpolations": lambda v: _names(v, f"{where}.interpolations", file,
-                                           set(INTERPOLATIONS) - {"none"}),
-        "interpolate_variants": lambda v: _names(v, f"{where}.interpolate_variants", file, variants),
+        "interpolations": lambda v: _names(v, f"{where}.interpolations", file, set(INTERPOLATIONS) - {"none"},
+                                           EvaluateConfig.interpolations),
+        "interpolate_variants": lambda v: _names(v, f"{where}.interpolate_variants", file, variants,
+                                                 EvaluateConfig.interpolate_variants),
     })
     g = cfg.iou_thresholds
     if not (0 < g.start <= g.stop <= 1 and g.num >= 1 and (g.num > 1 or g.start == g.stop)):
