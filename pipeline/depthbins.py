@@ -25,7 +25,3 @@ def bin_index(range_m: np.ndarray | float) -> np.ndarray:
     known = np.isfinite(d)
     idx = np.clip(np.floor((np.where(known, d, 0.0) - D_MIN_M) / BIN_WIDTH_M), 0, NUM_BINS).astype(np.int64)
     return np.where(known, idx, -1)
-
-
-def bin_centre(index: np.ndarray | int) -> np.ndarray:
-    return CENTRES_M[np.asarray(index, dtype=np.int64)]

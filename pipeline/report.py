@@ -232,6 +232,9 @@ def render_report(
         to_markdown(results),
         _sources(results),
         "",
+        _bootstrap_line(metrics, bootstrap) + " Bold: the best, where distinguishable from the runner-up "
+        "(their paired difference's interval excludes 0).",
+        "",
         "Operating points of the Fitness score (the arg-max over t_c and t_IoU):",
         "",
         *_operating_points(metrics, variants),
@@ -269,6 +272,8 @@ def render_report(
         "",
         to_markdown(interp),
         _sources(interp),
+        "",
+        _bootstrap_line(metrics, bootstrap),
         "",
         "## Table 3: runtime (paper table 02_performance)",
         "",
