@@ -121,7 +121,8 @@ def write_per_range(metrics: dict[str, dict], variants: list[str], out_dir: str 
                 continue
             rows.append([v, label, int(b * BIN_WIDTH_M)] + [
                 "" if r.get(k) is None else _num(r[k], 4)
-                for k in ("male", "male_lo", "male_hi", "recall", "recall_lo", "recall_hi")] + [r["pairs"], r["truths"]])
+                for k in ("male", "male_lo", "male_hi", "recall", "recall_lo", "recall_hi")]
+                + [r["pairs"], r["truths"]])
     _write_csv(out / PER_RANGE_CSV, ["variant", "bin", "bin_m", "male_m", "male_lo_m", "male_hi_m", "recall",
                                      "recall_lo", "recall_hi", "pairs", "truths"], rows)
     fig, (ax_male, ax_rec) = plt.subplots(1, 2, figsize=(12, 4.5))

@@ -11,7 +11,7 @@ import pytest
 from pipeline.aot.classes import CLASSES
 from pipeline.comparisons import paired, values
 from pipeline.metrics.ap import ap_inputs, average_precision, mean_ap
-from pipeline.metrics.bootstrap import draw, flight_of_key, run_bootstrap
+from pipeline.metrics.bootstrap import draw, flight_of_key, frame_flights, run_bootstrap
 from pipeline.metrics.coco import coco_map
 from pipeline.metrics.detections import detections_from_table
 from pipeline.metrics.evaluate import run_evaluation
@@ -40,6 +40,9 @@ def _boot(gt, table, samples=200, seed=0, constant=None):
 
 def test_flight_of_key_and_draws():
     assert flight_of_key("part3_abc123_000042") == "abc123"
+    # part3 re-records a flight of part1 under the same id: one flight, resampled as one
+    flights, index = frame_flights(("part1_abc_000001", "part3_abc_000002", "part1_b_000001"))
+    assert flights == ["abc", "b"] and index.tolist() == [0, 0, 1]
     w = draw(4, 50, 0)
     assert w.shape == (50, 4) and (w.sum(axis=1) == 4).all()
     assert np.array_equal(w, draw(4, 50, 0)) and not np.array_equal(w, draw(4, 50, 1))

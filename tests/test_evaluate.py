@@ -148,7 +148,8 @@ def test_stage_outputs_are_deterministic(tmp_path):
     assert outputs[("a", "2d_only")] == outputs[("b", "2d_only")]
     m = json.loads((tmp_path / "a" / "metrics" / "cls_sa_sl1.json").read_text())
     assert set(m["interpolation"]) == {"equiangular", "sinfit"} and m["fitness"] == 1.0
-    assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k not in ("interpolation", "by_matching", "per_bin"))
+    nested = ("interpolation", "by_matching", "per_bin")
+    assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k not in nested)
     # one test flight: every resample is the whole split, the interval is the point
     assert (m["fitness_lo"], m["fitness_hi"], m["bootstrap_flights"]) == (1.0, 1.0, 1)
     assert m["frames_evaluated"] == 3 and m["frames_quarantined"] == 0

@@ -2,9 +2,10 @@
 not independent), for Fitness (its operating point recomputed in every resample), mAP, MALE, per-bin MALE and
 per-bin recall, plus the same numbers of the constant-range predictor on the same detections.
 
-Speed: the per-frame matching is done once; a resample drawn several times is scored once. Every count that Fitness, MALE and recall need is a sum over flights,
-so each is tallied once per flight (``FlightTallies``); a resample is a vector of flight multiplicities and its
-counts are one product with it. Only mAP needs a sort, which is done once too (``pipeline.metrics.ap``).
+Speed: the per-frame matching is done once, and a resample drawn several times is scored once. Every count that
+Fitness, MALE and recall need is a sum over flights, so each is tallied once per flight (``FlightTallies``); a
+resample is a vector of flight multiplicities and its counts are one product with it. Only mAP needs a sort,
+which is done once too (``pipeline.metrics.ap``).
 
 The draws depend only on (seed, samples, the sorted flight ids), so every variant evaluated on the same split gets
 the same resamples and two variants can be compared resample by resample (paired differences).
