@@ -103,7 +103,7 @@ def run_evaluation(
     if with_map:
         summary.update({k: _round(v) for k, v in coco_map(gt, det).items()})
     coco_matches = matches if matching == "iou" and np.array_equal(t_iou, IOU_THRESHOLDS) else None
-    if with_map and matching == "centre":
+    if matching == "centre":
         # AP with the centre criterion in place of IoU (COCO's accumulation otherwise)
         centre_ap = average_precision(ap_inputs(gt.labels, gt.obj_frame, det.labels, det.frame, det.scores,
                                                 matches, n_cls), np.ones(len(gt.keys)))

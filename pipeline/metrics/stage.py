@@ -93,7 +93,8 @@ def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predic
         metrics["fitness_constant"] = main.bootstrap.point.get("fitness_constant")
     # REPORT.md shows both matchings for every variant: the other one, without bootstrap
     other = next(m for m in MATCHINGS if m != cfg.matching)
-    alt = run_evaluation(table, gt, has_depth=has_depth, matching=other, **common).summary
+    alt = run_evaluation(table, gt, has_depth=has_depth, matching=other, with_map=False, **common).summary
+    alt["map"] = main.summary.get("map")    # COCO's mAP is IoU-based whatever the matching
     metrics["by_matching"] = {cfg.matching: {k: main.summary.get(k) for k in OTHER_MATCHING_SCALARS},
                               other: {k: alt.get(k) for k in OTHER_MATCHING_SCALARS}}
     boot_json = {"variant": variant, "split": cfg.split, "matching": cfg.matching, **main.bootstrap.to_json()}
