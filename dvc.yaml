@@ -246,9 +246,7 @@ stages:
     params:
       - tables
       - download
-      - variants
-      - evaluate.split
-      - evaluate.interpolate_variants
+      - variants                  # the rows, and which variants trained with the detector frozen
       - profile
       - train.trainable
     outs:
