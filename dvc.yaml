@@ -182,10 +182,13 @@ stages:
         - pipeline/interpolation.py
         - pipeline/depthbins.py
         - pipeline/predictions.py
+        - pipeline/__init__.py
+        - stages/__init__.py
         - pipeline/params.py
         - pipeline/errors.py
+        - pipeline/hashing.py
         - pipeline/aot
-        - pipeline/shards/manifest.py
+        - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
         - results/predictions/${key}
         - data/curated/frames.parquet
         - data/curated/objects.parquet
@@ -231,6 +234,8 @@ stages:
       - stages/tables.py
       - pipeline/tables.py
       - pipeline/report.py
+      - pipeline/__init__.py
+      - stages/__init__.py
       - pipeline/claims.py
       - pipeline/claims.yaml
       - pipeline/comparisons.py
@@ -238,6 +243,9 @@ stages:
       - pipeline/depthbins.py
       - pipeline/interpolation.py
       - pipeline/params.py
+      - pipeline/errors.py
+      - pipeline/metrics                 # the bootstrap's interval rule (pipeline/comparisons.py)
+      - pipeline/aot
       - results/metrics
       - results/bootstrap
       - results/runtime
