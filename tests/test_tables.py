@@ -192,3 +192,22 @@ def test_report_sets_each_depth_model_against_the_constant_predictor():
     assert "| sigmoid_sl1 | 30.0 m | 120.0 m (310 m) | 0.25 | 40 | `results/metrics/sigmoid_sl1.json` |" in report
     # variants without a constant baseline in their metrics are not listed
     assert "| direct_sl1 | 52.7 m | " not in report
+
+
+def test_intervals_in_markdown_csv_and_the_optional_pm_latex():
+    from pipeline.tables import Cell
+
+    cell = Cell(0.5, "percent", lo=0.45, hi=0.57)
+    assert cell.latex() == r"\SI{50.0}{\percent}" and cell.latex(pm=True) == r"\SI{50.0 \pm 6.0}{\percent}"
+    assert cell.markdown() == "50.0 % [45.0, 57.0]"
+    assert Cell(None, "meter", lo=1.0, hi=2.0).markdown() == "--" and Cell(3.0, "meter").latex(pm=True) == \
+        r"\SI{3.0}{\meter}"
+    metrics = {"ordinal": {"split": "test", "fitness": 0.5, "fitness_lo": 0.45, "fitness_hi": 0.57, "map": 0.3,
+                           "male": 40.0, "male_lo": 35.5, "male_hi": 44.0}}
+    table = build_tables(TableInputs(metrics=metrics))[0]
+    rows = list(csv.reader(io.StringIO(to_csv(table))))
+    assert rows[0][3:6] == ["fitness_percent", "fitness_percent_lo", "fitness_percent_hi"]
+    ordinal = next(r for r in rows if r[2] == "ordinal")
+    assert ordinal[3:] == ["50.0", "45.0", "57.0", "30.0", "", "", "40.0", "35.5", "44.0"]
+    assert r"\SI{50.0 \pm 6.0}{\percent}" in to_latex(table, pm=True)
+    assert r"\pm" not in to_latex(table)            # the default keeps the paper's layout
