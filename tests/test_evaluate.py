@@ -84,6 +84,14 @@ def test_cli_json_and_human_readable(tmp_path, capsys):
     assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur)]) == 0
     text = capsys.readouterr().out
     assert "Fitness       100.0 % at t_c 0.21, t_IoU 0.50" in text and "MALE          0.0 m" in text
+    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur), "--matching", "centre",
+                     "--params", str(tmp_path / "none.yaml")]) == 2
+    assert "none.yaml" in capsys.readouterr().err
+    params = tmp_path / "params.yaml"
+    params.write_text("evaluate: {centre: {radius_px: 4.0, radius_factor: 0.0}}\n")
+    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur), "--matching", "centre",
+                     "--params", str(params)]) == 0
+    assert "Fitness       100.0 % at t_c 0.21, centre matching" in capsys.readouterr().out
 
 
 def test_cli_interpolation_moves_depth(tmp_path, capsys):

@@ -211,3 +211,20 @@ def test_intervals_in_markdown_csv_and_the_optional_pm_latex():
     assert ordinal[3:] == ["50.0", "45.0", "57.0", "30.0", "", "", "40.0", "35.5", "44.0"]
     assert r"\SI{50.0 \pm 6.0}{\percent}" in to_latex(table, pm=True)
     assert r"\pm" not in to_latex(table)            # the default keeps the paper's layout
+
+
+def test_provenance_from_the_keys_that_exist():
+    from pipeline.report import describe_runtime, describe_source
+
+    s3 = {"download": {"source": "s3", "s3": {"bucket": "b", "parts": ["part1"], "profile": None}}}
+    assert "anonymous requests" in describe_source(s3)
+    s3["download"]["s3"]["profile"] = "research"
+    assert "signed with AWS profile 'research'" in describe_source(s3)
+    local = {"download": {"source": "local", "out": "data/raw", "local": {"root": "/mnt/aot", "parts": ["part1"]}}}
+    assert describe_source(local) == "a local AOT copy (root aot): part1"
+    local["download"]["local"]["root"] = None
+    assert "at download.out (data/raw)" in describe_source(local)
+    lines = describe_runtime({"2d_only": {"variant": "2d_only", "device": "cpu", "machine": "box", "threads": 2},
+                              "old": {"device": "cuda"}})
+    assert "| 2d_only | 2d_only | cpu | -- | -- | box | 2 | -- |" in lines[2]
+    assert lines[3].startswith("| old | -- | cuda |")
