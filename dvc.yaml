@@ -2,6 +2,13 @@
 plots:
   - results/figures/01_class_histograms.png
   - results/figures/02_depth_histograms.png
+  # MALE and detection recall per 100 m bin of every variant with 95 % flight-bootstrap intervals (stage tables)
+  - results/per_range/per_range.png
+  - results/per_range/per_range.csv:
+      template: linear
+      x: bin_m
+      y: male_m
+      title: MALE per 100 m bin (every variant)
 # deps: every project file a stage's module imports (directly, lazily inside functions, or through a package
 # __init__) is listed, as the file or a folder above it; params: every params.yaml section its code reads.
 # tests/test_dvc_deps.py checks both, so a change of e.g. pipeline/depthbins.py re-runs every stage it feeds.
@@ -251,24 +258,28 @@ stages:
         - pipeline/interpolation.py
         - pipeline/depthbins.py
         - pipeline/predictions.py
-        - stages/__init__.py
         - pipeline/__init__.py
+        - stages/__init__.py
         - pipeline/params.py
         - pipeline/errors.py
+        - pipeline/hashing.py
         - pipeline/aot
+        - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
         - results/predictions/${key}
-        - data/shards/${evaluate.split}/manifest.json   # the frames that were predicted (quarantine excluded)
         - data/curated/frames.parquet
         - data/curated/objects.parquet
         - data/curated/splits.csv
+        - data/shards/${evaluate.split}/manifest.json   # the predicted frames (quarantined ones left out)
       params:
         - evaluate
-        - variants.${key}.depth
+        - variants
       metrics:
         - results/metrics/${key}.json:
             cache: false
       outs:
         - results/plots/${key}/evaluation.json:    # everything `aotdepth evaluate --json` prints
+            cache: false
+        - results/bootstrap/${key}.json:          # every flight resample's values (paired comparisons)
             cache: false
       plots:
         - results/plots/${key}/f1_comb.csv:
@@ -299,20 +310,33 @@ stages:
       - stages/tables.py
       - pipeline/tables.py
       - pipeline/report.py
-      - stages/__init__.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/interpolation.py
+      - stages/__init__.py
+      - pipeline/claims.py
+      - pipeline/claims.yaml
+      - pipeline/comparisons.py
+      - pipeline/plots.py
       - pipeline/depthbins.py
+      - pipeline/interpolation.py
+      - pipeline/params.py
+      - pipeline/errors.py
+      - pipeline/metrics                 # the bootstrap's interval rule (pipeline/comparisons.py)
+      - pipeline/aot
       - results/metrics
+      - results/bootstrap
       - results/runtime
       - results/figures
       - results/datasheet.md
     params:
       - tables
       - download
+      - variants                  # the rows, and which variants trained with the detector frozen
+      - profile
+      - train.trainable
     outs:
       - results/tables:
           cache: false
       - results/REPORT.md:
+          cache: false
+      - results/per_range:
           cache: false

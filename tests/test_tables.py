@@ -141,12 +141,13 @@ def test_csv_and_markdown_agree_with_latex(drop):
         latex_rows = [_split_cells(r) for r in _body(to_latex(table)).splitlines()]
         csv_rows = list(csv.reader(io.StringIO(to_csv(table))))
         md_rows = [[c.strip() for c in ln.strip("|").split("|")] for ln in to_markdown(table).splitlines()[2:]]
-        assert list(csv_rows[0]) == list(table.csv_header)
+        assert list(csv_rows[0]) == table.csv_columns
+        step = 3 if table.intervals else 1     # value, its interval's low and high end
         assert len(latex_rows) == len(csv_rows) - 1 == len(md_rows) == len(table.rows)
         n_labels = len(table.rows[0].labels)
         for lx, cs, md, row in zip(latex_rows, csv_rows[1:], md_rows, table.rows):
             values_latex = [_numbers_from_latex(c) for c in lx[n_labels:]]
-            values_csv = cs[n_labels + 1:]
+            values_csv = cs[n_labels + 1::step]
             assert values_latex == values_csv
             assert cs[n_labels] == row.variant
             for lc, mc, cc in zip(lx[n_labels:], md[n_labels:], values_csv):
@@ -156,7 +157,7 @@ def test_csv_and_markdown_agree_with_latex(drop):
                     assert mc.strip("*").replace(",", "").startswith(cc)
         if drop and table.name == "00_results":
             missing = [r for r in csv_rows[1:] if r[2] in drop]
-            assert missing and all(r[3:] == ["", "", ""] for r in missing)
+            assert missing and all(r[3:] == [""] * 9 for r in missing)
 
 
 def test_ties_are_all_bold_and_missing_tables_print_dashes():
@@ -191,3 +192,39 @@ def test_report_sets_each_depth_model_against_the_constant_predictor():
     assert "| sigmoid_sl1 | 30.0 m | 120.0 m (310 m) | 0.25 | 40 | `results/metrics/sigmoid_sl1.json` |" in report
     # variants without a constant baseline in their metrics are not listed
     assert "| direct_sl1 | 52.7 m | " not in report
+
+
+def test_intervals_in_markdown_csv_and_the_optional_pm_latex():
+    from pipeline.tables import Cell
+
+    cell = Cell(0.5, "percent", lo=0.45, hi=0.57)
+    assert cell.latex() == r"\SI{50.0}{\percent}" and cell.latex(pm=True) == r"\SI{50.0 \pm 6.0}{\percent}"
+    assert cell.markdown() == "50.0 % [45.0, 57.0]"
+    assert Cell(None, "meter", lo=1.0, hi=2.0).markdown() == "--" and Cell(3.0, "meter").latex(pm=True) == \
+        r"\SI{3.0}{\meter}"
+    metrics = {"ordinal": {"split": "test", "fitness": 0.5, "fitness_lo": 0.45, "fitness_hi": 0.57, "map": 0.3,
+                           "male": 40.0, "male_lo": 35.5, "male_hi": 44.0}}
+    table = build_tables(TableInputs(metrics=metrics))[0]
+    rows = list(csv.reader(io.StringIO(to_csv(table))))
+    assert rows[0][3:6] == ["fitness_percent", "fitness_percent_lo", "fitness_percent_hi"]
+    ordinal = next(r for r in rows if r[2] == "ordinal")
+    assert ordinal[3:] == ["50.0", "45.0", "57.0", "30.0", "", "", "40.0", "35.5", "44.0"]
+    assert r"\SI{50.0 \pm 6.0}{\percent}" in to_latex(table, pm=True)
+    assert r"\pm" not in to_latex(table)            # the default keeps the paper's layout
+
+
+def test_provenance_from_the_keys_that_exist():
+    from pipeline.report import describe_runtime, describe_source
+
+    s3 = {"download": {"source": "s3", "s3": {"bucket": "b", "parts": ["part1"], "profile": None}}}
+    assert "anonymous requests" in describe_source(s3)
+    s3["download"]["s3"]["profile"] = "research"
+    assert "signed with AWS profile 'research'" in describe_source(s3)
+    local = {"download": {"source": "local", "out": "data/raw", "local": {"root": "/mnt/aot", "parts": ["part1"]}}}
+    assert describe_source(local) == "a local AOT copy (root aot): part1"
+    local["download"]["local"]["root"] = None
+    assert "at download.out (data/raw)" in describe_source(local)
+    lines = describe_runtime({"2d_only": {"variant": "2d_only", "device": "cpu", "machine": "box", "threads": 2},
+                              "old": {"device": "cuda"}})
+    assert "| 2d_only | 2d_only | cpu | -- | -- | box | 2 | -- |" in lines[2]
+    assert lines[3].startswith("| old | -- | cuda |")
