@@ -15,12 +15,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import polars as pl
 import yaml
 
 from pipeline import depthbins
 from pipeline.aot.classes import CLASSES
+from pipeline.curation.divergence import js_divergence
+from pipeline.errors import AOTFormatError
 from pipeline.figures import SPLITS, class_counts, depth_counts
 
 # Sections of params.yaml that shape the curated data (others, e.g. training, do not).
@@ -36,27 +37,33 @@ def sha256_of(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def js_divergence(p_counts: np.ndarray, q_counts: np.ndarray) -> float | None:
-    """Jensen-Shannon divergence in bits of two histograms (counts or weights); None if either is empty."""
-    p, q = np.asarray(p_counts, dtype=np.float64), np.asarray(q_counts, dtype=np.float64)
-    if p.sum() <= 0 or q.sum() <= 0:
-        return None
-    p, q = p / p.sum(), q / q.sum()
-    m = 0.5 * (p + q)
-
-    def kl(a: np.ndarray) -> float:
-        nz = a > 0
-        return float(np.sum(a[nz] * np.log2(a[nz] / m[nz])))
-
-    return max(0.0, 0.5 * kl(p) + 0.5 * kl(q))
-
-
 def split_balance(objects_by_split: Mapping[str, pl.DataFrame]) -> dict[str, dict[str, float | None]]:
     """``{"class": {"train-val": jsd, ...}, "depth": {...}}`` over every pair of splits."""
     hists = {"class": {s: class_counts(objects_by_split[s]) for s in SPLITS},
              "depth": {s: depth_counts(objects_by_split[s]) for s in SPLITS}}
     return {name: {f"{a}-{b}": js_divergence(h[a], h[b]) for a, b in itertools.combinations(SPLITS, 2)}
             for name, h in hists.items()}
+
+
+def cross_part_flights(splits: pl.DataFrame) -> dict[str, int]:
+    """Flight IDs recorded by more than one part (camera) per split; refuses a flight ID split across splits."""
+    per_id = splits.group_by("flight_id").agg(pl.col("part").n_unique().alias("parts"),
+                                              pl.col("split").unique().sort().alias("splits"))
+    broken = per_id.filter(pl.col("splits").list.len() > 1).sort("flight_id")
+    if broken.height:
+        fid, where = broken["flight_id"][0], ", ".join(broken["splits"][0].to_list())
+        raise AOTFormatError(f"flight {fid} is in several splits ({where}): one flight id must get one split",
+                             file="splits.csv", record=f"flight_id {fid}")
+    cross = per_id.filter(pl.col("parts") > 1).with_columns(pl.col("splits").list.first().alias("split"))
+    return {s: int((cross["split"] == s).sum()) for s in SPLITS}
+
+
+def cross_part_section(splits: pl.DataFrame) -> list[str]:
+    counts = cross_part_flights(splits)
+    return ["## Flights recorded by several cameras", "",
+            "Flight ids present in more than one part (AOT's part3 is camera 1 and re-records flights of part1 and "
+            "part2). The split is by flight id, so every part of such a flight is in the same split (checked).", "",
+            *_table(["split", "cross-part flights"], [[s, counts[s]] for s in SPLITS]), ""]
 
 
 def _table(header: list[str], rows: list[list[Any]]) -> list[str]:
@@ -106,6 +113,8 @@ def render_datasheet(
                      with_range.height, beyond, len(manifests[s]["shards"])])
     lines += _table(["split", "flights", "frames", "quarantined frames", "objects", "objects with range",
                      "of which >= 700 m", "shards"], rows) + [""]
+
+    lines += cross_part_section(splits)
 
     lines += ["## Objects per class", ""]
     counts = {s: class_counts(objects_by_split[s]) for s in SPLITS}
@@ -199,7 +208,7 @@ def write_datasheet(
     text = render_datasheet(
         objects_by_split=objects_by_split,
         frames_by_split={s: manifests[s]["samples"] for s in SPLITS},
-        flights_by_split={s: int((splits["split"] == s).sum()) for s in SPLITS},
+        flights_by_split={s: splits.filter(pl.col("split") == s)["flight_id"].n_unique() for s in SPLITS},
         manifests=manifests, label_fixes=label_fixes, splits=splits, params=params, hashes=hashes,
     )
     Path(path).parent.mkdir(parents=True, exist_ok=True)

@@ -17,7 +17,7 @@ FLIGHT_A = "a" * 31 + "1"
 FLIGHT_B = "b" * 31 + "2"
 FLIGHT_C = "c" * 31 + "3"
 FLIGHT_D = "d" * 31 + "4"
-# (part, flight_id, split); FLIGHT_A repeats in two parts, as real flight ids can.
+# (part, flight_id, split); FLIGHT_A is in two parts (two cameras recording one flight), in one split.
 FLIGHTS = [
     ("part1", FLIGHT_A, "train"),
     ("part1", FLIGHT_B, "val"),

@@ -9,7 +9,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.datasheet import js_divergence, split_balance, write_datasheet
+from pipeline.datasheet import cross_part_flights, js_divergence, split_balance, write_datasheet
+from pipeline.errors import AOTFormatError
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import FLIGHT_A, image_path, make_tree
 
@@ -46,8 +47,8 @@ def test_js_divergence():
 
 def test_split_counts_match_the_shards(sheet):
     rows = {r[0]: r for r in table_rows(sheet["text"], "Splits")}
-    # train: 3 flights, 15 curated frames, one quarantined
-    assert rows["train"][1:4] == ["3", "14", "1"]
+    # train: 2 flight ids (FLIGHT_A in two parts, FLIGHT_D), 15 curated frames, one quarantined
+    assert rows["train"][1:4] == ["2", "14", "1"]
     assert rows["val"][1:4] == ["1", "5", "0"] and rows["test"][1:4] == ["1", "5", "0"]
     objects = pl.read_parquet(sheet["curated"] / "objects.parquet").join(
         pl.read_csv(sheet["curated"] / "splits.csv"), on=["part", "flight_id"])
@@ -91,3 +92,13 @@ def test_split_balance_is_zero_for_identical_splits():
                      schema={"class": pl.String, "range_m": pl.Float64})
     b = split_balance({"train": o, "val": o, "test": pl.concat([o, o])})
     assert all(math.isclose(v, 0.0, abs_tol=1e-12) for h in b.values() for v in h.values())
+
+
+def test_cross_part_flights_shown_and_a_split_flight_refused(sheet):
+    rows = {r[0]: r[1] for r in table_rows(sheet["text"], "Flights recorded by several cameras")}
+    assert rows == {"train": "1", "val": "0", "test": "0"}  # FLIGHT_A: part1 and part2, both train
+    splits = pl.read_csv(sheet["curated"] / "splits.csv")
+    broken = splits.with_columns(pl.when((pl.col("part") == "part2") & (pl.col("flight_id").str.starts_with("a")))
+                                 .then(pl.lit("test")).otherwise(pl.col("split")).alias("split"))
+    with pytest.raises(AOTFormatError, match="aaaa.*several splits"):
+        cross_part_flights(broken)

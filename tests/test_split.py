@@ -42,6 +42,7 @@ def test_partition_of_the_flights_within_one_flight_of_60_20_20(n, seed, strateg
     assignment, report = assign_splits(frames, objects, strategy=strategy, seed=seed, candidates=5)
     flights = set(zip(frames.column("part").to_pylist(), frames.column("flight_id").to_pylist()))
     assert set(assignment) == flights and set(assignment.values()) <= set(SPLITS)
+    assert len(flights) == n  # these tables have no flight id in two parts: ids and (part, id) coincide
     for split, frac in zip(SPLITS, (0.6, 0.2, 0.2)):
         count = sum(1 for s in assignment.values() if s == split)
         assert abs(count - frac * n) < 1 and report["flights"][split] == count
@@ -78,6 +79,48 @@ def test_pinned_file_is_reused_and_checked(tmp_path: Path):
         assign_splits(frames, objects, pinned=pinned)
     pinned.write_text("part,flight_id,split\npart1,x,holdout\n")
     with pytest.raises(AOTFormatError, match="holdout"):
+        assign_splits(frames, objects, pinned=pinned)
+
+
+def cross_part_tables(n_flights: int, shared_every: int = 2):
+    """``n_flights`` flight ids in part1/part2; every ``shared_every``-th is also recorded in part3 (camera 1)."""
+    frames, objects = (t.to_pylist() for t in tables(n_flights))
+    for f in list(frames):
+        if int(f["flight_id"], 16) % shared_every == 0:
+            frames.append({**f, "part": "part3"})
+    for o in list(objects):
+        if int(o["flight_id"], 16) % shared_every == 0:
+            objects.append({**o, "part": "part3"})
+    return pa.Table.from_pylist(frames, schema=FRAMES), pa.Table.from_pylist(objects, schema=CURATED_OBJECTS)
+
+
+@pytest.mark.parametrize("strategy", ["random", "balanced"])
+def test_a_flight_in_two_parts_never_lands_in_two_splits(strategy):
+    frames, objects = cross_part_tables(20)
+    for seed in range(10):
+        assignment, report = assign_splits(frames, objects, strategy=strategy, seed=seed, candidates=5)
+        by_id: dict[str, set[str]] = {}
+        for (_, fid), split in assignment.items():
+            by_id.setdefault(fid, set()).add(split)
+        assert all(len(s) == 1 for s in by_id.values())
+        # the fractions count flight ids (20), not (part, flight_id) rows (30)
+        assert report["flights"] == {"train": 12, "val": 4, "test": 4}
+        assert sum(report["flight_parts"].values()) == frames.num_rows == 30
+        assert sum(report["cross_part_flights"].values()) == 10
+        assert sum(1 for p, _ in assignment if p == "part3") == 10
+
+
+def test_pinned_refuses_a_list_that_splits_one_flight_id(tmp_path: Path):
+    frames, objects = cross_part_tables(10)
+    given_, _ = assign_splits(frames, objects, strategy="random", seed=1)
+    pinned = tmp_path / "pinned.csv"
+    write_splits_csv(pinned, given_)
+    got, _ = assign_splits(frames, objects, pinned=pinned)
+    assert got == given_
+    fid = next(f for p, f in given_ if p == "part3")
+    other = next(s for s in SPLITS if s != given_[("part3", fid)])
+    write_splits_csv(pinned, {**given_, ("part3", fid): other})
+    with pytest.raises(AOTFormatError, match=f"flight {fid} is split across splits"):
         assign_splits(frames, objects, pinned=pinned)
 
 

@@ -1,13 +1,19 @@
 """Flights -> train / val / test (60/20/20 by flight, seeded); no flight in two splits.
 
+A flight is a flight ID, across parts: AOT's parts are cameras (part3, camera 1, re-records flights of part1 and
+part2 under the same ID), so every (part, flight_id) of one flight ID gets the same split -- the same encounter
+seen by two cameras never lands in train and test. The fractions count flight IDs; ``splits.csv`` still lists
+each (part, flight_id).
+
 - ``random``: one seeded permutation of the sorted flights; the first 60 % train, next 20 % val, rest test.
   Split sizes by largest remainder, so each is within one flight of its target.
 - ``balanced``: ``candidates`` seeded permutations (the first is ``random``'s); keeps the one whose class and
   depth-bin distributions differ least between the splits. Divergence: for classes and for depth bins
   (:func:`pipeline.depthbins.bin_index` of the known ranges) the mean over splits of the Jensen-Shannon
   divergence (base 2, in [0, 1]) between the split's distribution and the pooled one; the score is their sum.
-- ``pinned``: a CSV ``part,flight_id,split`` reused as given (e.g. the paper's own list); every flight of the
-  data must be in it, extra rows are ignored (and counted).
+- ``pinned``: a CSV ``part,flight_id,split`` reused as given (e.g. the paper's own list); every (part, flight_id)
+  of the data must be in it, extra rows are ignored (and counted); a list that puts two parts of one flight ID in
+  different splits is refused, naming it.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import numpy as np
 import pyarrow as pa
 
 from pipeline.aot import CLASSES
+from pipeline.curation.divergence import js_score
 from pipeline.depthbins import NUM_CLASSES, bin_index
 from pipeline.errors import AOTFormatError
 
@@ -42,38 +49,41 @@ def flights_of(frames: pa.Table) -> list[Flight]:
     return sorted(set(zip(frames.column("part").to_pylist(), frames.column("flight_id").to_pylist())))
 
 
-def flight_histograms(flights: list[Flight], objects: pa.Table) -> tuple[np.ndarray, np.ndarray]:
-    """Per flight: object counts per class (n, 6) and per depth bin of the known ranges (n, 8)."""
-    row = {f: i for i, f in enumerate(flights)}
-    idx = np.array([row[f] for f in zip(objects.column("part").to_pylist(), objects.column("flight_id").to_pylist())],
-                   dtype=np.int64)
+def flight_ids_of(flights: list[Flight]) -> list[str]:
+    """The units of the split: flight IDs, sorted, each once however many parts (cameras) recorded it."""
+    return sorted({fid for _, fid in flights})
+
+
+def cross_part_ids(flights: list[Flight]) -> list[str]:
+    """Flight IDs recorded in more than one part (by more than one camera), sorted."""
+    parts: dict[str, int] = {}
+    for _, fid in flights:
+        parts[fid] = parts.get(fid, 0) + 1
+    return sorted(fid for fid, n in parts.items() if n > 1)
+
+
+def flight_histograms(flight_ids: list[str], objects: pa.Table) -> tuple[np.ndarray, np.ndarray]:
+    """Per flight ID (all its parts together): object counts per class (n, 6) and per depth bin of the known
+    ranges (n, 8)."""
+    row = {f: i for i, f in enumerate(flight_ids)}
+    idx = np.array([row[f] for f in objects.column("flight_id").to_pylist()], dtype=np.int64)
     cls_index = {c: i for i, c in enumerate(CLASSES)}
     cls = np.array([cls_index[c] for c in objects.column("class").to_pylist()], dtype=np.int64)
-    classes = np.zeros((len(flights), len(CLASSES)))
+    classes = np.zeros((len(flight_ids), len(CLASSES)))
     np.add.at(classes, (idx, cls), 1)
     bins = bin_index(objects.column("range_m").to_numpy(zero_copy_only=False).astype(np.float64))
-    depth = np.zeros((len(flights), NUM_CLASSES))
+    depth = np.zeros((len(flight_ids), NUM_CLASSES))
     known = bins >= 0
     np.add.at(depth, (idx[known], bins[known]), 1)
     return classes, depth
 
 
-def _js(p: np.ndarray, q: np.ndarray) -> float:
-    """Jensen-Shannon divergence (base 2) of two count vectors; 1 (the maximum) when one of them is empty."""
-    if p.sum() == 0 or q.sum() == 0:
-        return 1.0 if p.sum() != q.sum() else 0.0
-    p, q = p / p.sum(), q / q.sum()
-    m = (p + q) / 2
-    kl = lambda a: float(np.sum(np.where(a > 0, a * np.log2(np.where(a > 0, a, 1) / np.where(m > 0, m, 1)), 0.0)))
-    return max(0.0, (kl(p) + kl(q)) / 2)
-
-
 def divergence(split_of: np.ndarray, classes: np.ndarray, depth: np.ndarray) -> dict[str, float]:
-    """``split_of[i]`` in {0, 1, 2} for flight i -> class, depth and total divergence between the splits."""
+    """``split_of[i]`` in {0, 1, 2} for flight ID i -> class, depth and total divergence between the splits."""
     out = {}
     for name, hist in (("class", classes), ("depth", depth)):
         pooled = hist.sum(axis=0)
-        out[name] = float(np.mean([_js(hist[split_of == s].sum(axis=0), pooled) for s in range(len(SPLITS))]))
+        out[name] = float(np.mean([js_score(hist[split_of == s].sum(axis=0), pooled) for s in range(len(SPLITS))]))
     out["total"] = out["class"] + out["depth"]
     return out
 
@@ -120,25 +130,21 @@ def assign_splits(
     candidates: int = 200,
     pinned: str | Path | None = None,
 ) -> tuple[dict[Flight, str], dict[str, Any]]:
-    """-> ({flight: split}, report with counts and divergences)."""
+    """-> ({(part, flight_id): split}, report with counts and divergences); one split per flight ID."""
     flights = flights_of(frames)
-    classes, depth = flight_histograms(flights, objects)
+    ids = flight_ids_of(flights)
+    classes, depth = flight_histograms(ids, objects)
     report: dict[str, Any] = {"strategy": strategy, "seed": seed}
     if pinned:
-        given = read_pinned(pinned)
-        absent = [f for f in flights if f not in given]
-        if absent:
-            raise AOTFormatError(f"{len(absent)} flight(s) of the data are not pinned, e.g. {absent[0]}",
-                                 file=str(pinned))
-        split_of = np.array([SPLITS.index(given[f]) for f in flights], dtype=np.int64)
-        report.update(strategy="pinned", pinned_rows_unused=len(set(given) - set(flights)))
+        split_of = _pinned_split_of(pinned, flights, ids)
+        report.update(strategy="pinned", pinned_rows_unused=len(set(read_pinned(pinned)) - set(flights)))
     elif strategy in ("random", "balanced"):
-        sizes = split_sizes(len(flights), fractions)
+        sizes = split_sizes(len(ids), fractions)
         rng = np.random.default_rng(seed)
         n_candidates = 1 if strategy == "random" else max(1, int(candidates))
         best, best_score, best_i = None, None, 0
         for i in range(n_candidates):
-            cand = _from_permutation(rng.permutation(len(flights)), sizes)
+            cand = _from_permutation(rng.permutation(len(ids)), sizes)
             score = divergence(cand, classes, depth)["total"] if n_candidates > 1 else 0.0
             if best is None or score < best_score:
                 best, best_score, best_i = cand, score, i
@@ -146,10 +152,32 @@ def assign_splits(
         report.update(candidates=n_candidates, chosen_candidate=best_i)
     else:
         raise ValueError(f"split strategy {strategy!r} is not random, balanced or a pinned file")
+    split_of_id = dict(zip(ids, split_of.tolist()))
+    cross = cross_part_ids(flights)
     report["divergence"] = divergence(split_of, classes, depth)
     report["flights"] = {s: int((split_of == i).sum()) for i, s in enumerate(SPLITS)}
+    report["flight_parts"] = {s: sum(1 for _, fid in flights if split_of_id[fid] == i) for i, s in enumerate(SPLITS)}
+    report["cross_part_flights"] = {s: sum(1 for fid in cross if split_of_id[fid] == i) for i, s in enumerate(SPLITS)}
     report["objects"] = {s: int(classes[split_of == i].sum()) for i, s in enumerate(SPLITS)}
-    return {f: SPLITS[s] for f, s in zip(flights, split_of.tolist())}, report
+    return {f: SPLITS[split_of_id[f[1]]] for f in flights}, report
+
+
+def _pinned_split_of(pinned: str | Path, flights: list[Flight], ids: list[str]) -> np.ndarray:
+    """The pinned file's split per flight ID; every (part, flight_id) must be pinned, all parts of one ID alike."""
+    given = read_pinned(pinned)
+    absent = [f for f in flights if f not in given]
+    if absent:
+        raise AOTFormatError(f"{len(absent)} flight(s) of the data are not pinned, e.g. {absent[0]}",
+                             file=str(pinned))
+    by_id: dict[str, dict[str, str]] = {}
+    for (part, fid), split in sorted(given.items()):
+        by_id.setdefault(fid, {})[part] = split
+    for fid, per_part in sorted(by_id.items()):
+        if len(set(per_part.values())) > 1:
+            where = ", ".join(f"{p}: {s}" for p, s in sorted(per_part.items()))
+            raise AOTFormatError(f"flight {fid} is split across splits ({where}); every part of one flight id "
+                                 "must get the same split", file=str(pinned), record=f"flight_id {fid}")
+    return np.array([SPLITS.index(next(iter(by_id[fid].values()))) for fid in ids], dtype=np.int64)
 
 
 def write_splits_csv(path: str | Path, assignment: dict[Flight, str]) -> None:
