@@ -55,6 +55,15 @@ fix_labels:
                            # speeds reach ~70 m/s; +30 m/s margin) ...
   range_noise_m: 5.0       # ... by more than this much on top (GPS/label noise over short steps)
   clip_margin_px: 0.5      # flag a box within this distance of the image border (the object is probably cut off)
+  # Glitch runs (AOT.md): every real range below 10 m sits inside a run of one object whose range jumps between
+  # ~0 m and ~1.2 km, 20+ steps faster than 300 m/s; a real closing speed stays below ~100 m/s.
+  glitch_rate_mps: 300.0   # a range step faster than this (|dr| / dt, dt from the timestamps) is a glitch step
+  glitch_min_steps: 20     # a run needs at least this many glitch steps ...
+  glitch_max_gap_s: 2.0    # ... each within this many seconds of the previous one
+  glitch_runs: drop_range  # flag | drop_range. The default drops: the 10 m rule alone leaves the run's other
+                           # (bogus, ~1 km) ranges in the training targets; the paper profile flags only
+  placeholder_sizes_px: [[6, 6], [16, 16]]  # boxes of exactly these w x h (px) are AOT's fixed placeholders:
+                           # flagged (column placeholder_box), still trained on
 
 # subsample (pipeline/curation/subsample.py): 10 Hz -> 2 Hz. The grid follows frame NUMBERS, not time or row order:
 # a frame is kept iff frame % keep_every == phase, so kept frames are keep_every/10 s apart and a gap (missing or

@@ -11,6 +11,7 @@ ingest:
   partial: true
 fix_labels:
   min_range_m: 10.0          # ranges below 10 m are mislabels: range removed, box and class kept
+  glitch_runs: flag          # the paper's rule only: glitch runs are flagged, their other ranges kept
 subsample:
   keep_every: 5              # 10 Hz -> 2 Hz (20 % of the frames)
 split:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from pipeline.curation.rules import RULE_BY_NAME, apply_rules, counts_by_rule
+from pipeline.curation.rules import apply_rules, counts_by_action, counts_by_rule, fix_labels_options
 from pipeline.curation.tables import CURATED_OBJECTS, FRAMES, LABEL_FIXES, OBJECTS, read_table, write_metrics, write_table
 from pipeline.params import section
 
@@ -14,17 +14,14 @@ METRICS = "data/curated/fix_labels_metrics.json"
 
 
 def main(params_path: str = "params.yaml") -> int:
-    p = section("fix_labels", params_path)
+    opts = fix_labels_options(section("fix_labels", params_path), params_path)
     objects = read_table(OBJECTS_IN, OBJECTS)
-    fixed, audit = apply_rules(objects, read_table(FRAMES_IN, FRAMES), min_range_m=float(p["min_range_m"]),
-                               max_range_rate_mps=float(p["max_range_rate_mps"]),
-                               range_noise_m=float(p["range_noise_m"]), clip_margin_px=float(p["clip_margin_px"]))
+    fixed, audit = apply_rules(objects, read_table(FRAMES_IN, FRAMES), opts)
     write_table(OBJECTS_OUT, fixed, CURATED_OBJECTS)
     write_table(FIXES_OUT, audit, LABEL_FIXES)
     by_rule = counts_by_rule(audit)
-    metrics = {"objects": fixed.num_rows, "audit_rows": audit.num_rows, "by_rule": by_rule,
-               "fixed": sum(n for r, n in by_rule.items() if RULE_BY_NAME[r].action == "fixed"),
-               "flagged": sum(n for r, n in by_rule.items() if RULE_BY_NAME[r].action == "flagged")}
+    metrics = {"objects": fixed.num_rows, "audit_rows": audit.num_rows, "by_rule": by_rule, **counts_by_action(audit),
+               "placeholder_boxes": sum(fixed.column("placeholder_box").to_pylist())}
     write_metrics(METRICS, metrics)
     print(f"fix_labels: {metrics['fixed']} fixed, {metrics['flagged']} flagged of {fixed.num_rows} objects")
     return 0

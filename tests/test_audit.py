@@ -50,8 +50,9 @@ def args(tree: Path, *extra: str) -> list[str]:
 def test_summary_per_rule_class_and_flight(tree: Path, capsys):
     assert main(args(tree)) == 0
     out = capsys.readouterr().out
-    assert "2 fixed" in out and "7 flagged" in out  # 2 short ranges; 6 clipped birds; the raw 8 m -> 402 m jump
-    for text in ("per rule:", "range_below_min  fixed", "box_clipped", "per class:", "Helicopter", "per flight:", FID):
+    # 2 short ranges; 6 clipped birds, 6 placeholder (6 x 6) bird boxes; the raw 8 m -> 402 m jump
+    assert "2 fixed" in out and "13 flagged" in out
+    for text in ("per rule:", "range_below_min  fixed", "box_clipped", "placeholder_box", "per class:", "Helicopter", "per flight:", FID):
         assert text in out
 
 
@@ -66,11 +67,13 @@ def test_one_flight_frame_by_frame(tree: Path, capsys):
 
 def test_gallery_draws_a_contact_sheet(tree: Path, capsys):
     out = tree / "sheet.png"
+    assert main(args(tree, "--gallery", str(out), "--columns", "4", "--rule", "box_clipped")) == 0
+    assert "6 crops" in capsys.readouterr().out
     assert main(args(tree, "--gallery", str(out), "--columns", "4")) == 0
     printed = capsys.readouterr().out
-    assert "9 crops" in printed and "(1 images missing)" in printed
+    assert "15 crops" in printed and "(2 images missing)" in printed  # frame 5: clipped + placeholder
     sheet = cv2.imread(str(out))
-    assert sheet.shape[1] == 4 * 192 and sheet.shape[0] == 3 * (192 + 34)
+    assert sheet.shape[1] == 4 * 192 and sheet.shape[0] == 4 * (192 + 34)
     assert (sheet[:192, :192, 2] > 200).any()  # the red box is drawn on the first crop
 
 
@@ -83,4 +86,4 @@ def test_help_lists_the_rules(capsys):
     with pytest.raises(SystemExit):
         main(["audit", "--help"])
     out = capsys.readouterr().out
-    assert "range_below_min" in out and "--gallery" in out and "--flight" in out
+    assert "range_below_min" in out and "glitch_run" in out and "placeholder_box" in out and "--gallery" in out and "--flight" in out

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pyarrow as pa
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.curation.rules import apply_rules, counts_by_rule, fmt
+from pipeline.curation.rules import FixLabelsOptions, apply_rules, counts_by_rule, fix_labels_options, fmt
+from pipeline.params import ParamsError, project_section
 from pipeline.curation.tables import FRAMES, OBJECTS
 
 FID = "c" * 32
@@ -17,6 +20,7 @@ PARAMS = dict(min_range_m=10.0, max_range_rate_mps=100.0, range_noise_m=5.0, cli
 
 def tables(rows: list[dict], width: int = 640, height: int = 512) -> tuple[pa.Table, pa.Table]:
     objects = pa.Table.from_pylist([{"part": "part1", "flight_id": FID, "time_ns": 10**18 + r["frame"] * 10**8,
+                                     **({"time_ns": r.pop("time_ns")} if "time_ns" in r else {}),
                                      "class": r["object_id"].rstrip("0123456789"), "planned": r["range_m"] is not None,
                                      "is_above_horizon": 0, **r} for r in rows], schema=OBJECTS)
     frames_ = sorted({r["frame"] for r in rows})
@@ -51,7 +55,8 @@ def test_short_ranges_are_stripped_with_one_audit_row_and_nothing_else_changes(r
         short = b["range_m"] is not None and b["range_m"] < threshold
         assert a["range_m_raw"] == b["range_m"]
         assert a["range_m"] == (None if short else b["range_m"])
-        assert {k: v for k, v in a.items() if k not in ("range_m", "range_m_raw")} == \
+        assert a["placeholder_box"] == (b["w"] == b["h"] == 6.0)
+        assert {k: v for k, v in a.items() if k not in ("range_m", "range_m_raw", "placeholder_box")} == \
                {k: v for k, v in b.items() if k != "range_m"}  # box, class and all else untouched
         mine = [f for f in fixes if (f["frame"], f["object_id"]) == (b["frame"], b["object_id"])]
         assert len(mine) == (1 if short else 0)
@@ -82,7 +87,8 @@ def test_boxes_on_the_border_are_flagged():
     clipped = [a for a in audit.to_pylist() if a["rule"] == "box_clipped"]
     assert [c["object_id"] for c in clipped] == ["Bird1", "Bird2"]
     assert clipped[0]["before"] == clipped[0]["after"] == "0.0,100.0,6.0,6.0"
-    assert counts_by_rule(audit) == {"range_below_min": 0, "range_jump": 0, "box_clipped": 2}
+    assert counts_by_rule(audit) == {"range_below_min": 0, "range_jump": 0, "box_clipped": 2, "glitch_run": 0,
+                                     "placeholder_box": 3}
 
 
 def test_audit_is_sorted_and_deterministic():
@@ -94,3 +100,90 @@ def test_audit_is_sorted_and_deterministic():
     assert a1.equals(a2)
     keys = [(r["frame"], r["object_id"], r["rule"]) for r in a1.to_pylist()]
     assert keys == sorted(keys) and not any(math.isnan(float(r["before"])) for r in a1.to_pylist() if r["field"] == "range_m")
+
+
+def series(ranges_m, times_s=None, oid="Helicopter1"):
+    times_s = np.arange(len(ranges_m)) * 0.1 if times_s is None else times_s
+    return [dict(frame=i, object_id=oid, range_m=None if r is None else float(r), x=100.0, y=100.0, w=20.0,
+                 h=12.0, time_ns=10**18 + int(round(t * 1e9))) for i, (r, t) in enumerate(zip(ranges_m, times_s))]
+
+
+def glitch_rows(audit):
+    return [a for a in audit.to_pylist() if a["rule"] == "glitch_run"]
+
+
+def test_a_run_of_twenty_fast_steps_is_one_glitch_run_and_loses_its_ranges():
+    # 10 s of a 600 m approach at 30 m/s, with 21 frames in the middle jumping between ~1 m and ~1.2 km
+    ranges = [600.0 - 3.0 * i for i in range(100)]
+    for i in range(40, 61):
+        ranges[i] = 1.0 + i % 3 if i % 2 else 1200.0 + i
+    objects, frames = tables(series(ranges))
+    fixed, audit = apply_rules(objects, frames, **PARAMS, glitch_runs="drop_range")
+    rows = glitch_rows(audit)
+    # the run spans the frame before the first fast step (39) to the last fast step (61: back to the approach)
+    assert [r["frame"] for r in rows] == list(range(39, 62))
+    assert all(r["action"] == "fixed" and r["after"] == "null" for r in rows)
+    got = fixed.column("range_m").to_pylist()
+    assert all(got[i] is None for i in range(39, 62)) and got[38] == ranges[38] and got[62] == ranges[62]
+    assert fixed.column("range_m_raw").to_pylist() == ranges  # the raw values stay
+    assert fixed.column("w").to_pylist() == objects.column("w").to_pylist()  # box kept
+    flagged, audit_flag = apply_rules(objects, frames, **PARAMS, glitch_runs="flag")
+    assert [(r["frame"], r["action"], r["before"] == r["after"]) for r in glitch_rows(audit_flag)] == \
+        [(f, "flagged", True) for f in range(39, 62)]
+    # flag only: every range but the 10 m rule's stays
+    assert [r for r in flagged.column("range_m").to_pylist()] == [None if r < 10 else r for r in ranges]
+
+
+def test_a_real_fast_closing_with_noise_is_no_glitch_run():
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.055, 0.235, 200))  # irregular AOT frame spacing
+    ranges = 2500.0 - 70.0 * t + rng.normal(0, 2.0, t.size)
+    objects, frames = tables(series(ranges.round(1).tolist(), t))
+    fixed, audit = apply_rules(objects, frames, **PARAMS)
+    assert glitch_rows(audit) == []
+    assert fixed.column("range_m").to_pylist() == objects.column("range_m").to_pylist()
+
+
+def test_a_single_bogus_value_below_10_m_gets_only_the_10_m_rule():
+    ranges = [800.0 - 2.0 * i for i in range(50)]
+    ranges[25] = 3.0
+    objects, frames = tables(series(ranges))
+    fixed, audit = apply_rules(objects, frames, **PARAMS)
+    assert glitch_rows(audit) == []
+    assert [(a["frame"], a["rule"]) for a in audit.to_pylist() if a["action"] == "fixed"] == [(25, "range_below_min")]
+    assert fixed.column("range_m").to_pylist()[25] is None and fixed.column("range_m").to_pylist()[24] == ranges[24]
+
+
+def test_fewer_fast_steps_than_the_minimum_are_no_run():
+    ranges = [500.0] * 60
+    for i in range(20, 38):  # 18 bogus frames: 19 glitch steps (into, between and out of them)
+        ranges[i] = 1200.0 if i % 2 else 2.0
+    objects, frames = tables(series(ranges))
+    assert glitch_rows(apply_rules(objects, frames, **PARAMS)[1]) == []
+    assert len(glitch_rows(apply_rules(objects, frames, **PARAMS, glitch_min_steps=19)[1])) == 20
+
+
+def test_placeholder_boxes_of_exactly_the_listed_sizes_are_flagged():
+    rows = [dict(frame=0, object_id=o, range_m=None, x=100.0, y=100.0, w=w, h=h)
+            for o, (w, h) in {"Bird1": (6.0, 6.0), "Bird2": (16.0, 16.0), "Bird3": (6.0, 16.0), "Bird4": (6.1, 6.0),
+                              "Bird5": (30.0, 12.0)}.items()]
+    objects, frames = tables(rows)
+    fixed, audit = apply_rules(objects, frames, **PARAMS)
+    assert fixed.column("placeholder_box").to_pylist() == [True, True, False, False, False]
+    flags = [(a["object_id"], a["before"]) for a in audit.to_pylist() if a["rule"] == "placeholder_box"]
+    assert flags == [("Bird1", "100.0,100.0,6.0,6.0"), ("Bird2", "100.0,100.0,16.0,16.0")]
+    assert fixed.column("w").to_pylist() == objects.column("w").to_pylist()
+    fixed, _ = apply_rules(objects, frames, **PARAMS, placeholder_sizes_px=((6.0, 16.0),))
+    assert fixed.column("placeholder_box").to_pylist() == [False, False, True, False, False]
+
+
+def test_options_are_strict_and_defaults_equal_params_yaml():
+    assert fix_labels_options(project_section("fix_labels")) == FixLabelsOptions()
+    with pytest.raises(ParamsError, match="glitch_rate"):
+        fix_labels_options({"glitch_rate": 300})
+    with pytest.raises(ParamsError, match="glitch_min_steps"):
+        fix_labels_options({"glitch_min_steps": 2.5})
+    with pytest.raises(ParamsError, match="glitch_runs"):
+        fix_labels_options({"glitch_runs": "delete"})
+    with pytest.raises(ParamsError, match="placeholder_sizes_px"):
+        fix_labels_options({"placeholder_sizes_px": [[6, 6, 6]]})

@@ -7,6 +7,16 @@
   ``dt`` from the timestamps (so frame gaps are allowed for). ``before``/``after`` hold the two ranges.
 - ``box_clipped`` (flagged): the box touches the image border (within ``clip_margin_px``): the object is
   probably cut off, so the box understates it. ``before`` = ``after`` = the box ``x,y,w,h``.
+- ``glitch_run`` (flagged, or fixed with ``glitch_runs: drop_range``): in the real AOT every range below 10 m
+  sits inside a run of one object whose range jumps between ~0 m and ~1 km, many steps in a row. Per object,
+  the range steps between consecutive labelled frames faster than ``glitch_rate_mps`` (``|dr| / dt``, dt from
+  the timestamps) are chained while each is within ``glitch_max_gap_s`` of the previous one; a chain of at
+  least ``glitch_min_steps`` such steps is a glitch run, from the frame before its first step to its last. Every
+  row of the run is flagged (``before`` = ``after`` = the raw range); ``drop_range`` also removes its ranges
+  (box and class kept, ``range_m_raw`` kept, ``after`` = null), like the 10 m rule.
+- ``placeholder_box`` (flagged): a box of exactly one of ``placeholder_sizes_px`` (AOT labels most far objects
+  with a fixed 6 x 6 or 16 x 16 px box): the ``placeholder_box`` column is true and one audit row says so
+  (``before`` = ``after`` = the box). The detector still trains on these boxes; an IoU against them is weak.
 
 Audit rows: one per (object, rule) that fires: part, flight_id, frame, object_id, class, rule, action, field,
 before, after. Flagged rows change nothing.
@@ -14,12 +24,16 @@ before, after. Flagged rows change nothing.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import polars as pl
 import pyarrow as pa
 
 from pipeline.curation.tables import CURATED_OBJECTS, LABEL_FIXES, conform
+from pipeline.params import ParamsError, config_from_section
 
 
 @dataclass(frozen=True)
@@ -34,7 +48,57 @@ RULES = (
     Rule("range_below_min", "fixed", "range_m", "range below min_range_m: range removed, box and class kept"),
     Rule("range_jump", "flagged", "range_m", "range changes faster than max_range_rate_mps between labelled frames"),
     Rule("box_clipped", "flagged", "bb", "box touches the image border"),
+    Rule("glitch_run", "flagged", "range_m",
+         "inside a run of range steps faster than glitch_rate_mps (fixed: ranges removed with drop_range)"),
+    Rule("placeholder_box", "flagged", "bb", "box of a fixed placeholder size (6 x 6 or 16 x 16 px)"),
 )
+GLITCH_MODES = ("flag", "drop_range")
+
+
+@dataclass(frozen=True)
+class FixLabelsOptions:
+    """The ``fix_labels`` section of params.yaml; the defaults are the file's (a test compares them)."""
+
+    min_range_m: float = 10.0
+    max_range_rate_mps: float = 100.0
+    range_noise_m: float = 5.0
+    clip_margin_px: float = 0.5
+    glitch_rate_mps: float = 300.0
+    glitch_min_steps: int = 20
+    glitch_max_gap_s: float = 2.0
+    glitch_runs: str = "drop_range"
+    placeholder_sizes_px: tuple[tuple[float, float], ...] = ((6.0, 6.0), (16.0, 16.0))
+
+    def __post_init__(self):
+        if self.glitch_runs not in GLITCH_MODES:
+            raise ParamsError(f"fix_labels.glitch_runs: {self.glitch_runs!r} is not one of {', '.join(GLITCH_MODES)}")
+        for name in ("min_range_m", "max_range_rate_mps", "range_noise_m", "clip_margin_px", "glitch_max_gap_s"):
+            if getattr(self, name) < 0:
+                raise ParamsError(f"fix_labels.{name}: must not be negative (got {getattr(self, name)})")
+        if self.glitch_rate_mps <= 0 or self.glitch_min_steps < 1:
+            raise ParamsError("fix_labels: glitch_rate_mps must be positive and glitch_min_steps at least 1 "
+                              f"(got {self.glitch_rate_mps}, {self.glitch_min_steps})")
+
+
+def _sizes(value: Any, file: str) -> tuple[tuple[float, float], ...]:
+    if value is None:
+        return FixLabelsOptions.placeholder_sizes_px
+    bad = ParamsError(f"{file}: fix_labels.placeholder_sizes_px: expected a list of [w, h] pairs in px, got {value!r}")
+    if not isinstance(value, (list, tuple)):
+        raise bad
+    out = []
+    for pair in value:
+        if (not isinstance(pair, (list, tuple)) or len(pair) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in pair)):
+            raise bad
+        out.append((float(pair[0]), float(pair[1])))
+    return tuple(out)
+
+
+def fix_labels_options(cfg: Mapping[str, Any] | None, file: str = "params.yaml") -> FixLabelsOptions:
+    """The section read strictly (unknown keys refused, numbers checked, never truncated)."""
+    return config_from_section(FixLabelsOptions, cfg, "fix_labels", file=file,
+                               nested={"placeholder_sizes_px": lambda v: _sizes(v, file)})
 RULE_BY_NAME = {r.name: r for r in RULES}
 NULL = "null"
 
@@ -92,21 +156,84 @@ def flag_clipped_boxes(objects: pl.DataFrame, frames: pl.DataFrame, clip_margin_
     return _audit(hits, RULE_BY_NAME["box_clipped"], boxes, boxes)
 
 
-def apply_rules(
-    objects: pa.Table, frames: pa.Table, *, min_range_m: float, max_range_rate_mps: float, range_noise_m: float,
-    clip_margin_px: float,
-) -> tuple[pa.Table, pa.Table]:
-    """Interim objects (+ frames for image sizes) -> (curated objects with ``range_m_raw``, audit table).
+def glitch_runs(objects: pl.DataFrame, rate_mps: float, min_steps: int, max_gap_s: float) -> pl.DataFrame:
+    """One row per glitch run: the object's key, the run's first and last time (ns) and its fast steps."""
+    obj = ["part", "flight_id", "object_id"]
+    steps = (objects.filter(pl.col("range_m_raw").is_not_null())
+             .sort([*obj, "frame"])
+             .with_columns(pl.col("range_m_raw").shift(1).over(obj).alias("prev_range"),
+                           pl.col("time_ns").shift(1).over(obj).alias("prev_time")))
+    dt = (pl.col("time_ns") - pl.col("prev_time")).cast(pl.Float64) / 1e9
+    fast = (steps.filter(pl.col("prev_range").is_not_null() & (dt > 0)
+                         & ((pl.col("range_m_raw") - pl.col("prev_range")).abs() > rate_mps * dt))
+            .select(*obj, "time_ns", "prev_time"))
+    gap = (pl.col("time_ns") - pl.col("time_ns").shift(1).over(obj)).cast(pl.Float64) / 1e9
+    chained = fast.with_columns((gap.is_null() | (gap > max_gap_s)).cum_sum().over(obj).alias("run"))
+    return (chained.group_by(*obj, "run")
+            .agg(pl.col("prev_time").min().alias("t_start"), pl.col("time_ns").max().alias("t_end"),
+                 pl.len().alias("steps"))
+            .filter(pl.col("steps") >= min_steps)
+            .sort([*obj, "t_start"]))
+
+
+def glitch_rows(objects: pl.DataFrame, runs: pl.DataFrame) -> pl.Series:
+    """Boolean mask over ``objects``: the row lies inside a glitch run of its object."""
+    obj = ["part", "flight_id", "object_id"]
+    if not runs.height:
+        return pl.Series("glitch", [False] * objects.height, dtype=pl.Boolean)
+    inside = (objects.with_row_index("_row").select("_row", *obj, "time_ns")
+              .join(runs.select(*obj, "t_start", "t_end"), on=obj, how="inner")
+              .filter((pl.col("time_ns") >= pl.col("t_start")) & (pl.col("time_ns") <= pl.col("t_end")))
+              ["_row"])
+    mask = np.zeros(objects.height, dtype=bool)
+    mask[inside.to_numpy()] = True
+    return pl.Series("glitch", mask)
+
+
+def mark_glitch_runs(objects: pl.DataFrame, opts: FixLabelsOptions) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """(objects, with the runs' ranges removed under ``drop_range``; one audit row per row of a run)."""
+    runs = glitch_runs(objects, opts.glitch_rate_mps, opts.glitch_min_steps, opts.glitch_max_gap_s)
+    mask = glitch_rows(objects, runs)
+    hits = objects.filter(mask)
+    raw = [fmt(v) for v in hits["range_m_raw"].to_list()]
+    rule = RULE_BY_NAME["glitch_run"]
+    if opts.glitch_runs == "drop_range":
+        objects = objects.with_columns(pl.when(mask).then(None).otherwise(pl.col("range_m")).alias("range_m"))
+        return objects, _audit(hits, Rule(rule.name, "fixed", rule.field, rule.description), raw, [NULL] * hits.height)
+    return objects, _audit(hits, rule, raw, raw)
+
+
+def mark_placeholder_boxes(objects: pl.DataFrame, sizes: tuple[tuple[float, float], ...]
+                           ) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """(objects with the ``placeholder_box`` column, one audit row per placeholder box)."""
+    placeholder = pl.lit(False)
+    for w, h in sizes:
+        placeholder = placeholder | ((pl.col("w") == w) & (pl.col("h") == h))
+    objects = objects.with_columns(placeholder.alias("placeholder_box"))
+    hits = objects.filter(pl.col("placeholder_box"))
+    boxes = [fmt_box(*b) for b in hits.select("x", "y", "w", "h").iter_rows()]
+    return objects, _audit(hits, RULE_BY_NAME["placeholder_box"], boxes, boxes)
+
+
+def apply_rules(objects: pa.Table, frames: pa.Table, opts: FixLabelsOptions | None = None, **overrides: Any
+                ) -> tuple[pa.Table, pa.Table]:
+    """Interim objects (+ frames for image sizes) -> (curated objects with ``range_m_raw`` and
+    ``placeholder_box``, audit table). ``overrides`` replace fields of ``opts`` (tests).
 
     Row order and every column but ``range_m`` are left as they are; the audit is sorted by object then rule.
     """
+    opts = FixLabelsOptions(**{**(vars(opts) if opts else {}), **overrides})
     df = pl.from_arrow(objects).with_columns(pl.col("range_m").alias("range_m_raw"))
     fr = pl.from_arrow(frames)
-    fixed, fixes = strip_short_ranges(df, min_range_m)
+    fixed, fixes = strip_short_ranges(df, opts.min_range_m)
+    fixed, glitches = mark_glitch_runs(fixed, opts)
+    fixed, placeholders = mark_placeholder_boxes(fixed, opts.placeholder_sizes_px)
     audit = pl.concat([
         fixes,
-        flag_range_jumps(df, max_range_rate_mps, range_noise_m),
-        flag_clipped_boxes(df, fr, clip_margin_px),
+        glitches,
+        flag_range_jumps(df, opts.max_range_rate_mps, opts.range_noise_m),
+        flag_clipped_boxes(df, fr, opts.clip_margin_px),
+        placeholders,
     ]).sort(["part", "flight_id", "frame", "object_id", "rule"])
     return conform(fixed.to_arrow(), CURATED_OBJECTS), conform(audit.to_arrow(), LABEL_FIXES)
 
@@ -115,3 +242,9 @@ def counts_by_rule(audit: pa.Table) -> dict[str, int]:
     """``{rule: rows}`` for every rule (zeros included), for the stage metrics."""
     names = audit.column("rule").to_pylist()
     return {r.name: names.count(r.name) for r in RULES}
+
+
+def counts_by_action(audit: pa.Table) -> dict[str, int]:
+    """``{"fixed": rows, "flagged": rows}`` (glitch_run is either, by ``glitch_runs``)."""
+    actions = audit.column("action").to_pylist()
+    return {a: actions.count(a) for a in ("fixed", "flagged")}

@@ -26,7 +26,9 @@ OBJECTS = pa.schema([
     ("x", pa.float64()), ("y", pa.float64()), ("w", pa.float64()), ("h", pa.float64()),
     ("range_m", pa.float64()), ("planned", pa.bool_()), ("is_above_horizon", pa.int8()),
 ])
-CURATED_OBJECTS = OBJECTS.append(pa.field("range_m_raw", pa.float64()))
+# Curated objects: ``range_m_raw`` (the label's range before any fix) and ``placeholder_box`` (the box has one of
+# AOT's fixed placeholder sizes; pipeline.curation.rules).
+CURATED_OBJECTS = OBJECTS.append(pa.field("range_m_raw", pa.float64())).append(pa.field("placeholder_box", pa.bool_()))
 REJECTS = pa.schema([
     ("part", pa.string()), ("flight_id", pa.string()), ("entity_index", pa.int64()), ("frame", pa.int64()),
     ("object_id", pa.string()), ("reason", pa.string()), ("record", pa.string()),
