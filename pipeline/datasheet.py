@@ -45,6 +45,25 @@ def split_balance(objects_by_split: Mapping[str, pl.DataFrame]) -> dict[str, dic
             for name, h in hists.items()}
 
 
+PLACEHOLDER_BIN_M = 100.0
+PLACEHOLDER_LAST_BIN_M = 1500.0   # one row for everything at or beyond this range
+
+
+def placeholder_share(objects: pl.DataFrame) -> list[list[Any]]:
+    """Per 100 m bin of the (raw) labelled range: objects, placeholder boxes among them, their share."""
+    if "placeholder_box" not in objects.columns or not objects.height:
+        return []
+    ranged = objects.filter(pl.col("range_m_raw").is_not_null()).with_columns(
+        (pl.col("range_m_raw").clip(upper_bound=PLACEHOLDER_LAST_BIN_M) // PLACEHOLDER_BIN_M).cast(pl.Int64)
+        .alias("bin"))
+    rows = []
+    for b, n, k in (ranged.group_by("bin").agg(pl.len(), pl.col("placeholder_box").sum()).sort("bin").iter_rows()):
+        lo = int(b * PLACEHOLDER_BIN_M)
+        label = f">= {lo} m" if lo >= PLACEHOLDER_LAST_BIN_M else f"{lo}-{lo + int(PLACEHOLDER_BIN_M)} m"
+        rows.append([label, n, k, f"{k / n:.3f}"])
+    return rows
+
+
 def cross_part_flights(splits: pl.DataFrame) -> dict[str, int]:
     """Flight IDs recorded by more than one part (camera) per split; refuses a flight ID split across splits."""
     per_id = splits.group_by("flight_id").agg(pl.col("part").n_unique().alias("parts"),
@@ -97,6 +116,7 @@ def render_datasheet(
     splits: pl.DataFrame,
     params: Mapping[str, Any],
     hashes: Mapping[str, str],
+    curated_objects: pl.DataFrame | None = None,
 ) -> str:
     """The datasheet as Markdown; every number is computed from the arguments."""
     lines = ["# Datasheet: curated AOT splits for object-level depth", "",
@@ -141,6 +161,13 @@ def render_datasheet(
     else:
         lines += ["No label was fixed or flagged."]
     lines += [""]
+
+    lines += ["## Placeholder boxes per distance bin", "",
+              "Curated objects whose box has exactly one of AOT's fixed placeholder sizes (`placeholder_box`; "
+              "`fix_labels.placeholder_sizes_px`), per 100 m bin of the labelled (raw) range, all splits.", ""]
+    share = placeholder_share(curated_objects if curated_objects is not None else pl.DataFrame())
+    lines += (_table(["distance", "objects", "placeholder boxes", "share"], share) if share
+              else ["No curated object with a range (or no placeholder_box column)."]) + [""]
 
     lines += ["## Split balance", "",
               "Jensen-Shannon divergence (bits; 0 = same distribution, 1 = disjoint) between the splits' class "
@@ -205,7 +232,11 @@ def write_datasheet(
     hashes = {f"{raw_manifest.parent.name}/{raw_manifest.name}": sha256_of(raw_manifest)}
     for s in SPLITS:
         hashes[f"{shard_root.name}/{s}/{MANIFEST_NAME}"] = sha256_of(shard_root / s / MANIFEST_NAME)
+    objects_path = curated_dir / "objects.parquet"
+    curated_objects = (pl.read_parquet(objects_path, columns=["range_m_raw", "placeholder_box"])
+                       if objects_path.exists() and "placeholder_box" in pl.read_parquet_schema(objects_path) else None)
     text = render_datasheet(
+        curated_objects=curated_objects,
         objects_by_split=objects_by_split,
         frames_by_split={s: manifests[s]["samples"] for s in SPLITS},
         flights_by_split={s: splits.filter(pl.col("split") == s)["flight_id"].n_unique() for s in SPLITS},

@@ -61,9 +61,9 @@ def make_tree(root: Path, *, seed: int = 0) -> dict[str, Path]:
                 rng_m = float(30 + 97 * ((n + o) % 8)) if planned else None  # 30 .. 709 m: all bins + overflow
                 objects.append({
                     "part": part, "flight_id": flight, "frame": frame, "time_ns": time_ns, "object_id": object_id,
-                    "class": object_id.rstrip("0123456789"), "x": 1.5 + o, "y": 2.25, "w": 6.0, "h": 6.0,
+                    "class": object_id.rstrip("0123456789"), "x": 1.5 + o, "y": 2.25, "w": 6.0 + (o % 2) * 0.5, "h": 6.0,
                     "range_m": rng_m, "planned": planned, "is_above_horizon": (-1, 0, 1)[o % 3],
-                    "range_m_raw": rng_m,
+                    "range_m_raw": rng_m, "placeholder_box": o % 2 == 0,  # the 6 x 6 boxes
                 })
                 if planned and (n + o) % 5 == 0:
                     fixes.append({"part": part, "flight_id": flight, "frame": frame, "object_id": object_id,
@@ -81,7 +81,7 @@ def make_tree(root: Path, *, seed: int = 0) -> dict[str, Path]:
     obj_schema = {"part": pl.String, "flight_id": pl.String, "frame": pl.Int64, "time_ns": pl.Int64,
                   "object_id": pl.String, "class": pl.String, "x": pl.Float64, "y": pl.Float64, "w": pl.Float64,
                   "h": pl.Float64, "range_m": pl.Float64, "planned": pl.Boolean, "is_above_horizon": pl.Int8,
-                  "range_m_raw": pl.Float64}
+                  "range_m_raw": pl.Float64, "placeholder_box": pl.Boolean}
     pl.DataFrame(objects, schema=obj_schema).sort("part", "flight_id", "frame", "object_id").write_parquet(
         curated / "objects.parquet")
     pl.DataFrame([{"part": p, "flight_id": f, "split": s} for p, f, s in FLIGHTS]).sort(

@@ -102,3 +102,13 @@ def test_cross_part_flights_shown_and_a_split_flight_refused(sheet):
                                  .then(pl.lit("test")).otherwise(pl.col("split")).alias("split"))
     with pytest.raises(AOTFormatError, match="aaaa.*several splits"):
         cross_part_flights(broken)
+
+
+def test_placeholder_share_per_distance_bin(sheet):
+    rows = table_rows(sheet["text"], "Placeholder boxes per distance bin")
+    objects = pl.read_parquet(sheet["curated"] / "objects.parquet").filter(pl.col("range_m_raw").is_not_null())
+    assert sum(int(r[1]) for r in rows) == objects.height
+    assert sum(int(r[2]) for r in rows) == int(objects["placeholder_box"].sum()) > 0
+    first = objects.filter(pl.col("range_m_raw") < 100)
+    assert rows[0][:3] == ["0-100 m", str(first.height), str(int(first["placeholder_box"].sum()))]
+    assert all(float(r[3]) == pytest.approx(int(r[2]) / int(r[1]), abs=5e-4) for r in rows)
