@@ -135,7 +135,7 @@ def test_label_quirks_of_the_real_data(tree):
     assert any(r < 10 for r in planned_ranges), "bogus planned ranges below 10 m"
     assert max(planned_ranges) > 100
     fids = [set(_load(tree, p)["samples"]) for p in PARTS]
-    assert fids[0] & fids[1], "one flight id repeats across parts"
+    assert not fids[0] & fids[1], "camera-0 parts share no flight id (as in AOT)"
 
 
 def test_many_plans_cover_every_class_and_the_unplanned_airplane():
@@ -321,11 +321,13 @@ def test_apparent_size_times_range_is_constant_per_planned_object(labels_tree):
     per_object = defaultdict(list)
     for part, fid, e in _entities(labels_tree):
         r = e.get("blob", {}).get("range_distance_m")
-        if e.get("id") not in PLANNED_IDS or r is None or r < 10:
-            continue
+        if e.get("id") not in PLANNED_IDS or r is None or r < 10 or r >= 1000:
+            continue  # glitch runs: below 10 m and ~1.2 km
         x, y, w, h = e["bb"]
         if x <= 0.5 or y <= 0.5 or x + w >= 511.5 or y + h >= 431.5:
             continue  # clipped at the border
+        if (w, h) in ((6.0, 6.0), (16.0, 16.0)):
+            continue  # a placeholder box: not the drawn size
         per_object[(part, fid, e["id"])].append((w, h, r))
     assert len(per_object) >= 8
     spans = []
@@ -412,3 +414,105 @@ def test_params_yaml_synthetic_section_matches_generate():
     accepted = set(inspect.signature(generate).parameters) - {"out", "progress"}
     assert set(synth) == accepted
     assert (synth["hfov_deg"], synth["vfov_deg"]) == aot_pitch_fov(synth["width"], synth["height"])
+
+
+# --- cameras, glitch runs, placeholder boxes -------------------------------------------------------------------
+
+CAMERAS = dict(seed=5, parts=["part1", "part2", "part3"], flights=12, seconds=25.0, images=False, workers=1,
+               progress=False)
+
+
+@pytest.fixture(scope="module")
+def camera_tree(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("cameras") / "raw"
+    generate(out, **CAMERAS)
+    return out
+
+
+def _by_frame(doc: dict, fid: str) -> dict[int, list[dict]]:
+    out = defaultdict(list)
+    for e in doc["samples"][fid]["entities"]:
+        out[e["blob"]["frame"]].append(e)
+    return out
+
+
+def test_part3_is_camera_1_and_re_records_camera_0_flights(camera_tree):
+    docs = {p: _load(camera_tree, p) for p in CAMERAS["parts"]}
+    ids = {p: set(d["samples"]) for p, d in docs.items()}
+    assert not ids["part1"] & ids["part2"]
+    shared = (ids["part3"] & ids["part1"]) | (ids["part3"] & ids["part2"])
+    assert ids["part3"] & ids["part1"] and ids["part3"] & ids["part2"] and shared != ids["part3"]
+    assert "camera 1" in docs["part3"]["metadata"]["description"]
+    compared = offsets = 0
+    for fid in sorted(shared):
+        src = "part1" if fid in ids["part1"] else "part2"
+        a, b = _by_frame(docs[src], fid), _by_frame(docs["part3"], fid)
+        assert set(a) == set(b)  # the same frame numbers ...
+        for frame in a:
+            ta, tb = a[frame][0]["time"], b[frame][0]["time"]
+            assert 5_000_000 <= abs(tb - ta) <= 100_000_000  # ... not synchronised: tens of ms apart
+            offsets += 1
+            ra = {e["id"]: e["blob"].get("range_distance_m") for e in a[frame] if e.get("id") in PLANNED_IDS}
+            rb = {e["id"]: e["blob"].get("range_distance_m") for e in b[frame] if e.get("id") in PLANNED_IDS}
+            for oid in ra.keys() & rb.keys():
+                if min(ra[oid], rb[oid]) >= 10 and max(ra[oid], rb[oid]) < 1000:  # outside glitch runs
+                    assert abs(ra[oid] - rb[oid]) <= 1.0
+                    compared += 1
+    assert compared > 50 and offsets > 100
+
+
+def test_camera_1_has_its_own_view_and_unplanned_ids(camera_tree):
+    docs = {p: _load(camera_tree, p) for p in CAMERAS["parts"]}
+    other_box = missing = same_unplanned = unplanned = 0
+    for fid in sorted(set(docs["part3"]["samples"]) & (set(docs["part1"]["samples"]) | set(docs["part2"]["samples"]))):
+        src = "part1" if fid in docs["part1"]["samples"] else "part2"
+        a, b = _by_frame(docs[src], fid), _by_frame(docs["part3"], fid)
+        for frame in a:
+            boxes_a = {e["id"]: e["bb"] for e in a[frame] if e.get("id") in PLANNED_IDS}
+            boxes_b = {e["id"]: e["bb"] for e in b[frame] if e.get("id") in PLANNED_IDS}
+            missing += len(boxes_a.keys() - boxes_b.keys())  # often out of camera 1's frame
+            other_box += sum(boxes_a[k] != boxes_b[k] for k in boxes_a.keys() & boxes_b.keys())
+            un_a = {(e["id"], tuple(e["bb"])) for e in a[frame] if "id" in e and e["id"] not in PLANNED_IDS}
+            un_b = {(e["id"], tuple(e["bb"])) for e in b[frame] if "id" in e and e["id"] not in PLANNED_IDS}
+            same_unplanned += len(un_a & un_b)
+            unplanned += len(un_a | un_b)
+    assert missing > 0 and other_box > 0
+    assert unplanned > 0 and same_unplanned == 0  # numbered and placed per camera
+
+
+def test_bogus_ranges_below_10_m_sit_inside_glitch_runs(camera_tree):
+    """Every planned range below 10 m lies in a run of 20+ range steps faster than 300 m/s (AOT.md)."""
+    lows = in_runs = 0
+    for part in CAMERAS["parts"]:
+        for fid, sample in _load(camera_tree, part)["samples"].items():
+            series = defaultdict(list)
+            for e in sample["entities"]:
+                r = e.get("blob", {}).get("range_distance_m")
+                if e.get("id") in PLANNED_IDS and r is not None:
+                    series[e["id"]].append((e["time"], r))
+            for rows in series.values():
+                rows.sort()
+                t = np.array([r[0] for r in rows]) / 1e9
+                r = np.array([r[1] for r in rows])
+                fast = np.flatnonzero(np.abs(np.diff(r)) > 300 * np.diff(t)) + 1
+                for i in np.flatnonzero(r < 10):
+                    lows += 1
+                    near = fast[np.abs(t[fast] - t[i]) <= 10.0]
+                    in_runs += len(near) >= 20
+    assert lows > 0 and in_runs == lows
+
+
+def test_placeholder_boxes_grow_with_range(camera_tree):
+    near = far = near_ph = far_ph = 0
+    for part in CAMERAS["parts"]:
+        for sample in _load(camera_tree, part)["samples"].values():
+            for e in sample["entities"]:
+                r = e.get("blob", {}).get("range_distance_m")
+                if e.get("id") not in PLANNED_IDS or r is None or r < 10 or r >= 1100:
+                    continue
+                ph = tuple(e["bb"][2:]) in ((6.0, 6.0), (16.0, 16.0))
+                if r < 300:
+                    near, near_ph = near + 1, near_ph + ph
+                elif r >= 700:
+                    far, far_ph = far + 1, far_ph + ph
+    assert near and far and near_ph / near < far_ph / far

@@ -31,7 +31,7 @@ from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_HFOV_DEG, 
 from pipeline.sources.synthetic.frames import iter_frames
 from pipeline.sources.synthetic.labels import frame_entities
 from pipeline.sources.synthetic.render import encode_png, render_frame
-from pipeline.sources.synthetic.scene import flight_id_for, flight_seed, plan_flight
+from pipeline.sources.synthetic.scene import camera1_view, flight_id_for, flight_seed, plan_flight
 
 DEFAULT_PARTS = ("part1", "part2")
 DEFAULT_WORKERS = 2
@@ -49,6 +49,7 @@ class FlightTask:
     camera: Camera
     images: bool
     out: str
+    source: tuple[str, int] | None = None   # a camera-1 re-recording: the (part, index) of the camera-0 flight
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,12 @@ class FlightResult:
 
 def build_flight(task: FlightTask) -> FlightResult:
     """Plans one flight, labels every frame and (with images) renders and writes its PNGs."""
-    plan = plan_flight(task.seed, task.part, task.index, task.seconds, task.camera, task.flight_id)
+    if task.source is None:
+        plan = plan_flight(task.seed, task.part, task.index, task.seconds, task.camera, task.flight_id)
+    else:
+        src_part, src_index = task.source
+        source = plan_flight(task.seed, src_part, src_index, task.seconds, task.camera, task.flight_id)
+        plan = camera1_view(source, task.seed, task.part, task.index)
     entities: list[dict] = []
     files: list[dict] = []
     if task.images:
@@ -82,20 +88,44 @@ def build_flight(task: FlightTask) -> FlightResult:
     return FlightResult(task.part, meta, entities, files)
 
 
+CAMERA1_PART = "part3"   # AOT's part3 is camera 1; the other parts are camera 0
+RERECORD_EVERY = 2       # every 2nd camera-1 flight re-records a camera-0 one (AOT: 716 of part3's 1,531)
+
+
+def camera_of(part: str) -> int:
+    return 1 if part == CAMERA1_PART else 0
+
+
 def plan_tasks(out: Path, *, seed: int, parts: Sequence[str], flights: int, seconds: float, camera: Camera,
                images: bool) -> list[FlightTask]:
     """Flights spread evenly over the parts (earlier parts take the remainder), ordered by part then index.
 
-    The first flight of every later part reuses the first flight id of the first part: flight ids repeat across
-    parts in the real data, so the key of a flight is (part, flight_id).
+    Camera-0 parts share no flight id (as in AOT). In camera 1's part, flights 0, 2, 4, ... re-record the
+    camera-0 flights in turn (part1's first, part2's first, part1's second, ...) under their flight ids; the
+    others are flights of their own. Without a camera-0 part every camera-1 flight is its own.
     """
+    counts = [flights // len(parts) + (1 if p < flights % len(parts) else 0) for p in range(len(parts))]
     tasks = []
-    for p, part in enumerate(parts):
-        count = flights // len(parts) + (1 if p < flights % len(parts) else 0)
+    for part, count in zip(parts, counts):
+        if camera_of(part) == 1:
+            continue
+        tasks += [FlightTask(seed, part, i, flight_id_for(seed, part, i), seconds, camera, images, str(out))
+                  for i in range(count)]
+    camera0 = sorted(tasks, key=lambda t: (t.index, t.part))  # interleaved: part1 0, part2 0, part1 1, ...
+    for part, count in zip(parts, counts):
+        if camera_of(part) != 1:
+            continue
         for index in range(count):
-            fid = flight_id_for(seed, parts[0], 0) if index == 0 else flight_id_for(seed, part, index)
-            tasks.append(FlightTask(seed, part, index, fid, seconds, camera, images, str(out)))
-    return tasks
+            k = index // RERECORD_EVERY
+            if index % RERECORD_EVERY == 0 and k < len(camera0):
+                src = camera0[k]
+                tasks.append(FlightTask(seed, part, index, src.flight_id, seconds, camera, images, str(out),
+                                        source=(src.part, src.index)))
+            else:
+                tasks.append(FlightTask(seed, part, index, flight_id_for(seed, part, index), seconds, camera, images,
+                                        str(out)))
+    order = {p: i for i, p in enumerate(parts)}
+    return sorted(tasks, key=lambda t: (order[t.part], t.index))
 
 
 def _init_worker() -> None:
@@ -172,11 +202,12 @@ def generate(
                 "width": width, "height": height, "hfov_deg": hfov_deg, "vfov_deg": vfov_deg}
     _prepare_out(out, settings)
     tasks = plan_tasks(out, seed=seed, parts=parts, flights=flights, seconds=seconds, camera=camera, images=images)
-    metadata = {**FILE_METADATA, "description": f"Synthetic AOT (aotdepth, seed {seed}), camera 0 "}
     manifest_rows: list[dict] = []
     with tqdm(total=len(tasks), unit="flight", desc="aotdepth synth", disable=not progress) as bar:
         for part, results in groupby(_run(tasks, workers), key=lambda r: r.part):
             (out / part / "ImageSets").mkdir(parents=True, exist_ok=True)
+            metadata = {**FILE_METADATA,
+                        "description": f"Synthetic AOT (aotdepth, seed {seed}), camera {camera_of(part)} "}
             planned_rows: list = []
 
             def flights_of(results=results, planned_rows=planned_rows):

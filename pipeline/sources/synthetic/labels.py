@@ -1,6 +1,10 @@
 """Ground-truth entities of one frame, with AOT's labelling habits.
 
 - boxes come from the drawn silhouette; objects smaller than 6 x 6 px get the fixed 6 x 6 box AOT uses;
+- placeholder boxes: AOT labels most far objects with a fixed 6 x 6 or 16 x 16 px box. A box no larger than
+  32 px becomes one (6 x 6 up to 8 px, else 16 x 16, centred on the object) with a chance that grows with the
+  true range, :func:`placeholder_chance`; the draw is a hash of (flight, object, frame), so labels-only and
+  image runs agree;
 - planned objects carry their range (rounded to 0.1 m), except the bogus runs below 10 m the plan asks for;
 - unplanned objects carry a bare NaN range, or no range key at all;
 - ``is_above_horizon``: 1 when the box lies above the horizon line (or no horizon is in view), -1 below,
@@ -10,6 +14,8 @@
 
 from __future__ import annotations
 
+import zlib
+
 from pipeline.aot.groundtruth import entity
 from pipeline.aot.layout import image_name
 from pipeline.sources.synthetic.frames import Drawn, FrameState
@@ -18,6 +24,42 @@ from pipeline.sources.synthetic.scene import FlightPlan
 from pipeline.sources.synthetic.trajectory import Horizon
 
 TINY_BOX_PX = 6.0
+PLACEHOLDER_SMALL_PX, PLACEHOLDER_LARGE_PX = 6.0, 16.0
+# Only boxes up to this size are replaced: at the default's pitch an 11 m aircraft is 32 px at about 700 m, so
+# the encounters' own boxes (the detector's training targets) mostly stay true while far ones are placeholders.
+PLACEHOLDER_MAX_SIDE_PX = 32.0
+PLACEHOLDER_RANGE_M = (100.0, 1000.0)  # chance 0 below, rising linearly to PLACEHOLDER_MAX_CHANCE at the top
+PLACEHOLDER_MAX_CHANCE = 0.95      # AOT: 95 % of the planned frames beyond 1 km carry a placeholder box
+
+
+def placeholder_chance(range_m: float) -> float:
+    lo, hi = PLACEHOLDER_RANGE_M
+    return PLACEHOLDER_MAX_CHANCE * min(1.0, max(0.0, (range_m - lo) / (hi - lo)))
+
+
+def _uniform(flight_id: str, object_id: str, frame: int) -> float:
+    return zlib.crc32(f"{flight_id}/{object_id}/{frame}".encode()) / 2**32
+
+
+def placeholder(box: tuple[float, float, float, float], drawn: Drawn, flight_id: str, frame: int, width: int,
+                height: int) -> tuple[float, float, float, float]:
+    """``box`` or, drawn by chance, the fixed placeholder box of its size class (kept inside the frame)."""
+    left, top, w, h = box
+    side = max(w, h)
+    if side > PLACEHOLDER_MAX_SIDE_PX or _uniform(flight_id, drawn.obj.object_id, frame) >= placeholder_chance(
+            drawn.range_m):
+        return box
+    size = PLACEHOLDER_SMALL_PX if side <= 8.0 else PLACEHOLDER_LARGE_PX
+    if size > width or size > height:
+        return box
+    cx, cy = left + w / 2, top + h / 2
+    left = round(min(max(cx - size / 2, 0.0), width - size), 1)
+    top = round(min(max(cy - size / 2, 0.0), height - size), 1)
+    while left + size > width:
+        left = round(left - 0.1, 1)
+    while top + size > height:
+        top = round(top - 0.1, 1)
+    return left, top, size, size
 
 
 def label_box(drawn: Drawn, width: int, height: int) -> tuple[float, float, float, float]:
@@ -66,7 +108,7 @@ def frame_entities(plan: FlightPlan, state: FrameState) -> list[dict]:
         return [entity(**common)]
     out = []
     for d in state.drawn:
-        box = label_box(d, cam.width, cam.height)
+        box = placeholder(label_box(d, cam.width, cam.height), d, plan.flight_id, state.frame, cam.width, cam.height)
         out.append(entity(**common, object_id=d.obj.object_id, bb=box, range_m=range_label(d, state.frame),
                           range_key=d.obj.range_key, is_above_horizon=horizon_flag(box, plan.horizon, state.t)))
     return out

@@ -1,6 +1,13 @@
 """The plan of one flight: frames and times, the objects with their sizes and paths, the horizon, and the
 label quirks of the real ground truth (frames not starting at 0, gaps, ``BIrd`` ids, missing range keys,
-bogus planned ranges below 10 m).
+glitch runs of bogus planned ranges).
+
+Cameras: part1 and part2 are camera 0, part3 is camera 1, mounted about 57 degrees to the right of camera 0.
+A camera-1 flight either is its own or re-records a camera-0 flight (:func:`camera1_view`): the same flight
+id, frame numbers and planned objects with the same range per frame (one GPS track), but its own timestamps
+(tens of ms off camera 0's: the cameras are not synchronised), its own view of the planned object (a path of
+its own in its frame, or not in view at all), its own unplanned objects (ids numbered per camera), horizon and
+label glitches.
 
 Everything is drawn from one generator seeded per flight, so a plan is a pure function of (seed, part, index).
 The first flight of every part is a showcase that carries every quirk, so even a tiny tree has them all.
@@ -37,7 +44,14 @@ TONE = {"Airplane": (30, 110), "Helicopter": (30, 110), "Bird": (20, 90), "Flock
 PLANNED_SPEED_MS = {"Airplane": (25.0, 55.0), "Helicopter": (8.0, 30.0)}
 CLOSEST_M = (12.0, 320.0)      # closest approach, log-uniform: every planned fly-by can make an encounter
 MAX_PLANNED_RANGE_M = 3000.0   # beyond this the planned aircraft is not labelled (out of sight)
-BOGUS_MIN_TRUE_M = 100.0       # bogus labels (< 10 m) go on frames where the aircraft is far away
+# Glitch runs (AOT.md): a planned object's range label jumps between ~0 m and ~1.2 km, 20+ steps in a row.
+GLITCH_BLOCKS = (22, 34)       # alternating low/high blocks in one run (each block boundary is a glitch step)
+GLITCH_BLOCK_FRAMES = (1, 3)   # frames per block
+GLITCH_LOW_M = (0.5, 9.5)
+GLITCH_HIGH_M = (1100.0, 1300.0)
+CAMERA1_YAW_DEG = 57.0         # camera 1 (part3) looks this far to the right of camera 0
+CAMERA1_IN_VIEW = 0.6          # chance that camera 1 sees a re-recorded flight's planned object at all
+CAMERA1_OFFSET_MS = (10, 90)   # |camera 1 time - camera 0 time| of the same frame number
 
 
 @dataclass(frozen=True)
@@ -165,15 +179,25 @@ def _unplanned(rng, cam, cls: str, number: int, duration: float, t_min: float, b
 
 
 def _bogus_run(rng, obj: ObjectPlan, plan_frames: list[int], first: int) -> dict:
-    """A short run of frames whose range label is a bogus value below 10 m while the aircraft is far."""
+    """A glitch run, as the real labels have them: over consecutive labelled frames of the object, the range
+    label alternates between blocks of bogus values below 10 m and of ~1.2 km (frame -> label, m)."""
     t = (np.asarray(plan_frames) - first) / FPS
-    far = [f for f, ti, r in zip(plan_frames, t, obj.range_law(t))
-           if obj.t_in <= ti <= obj.t_out and BOGUS_MIN_TRUE_M < r <= MAX_PLANNED_RANGE_M]
-    if not far:
+    seen = [f for f, ti, r in zip(plan_frames, t, obj.range_law(t))
+            if obj.t_in <= ti <= obj.t_out and r <= MAX_PLANNED_RANGE_M]
+    blocks = [int(rng.integers(GLITCH_BLOCK_FRAMES[0], GLITCH_BLOCK_FRAMES[1] + 1))
+              for _ in range(int(rng.integers(*GLITCH_BLOCKS)))]
+    while len(blocks) > 2 and sum(blocks) + 2 > len(seen):  # a short flight: a shorter run
+        blocks.pop()
+    if len(seen) < sum(blocks) + 2:
         return {}
-    at = int(rng.integers(0, len(far)))
-    run = far[at: at + int(rng.integers(2, 9))]
-    return {f: round(float(rng.uniform(0.5, 9.5)), 1) for f in run}
+    at = int(rng.integers(1, len(seen) - sum(blocks)))
+    out: dict = {}
+    for b, n in enumerate(blocks):
+        lo, hi = GLITCH_LOW_M if b % 2 == 0 else GLITCH_HIGH_M
+        for f in seen[at: at + n]:
+            out[f] = round(float(rng.uniform(lo, hi)), 1)
+        at += n
+    return out
 
 
 def plan_flight(seed: int, part: str, index: int, seconds: float, camera: Camera, flight_id: str) -> FlightPlan:
@@ -194,28 +218,66 @@ def plan_flight(seed: int, part: str, index: int, seconds: float, camera: Camera
         planned_classes = ["Helicopter"] if rng.random() < 0.6 else ["Airplane"]
     t_min = 0.1 * duration if showcase else 0.0  # showcase: nothing in the first tenth, so empty-frame entities
     objects = [_planned(rng, camera, cls, duration, t_min) for cls in planned_classes]
+    objects += _unplanned_objects(rng, camera, duration, t_min, showcase)
+    objects = _with_glitches(rng, objects, frames, first, showcase)
+    return FlightPlan(part=part, index=index, flight_id=flight_id, camera=camera, first_frame=first,
+                      frames=tuple(frames), times_ns=tuple(times), objects=tuple(sorted(objects, key=lambda o: o.object_id)),
+                      horizon=_horizon(rng, camera, showcase), visibility_m=float(rng.uniform(3000.0, 10000.0)))
 
+
+def _unplanned_objects(rng, camera: Camera, duration: float, t_min: float, showcase: bool) -> list[ObjectPlan]:
+    """The unplanned traffic one camera sees, ids numbered in this camera's labels."""
     bird_spelling = "BIrd" if showcase or rng.random() < 0.25 else "Bird"
     names = list(UNPLANNED_WEIGHTS)
     weights = np.asarray([UNPLANNED_WEIGHTS[c] for c in names])
     unplanned_classes = ["Bird", "Drone"] if showcase else list(
         rng.choice(names, size=int(rng.integers(0, 4)), p=weights / weights.sum()))
     counters = {"Airplane": 1}  # Airplane1 is the planned aircraft; unplanned traffic starts at Airplane2
+    objects = []
     for cls in unplanned_classes:
         counters[cls] = counters.get(cls, 0) + 1
         obj = _unplanned(rng, camera, str(cls), counters[cls], duration, t_min, bird_spelling)
         if showcase and cls == "Drone":
             obj = replace(obj, range_key=False)
         objects.append(obj)
+    return objects
 
-    objects = [replace(o, bogus=_bogus_run(rng, o, frames, first))
-               if o.planned and (showcase or rng.random() < 0.3) else o for o in objects]
 
-    horizon = None
-    if showcase or rng.random() < 0.45:
-        horizon = Horizon(y0=float(rng.uniform(0.55, 0.92) * camera.height), amp=float(rng.uniform(0, 0.04) * camera.height),
-                          period_s=float(rng.uniform(6.0, 20.0)), phase=float(rng.uniform(0, 2 * math.pi)),
-                          tilt=float(rng.uniform(-0.06, 0.06)), width=camera.width)
-    return FlightPlan(part=part, index=index, flight_id=flight_id, camera=camera, first_frame=first,
-                      frames=tuple(frames), times_ns=tuple(times), objects=tuple(sorted(objects, key=lambda o: o.object_id)),
-                      horizon=horizon, visibility_m=float(rng.uniform(3000.0, 10000.0)))
+def _with_glitches(rng, objects: list[ObjectPlan], frames: list[int], first: int, showcase: bool) -> list[ObjectPlan]:
+    return [replace(o, bogus=_bogus_run(rng, o, frames, first))
+            if o.planned and (showcase or rng.random() < 0.3) else o for o in objects]
+
+
+def _horizon(rng, camera: Camera, showcase: bool) -> Horizon | None:
+    if not (showcase or rng.random() < 0.45):
+        return None
+    return Horizon(y0=float(rng.uniform(0.55, 0.92) * camera.height), amp=float(rng.uniform(0, 0.04) * camera.height),
+                   period_s=float(rng.uniform(6.0, 20.0)), phase=float(rng.uniform(0, 2 * math.pi)),
+                   tilt=float(rng.uniform(-0.06, 0.06)), width=camera.width)
+
+
+def camera1_view(source: FlightPlan, seed: int, part: str, index: int) -> FlightPlan:
+    """The camera-1 recording (``part``, ``index``) of the camera-0 flight ``source`` (see the module doc)."""
+    rng = np.random.default_rng(flight_seed(seed, part, index))
+    camera = source.camera
+    showcase = index == 0
+    offset = int(rng.integers(*CAMERA1_OFFSET_MS)) * 1_000_000 * (1 if rng.random() < 0.5 else -1)
+    jitter = rng.integers(-2_000_000, 2_000_001, size=len(source.times_ns))
+    times = [t + offset + int(j) for t, j in zip(source.times_ns, jitter)]
+    duration = (source.frames[-1] - source.first_frame) / FPS
+    objects = []
+    for o in source.objects:
+        if not o.planned or not (showcase or rng.random() < CAMERA1_IN_VIEW):
+            continue  # unplanned objects are the other camera's; this camera misses the planned one
+        span = o.t_out - o.t_in
+        t_in = o.t_in + float(rng.uniform(0.0, 0.5)) * span
+        t_out = t_in + float(rng.uniform(0.4, 1.0)) * (o.t_out - t_in)
+        objects.append(replace(o, t_in=t_in, t_out=t_out, bogus={},
+                               path=_path(rng, camera, t_in, t_out, crossing=rng.random() < 0.5)))
+    t_min = 0.1 * duration if showcase else 0.0
+    objects += _unplanned_objects(rng, camera, duration, t_min, showcase)
+    objects = _with_glitches(rng, objects, list(source.frames), source.first_frame, showcase=False)
+    return FlightPlan(part=part, index=index, flight_id=source.flight_id, camera=camera,
+                      first_frame=source.first_frame, frames=source.frames, times_ns=tuple(times),
+                      objects=tuple(sorted(objects, key=lambda o: o.object_id)), horizon=_horizon(rng, camera, showcase),
+                      visibility_m=float(rng.uniform(3000.0, 10000.0)))
