@@ -6,8 +6,12 @@ download:
   out: data/raw
   synthetic:               # the embedded default (pipeline/sources/synthetic): a generated AOT tree, quirks included
     seed: 7                # same seed -> byte-identical tree; every flight has its own seed from (seed, part, index)
-    parts: [part1, part2]  # one ground truth per part; the first flight id of part1 repeats in part2, as in AOT
-    flights: 24            # in all parts together (spread evenly)
+    # One ground truth per part. part1 and part2 are camera 0 and share no flight id; part3 is camera 1 (about 57
+    # degrees to the right) and re-records every 2nd of its flights from part1/part2 under the same flight id
+    # (AOT: 716 of 1,531), so the default exercises the split by flight id across parts.
+    parts: [part1, part2, part3]
+    flights: 24            # in all parts together (spread evenly): 19 flight ids; 992 train frames after subsample
+                           # and split (1,056 with the two camera-0 parts alone), so training time stays the same
     seconds: 60            # per flight, at 10 Hz (AOT's sequences are about 120 s)
     images: true           # false: labels only (ground truth + valid encounters, no PNGs; for benchmarks)
     # The default camera: AOT's pixel pitch (about 0.48 mrad/px, its 2448 x 2048 px over 67.8 x 56.8 deg) on a

@@ -228,6 +228,9 @@ def write_datasheet(
     fixes_path = curated_dir / "label_fixes.parquet"
     label_fixes = pl.read_parquet(fixes_path) if fixes_path.exists() else pl.DataFrame(
         schema={"part": pl.String, "flight_id": pl.String, "rule": pl.String, "action": pl.String})
+    if not raw_manifest.is_file():
+        raise AOTFormatError("missing: the download stage writes it (the datasheet records its sha256)",
+                             file=str(raw_manifest))
     # Keys relative to the data folder, so the text never holds an absolute path.
     hashes = {f"{raw_manifest.parent.name}/{raw_manifest.name}": sha256_of(raw_manifest)}
     for s in SPLITS:

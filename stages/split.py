@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from pipeline.curation.split import assign_splits, write_splits_csv
+from pipeline.curation.split import assign_splits, split_options, write_splits_csv
 from pipeline.curation.tables import CURATED_OBJECTS, FRAMES, read_table, write_metrics
 from pipeline.errors import AOTFormatError
 from pipeline.params import section
@@ -14,12 +14,11 @@ SPLITS_OUT, METRICS = "data/curated/splits.csv", "data/curated/split_metrics.jso
 
 
 def main(params_path: str = "params.yaml") -> int:
-    p = section("split", params_path)
+    p = split_options(section("split", params_path), params_path)
     try:
         assignment, report = assign_splits(
-            read_table(FRAMES_IN, FRAMES), read_table(OBJECTS_IN, CURATED_OBJECTS), strategy=str(p["strategy"]),
-            seed=int(p["seed"]), fractions=tuple(float(f) for f in p["fractions"]),
-            candidates=int(p["candidates"]), pinned=p.get("pinned") or None)
+            read_table(FRAMES_IN, FRAMES), read_table(OBJECTS_IN, CURATED_OBJECTS), strategy=p.strategy,
+            seed=p.seed, fractions=p.fractions, candidates=p.candidates, pinned=p.pinned or None)
     except AOTFormatError as exc:
         print(f"split: error: {exc}", file=sys.stderr)
         return 2

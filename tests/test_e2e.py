@@ -10,6 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
+from tests.accounting import check_curation_accounting
 from tests.smoke import run_smoke
 
 pytestmark = pytest.mark.slow
@@ -38,8 +39,8 @@ def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo):
 
 
 def test_curation_outputs_account_for_every_record(smoke_repo):
-    ingest = json.loads((smoke_repo / "data/interim/ingest_metrics.json").read_text())
-    assert ingest, "ingest wrote no metrics"
+    counts = check_curation_accounting(smoke_repo)  # in = out + rejects + ..., stage by stage (tests/accounting.py)
+    assert counts["samples"] > 0
     splits = (smoke_repo / "data/curated/splits.csv").read_text().splitlines()
     assert splits[0] == "part,flight_id,split"
     assert {line.rsplit(",", 1)[1] for line in splits[1:]} == {"train", "val", "test"}

@@ -23,13 +23,14 @@ T0 = 1566556046185850341
 FA, FB = "a" * 32, "0123456789abcdef" * 2
 
 
-def make_flight(fid: str, frames: list[int], *, t0: int = T0, objects=None, width=2448, height=2048):
-    """A flight of ``frames``; ``objects(frame) -> [(id, range or None, bb)]`` (default: an airplane and a bird)."""
+def make_flight(fid: str, frames: list[int], *, t0: int = T0, objects=None, width=2448, height=2048, times=None):
+    """A flight of ``frames``; ``objects(frame) -> [(id, range or None, bb)]`` (default: an airplane and a bird);
+    ``times(frame) -> ns`` (default: ``t0`` + 100 ms per frame number)."""
     objects = objects or (lambda f: [("Airplane1", 100.0 + f, (10.0 + f, 20.0, 6.0, 6.0)),
                                      ("BIrd2", None, (500.0, 60.0 + f, 8.0, 8.0))] if f % 4 else [])
     ents = []
     for f in frames:
-        t = t0 + f * 100_000_000
+        t = times(f) if times else t0 + f * 100_000_000
         objs = objects(f)
         if not objs:
             ents.append(entity(time_ns=t, frame=f, flight_id=fid, img_name=image_name(t, fid)))

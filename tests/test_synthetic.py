@@ -411,8 +411,13 @@ def test_params_yaml_synthetic_section_matches_generate():
     from pipeline.params import section
 
     synth = section("download", Path(__file__).resolve().parents[1] / "params.yaml")["synthetic"]
-    accepted = set(inspect.signature(generate).parameters) - {"out", "progress"}
+    signature = inspect.signature(generate).parameters
+    accepted = set(signature) - {"out", "progress"}
     assert set(synth) == accepted
+    defaults = {k: v.default for k, v in signature.items() if v.default is not inspect.Parameter.empty}
+    for key in ("width", "height", "hfov_deg", "vfov_deg", "workers", "images"):
+        assert synth[key] == defaults[key], key
+    assert synth["parts"] == list(defaults["parts"])
     assert (synth["hfov_deg"], synth["vfov_deg"]) == aot_pitch_fov(synth["width"], synth["height"])
 
 

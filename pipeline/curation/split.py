@@ -19,6 +19,8 @@ each (part, flight_id).
 from __future__ import annotations
 
 import csv
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +31,46 @@ from pipeline.aot import CLASSES
 from pipeline.curation.divergence import js_score
 from pipeline.depthbins import NUM_CLASSES, bin_index
 from pipeline.errors import AOTFormatError
+from pipeline.params import ParamsError, config_from_section
 
 SPLITS = ("train", "val", "test")
 Flight = tuple[str, str]
+
+
+@dataclass(frozen=True)
+class SplitOptions:
+    """The ``split`` section of params.yaml (defaults = the file's; a test compares them)."""
+
+    strategy: str = "balanced"
+    seed: int = 0
+    fractions: tuple[float, float, float] = (0.6, 0.2, 0.2)
+    candidates: int = 200
+    pinned: str | None = None
+
+    def __post_init__(self):
+        if self.strategy not in ("random", "balanced"):
+            raise ParamsError(f"split.strategy: {self.strategy!r} is not random or balanced (a pinned file goes "
+                              "in split.pinned)")
+        if len(self.fractions) != 3 or any(f < 0 for f in self.fractions) or sum(self.fractions) <= 0:
+            raise ParamsError(f"split.fractions: need three non-negative numbers (train, val, test), got "
+                              f"{list(self.fractions)}")
+        if self.candidates < 1:
+            raise ParamsError(f"split.candidates: must be at least 1 (got {self.candidates})")
+
+
+def _fractions(value: Any, file: str) -> tuple[float, float, float]:
+    if value is None:
+        return SplitOptions.fractions
+    if not isinstance(value, (list, tuple)) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise ParamsError(f"{file}: split.fractions: expected a list of three numbers, got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def split_options(cfg: Mapping[str, Any] | None, file: str = "params.yaml") -> SplitOptions:
+    """The section read strictly (unknown keys refused, numbers checked, never truncated)."""
+    return config_from_section(SplitOptions, cfg, "split", file=file,
+                               nested={"fractions": lambda v: _fractions(v, file)})
 
 
 def split_sizes(n: int, fractions: tuple[float, ...]) -> list[int]:

@@ -9,9 +9,31 @@ frame's fate does not depend on where its flight or encounter starts.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from pipeline.params import ParamsError, config_from_section
+
+
+@dataclass(frozen=True)
+class SubsampleOptions:
+    """The ``subsample`` section of params.yaml (defaults = the file's; a test compares them)."""
+
+    keep_every: int = 5
+    phase: int = 0
+
+    def __post_init__(self):
+        if self.keep_every < 1 or not 0 <= self.phase < self.keep_every:
+            raise ParamsError(f"subsample: keep_every must be >= 1 and 0 <= phase < keep_every "
+                              f"(got {self.keep_every}, {self.phase})")
+
+
+def subsample_options(cfg: Mapping[str, Any] | None, file: str = "params.yaml") -> SubsampleOptions:
+    return config_from_section(SubsampleOptions, cfg, "subsample", file=file)
 
 
 def on_grid(frame: pa.Array, keep_every: int, phase: int = 0) -> pa.Array:

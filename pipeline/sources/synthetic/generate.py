@@ -33,7 +33,7 @@ from pipeline.sources.synthetic.labels import frame_entities
 from pipeline.sources.synthetic.render import encode_png, render_frame
 from pipeline.sources.synthetic.scene import camera1_view, flight_id_for, flight_seed, plan_flight
 
-DEFAULT_PARTS = ("part1", "part2")
+DEFAULT_PARTS = ("part1", "part2", "part3")
 DEFAULT_WORKERS = 2
 # Written first into ``out``: a later run may replace a tree that carries it, never anything else.
 MARKER = ".aotdepth-synthetic"
