@@ -91,6 +91,7 @@ shard:
   parquet_row_group_size: 128     # rows per Parquet row group (fixed: same rows -> same bytes)
   embed_images: false             # true: the Parquet shards also carry the PNG bytes (self-contained)
   strict: false                   # true: any quarantined frame (missing/corrupt image) fails the stage
+  workers: 1                      # processes writing shards (one shard each at a time); the bytes do not depend on it
 
 # train@<variant> (models/train.py): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU default: 2d_only
 # ~10 min (frames 512 x 432 letterboxed to 320, ~7 train images/s), each depth variant ~1 min from the 2d_only

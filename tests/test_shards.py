@@ -291,3 +291,34 @@ def test_member_header_rejects_names_tar_cannot_hold():
         member_header("x" * 101, 1)
     with pytest.raises(ValueError):
         member_header("caf\u00e9.png", 1)
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_shard_bytes_do_not_depend_on_the_worker_count(sharded, tmp_path, workers):
+    from dataclasses import replace
+
+    shard_dataset(sharded["curated"], sharded["raw"], tmp_path / "w", replace(OPTS, workers=workers))
+    first, other = all_files(sharded["shards"]), all_files(tmp_path / "w")
+    assert first.keys() == other.keys() and sum(k.endswith(".tar") for k in first) > 3
+    for name in first:
+        assert first[name] == other[name], name  # manifests included: workers is not recorded
+
+
+def test_hashes_taken_while_writing_match_the_files(sharded):
+    for split in SPLITS:
+        for shard in sharded["manifests"][split]["shards"]:
+            for kind in ("tar", "parquet"):
+                path = sharded["shards"] / split / shard[kind]["name"]
+                assert shard[kind]["sha256"] == sha256_file(path) and shard[kind]["bytes"] == path.stat().st_size
+
+
+def test_shard_options_are_strict_and_equal_params_yaml():
+    from pipeline.params import ParamsError, project_section
+
+    assert ShardOptions.from_params(project_section("shard")) == ShardOptions()
+    with pytest.raises(ParamsError, match="worker"):
+        ShardOptions.from_params({"worker": 2})
+    with pytest.raises(ParamsError, match="samples_per_shard"):
+        ShardOptions.from_params({"samples_per_shard": 10.5})
+    with pytest.raises(ParamsError, match="workers"):
+        ShardOptions.from_params({"workers": 0})

@@ -7,6 +7,7 @@ the Parquet shards stand alone; by default they hold labels only and stay small.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -61,3 +62,16 @@ def write_parquet_shard(
             row["image"] = data
     table = pa.Table.from_pylist(rows, schema=schema(images is not None))
     pq.write_table(table, path, row_group_size=row_group_size, compression="zstd")
+
+
+def write_parquet_shard_hashed(path: str | Path, metas: Sequence[dict[str, Any]], *, row_group_size: int,
+                               images: Sequence[bytes] | None = None) -> tuple[int, str]:
+    """:func:`write_parquet_shard` into memory, hashed there, then written once: ``(bytes, sha256 hex)`` with no
+    read-back of the file."""
+    sink = pa.BufferOutputStream()
+    write_parquet_shard(sink, metas, row_group_size=row_group_size, images=images)
+    data = sink.getvalue()
+    digest = hashlib.sha256(data).hexdigest()
+    with open(path, "wb") as fh:
+        fh.write(data)
+    return data.size, digest

@@ -1,15 +1,17 @@
 """Shards of one split: check images, plan shard boundaries, write tar + Parquet shards and the manifest.
 
 The plan is made before anything is written, from the file sizes, so shard names can carry their total
-(``-of-0000N``) and each shard can be written on its own (:func:`write_shard`: a distributed engine could map
-it over the plan). A shard closes at ``samples_per_shard`` samples, or before a sample that would make the tar
+(``-of-0000N``) and each shard can be written on its own (:func:`write_shard`), in ``workers`` processes: the
+bytes of every shard and of the manifest do not depend on the worker count. Each shard is hashed while it is
+written (the tar by its writer, the Parquet twin in memory before its one write): nothing is read back. A shard closes at ``samples_per_shard`` samples, or before a sample that would make the tar
 larger than ``bytes_per_shard`` (a single sample larger than that still gets a shard of its own).
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,31 +19,43 @@ from typing import Any
 from tqdm import tqdm
 
 from pipeline.errors import AOTFormatError
-from pipeline.hashing import sha256_file
+from pipeline.params import ParamsError, config_from_section
 from pipeline.shards.manifest import MANIFEST_NAME, build_manifest, write_manifest
-from pipeline.shards.parquet import parquet_name, write_parquet_shard
+from pipeline.shards.parquet import parquet_name, write_parquet_shard_hashed
 from pipeline.shards.quarantine import check_png
 from pipeline.shards.records import SPLITS, SampleRecord, build_split_records, read_curated, read_raw_paths
 from pipeline.shards.tarwriter import END_OF_ARCHIVE, TarWriter, member_size
 
 
+# Options that change how the shards are made, never what they hold: left out of the manifest.
+RUN_ONLY_OPTIONS = ("workers",)
+
+
 @dataclass(frozen=True)
 class ShardOptions:
+    """The ``shard`` section of params.yaml (defaults = the file's; a test compares them)."""
+
     samples_per_shard: int = 1000
     bytes_per_shard: int = 500_000_000
     parquet_row_group_size: int = 128
     embed_images: bool = False
     strict: bool = False
+    workers: int = 1
+
+    def __post_init__(self):
+        if self.samples_per_shard < 1 or self.bytes_per_shard < 1 or self.parquet_row_group_size < 1:
+            raise ParamsError("shard: samples_per_shard, bytes_per_shard and parquet_row_group_size must be >= 1")
+        if self.workers < 1:
+            raise ParamsError(f"shard.workers: must be at least 1 (got {self.workers})")
 
     @classmethod
-    def from_params(cls, params: dict[str, Any]) -> "ShardOptions":
-        opts = cls(**{k: params[k] for k in cls.__dataclass_fields__ if k in params})
-        if opts.samples_per_shard < 1 or opts.bytes_per_shard < 1 or opts.parquet_row_group_size < 1:
-            raise ValueError("shard: samples_per_shard, bytes_per_shard and parquet_row_group_size must be >= 1")
-        return opts
+    def from_params(cls, params: Mapping[str, Any] | None, file: str = "params.yaml") -> "ShardOptions":
+        """The section read strictly: unknown keys refused, numbers checked, never truncated."""
+        return config_from_section(cls, params, "shard", file=file)
 
     def as_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        """The options recorded in the manifest (those that shape the bytes)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__ if k not in RUN_ONLY_OPTIONS}
 
 
 def tar_name(split: str, index: int) -> str:
@@ -113,8 +127,8 @@ def write_shard(split_dir: Path, split: str, index: int, count: int, samples: Se
                 images.append(bytes(data))
         tar_bytes, tar_sha = tar.close()
     pq_path = split_dir / parquet_name(split, index, count)
-    write_parquet_shard(pq_path, [rec.meta for rec, _ in samples], row_group_size=opts.parquet_row_group_size,
-                        images=images)
+    pq_bytes, pq_sha = write_parquet_shard_hashed(pq_path, [rec.meta for rec, _ in samples],
+                                                  row_group_size=opts.parquet_row_group_size, images=images)
     return {
         "index": index,
         "samples": len(samples),
@@ -122,8 +136,21 @@ def write_shard(split_dir: Path, split: str, index: int, count: int, samples: Se
         "first_key": samples[0][0].key,
         "last_key": samples[-1][0].key,
         "tar": {"name": tar_path.name, "bytes": tar_bytes, "sha256": tar_sha},
-        "parquet": {"name": pq_path.name, "bytes": pq_path.stat().st_size, "sha256": sha256_file(pq_path)},
+        "parquet": {"name": pq_path.name, "bytes": pq_bytes, "sha256": pq_sha},
     }
+
+
+def _write_shard_job(job: tuple) -> dict[str, Any]:
+    return write_shard(*job)
+
+
+def _run_shards(jobs: list[tuple], workers: int):
+    """Manifest entries in plan order, from ``workers`` spawned processes (one shard each at a time) or in-process."""
+    if workers <= 1 or len(jobs) <= 1:
+        yield from map(_write_shard_job, jobs)
+        return
+    with multiprocessing.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+        yield from pool.imap(_write_shard_job, jobs)
 
 
 def _clear_split_dir(split_dir: Path, split: str) -> None:
@@ -149,11 +176,12 @@ def write_split(records: Sequence[SampleRecord], split_dir: str | Path, split: s
     _clear_split_dir(split_dir, split)
     sample_bytes = [member_size(len(rec.json_bytes)) + member_size(size) for rec, size in good]
     plan = plan_shards(sample_bytes, opts.samples_per_shard, opts.bytes_per_shard)
+    jobs = [(split_dir, split, index, len(plan), [good[i] for i in span], opts) for index, span in enumerate(plan)]
     shards = []
     with tqdm(total=len(good), desc=f"shard {split}", unit="img", disable=not progress) as bar:
-        for index, span in enumerate(plan):
-            shards.append(write_shard(split_dir, split, index, len(plan), [good[i] for i in span], opts))
-            bar.update(len(span))
+        for entry in _run_shards(jobs, opts.workers):
+            shards.append(entry)
+            bar.update(entry["samples"])
     manifest = build_manifest(split, shards, bad, opts.as_dict())
     write_manifest(split_dir, manifest)
     return manifest
