@@ -9,6 +9,9 @@ stages:
       - stages/download.py
       - pipeline/sources
       - pipeline/aot
+      - pipeline/hashing.py
+      - pipeline/errors.py
+      - pipeline/params.py
     params:
       - download
     outs:
@@ -23,6 +26,9 @@ stages:
       - pipeline/curation/columnar.py
       - pipeline/curation/downloaded.py
       - pipeline/curation/tables.py
+      - pipeline/sources/manifest.py
+      - pipeline/errors.py
+      - pipeline/params.py
       - data/raw/manifest.parquet   # stands for the ground truth and valid-encounters files
     params:
       - ingest
@@ -38,6 +44,7 @@ stages:
       - stages/fix_labels.py
       - pipeline/curation/rules.py
       - pipeline/curation/tables.py
+      - pipeline/params.py
       - data/interim/frames.parquet
       - data/interim/objects.parquet
     params:
@@ -53,6 +60,7 @@ stages:
       - stages/subsample.py
       - pipeline/curation/subsample.py
       - pipeline/curation/tables.py
+      - pipeline/params.py
       - data/interim/frames.parquet
       - data/interim/objects_fixed.parquet
     params:
@@ -67,7 +75,12 @@ stages:
     deps:
       - stages/split.py
       - pipeline/curation/split.py
+      - pipeline/curation/divergence.py
+      - pipeline/curation/tables.py
       - pipeline/depthbins.py
+      - pipeline/aot/classes.py
+      - pipeline/errors.py
+      - pipeline/params.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
     params:
@@ -82,6 +95,10 @@ stages:
     deps:
       - stages/shard.py
       - pipeline/shards
+      - pipeline/aot/layout.py
+      - pipeline/hashing.py
+      - pipeline/errors.py
+      - pipeline/params.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/splits.csv
@@ -100,14 +117,26 @@ stages:
       - pipeline/figures.py
       - pipeline/datasheet.py
       - pipeline/depthbins.py
+      - pipeline/curation/divergence.py
+      - pipeline/aot/classes.py
+      - pipeline/shards
+      - pipeline/aot/layout.py
+      - pipeline/hashing.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - data/curated/objects.parquet      # placeholder boxes per distance bin
       - data/shards/train/manifest.json   # the manifests change whenever a shard does
       - data/shards/val/manifest.json
       - data/shards/test/manifest.json
       - data/curated/splits.csv
       - data/curated/label_fixes.parquet
       - data/raw/manifest.parquet
-    params:
+    params:                       # the datasheet's provenance shows these sections
       - download
+      - ingest
+      - fix_labels
+      - subsample
+      - split
       - shard
     outs:
       - results/figures

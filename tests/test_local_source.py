@@ -11,7 +11,7 @@ import pytest
 
 from pipeline import cli
 from pipeline.errors import AOTFormatError
-from pipeline.sources.download import JOURNAL_NAME
+from pipeline.sources.journal import JOURNAL_NAME
 from pipeline.sources.local import complete, use_local
 from pipeline.sources.manifest import MANIFEST_NAME, SCHEMA
 from tests.s3server import build_tiny_tree, tree_files
@@ -147,3 +147,15 @@ def test_stage_local_branch(copy, tmp_path):
     opts = {"root": str(root), "parts": ["part1"], "partial": True, "flights": None, "workers": 2, "hash": True}
     run({"source": "local", "out": str(tmp_path / "raw"), "local": opts})
     assert [r["key"] for r in manifest(tmp_path / "raw")] == sorted(kept["part1"])
+
+
+def test_the_local_source_imports_no_s3_library():
+    import subprocess
+    import sys
+
+    code = ("import sys; import pipeline.sources.local, pipeline.sources.dispatch, pipeline.sources.download_cli, "
+            "stages.download; bad = sorted(m for m in sys.modules if m.split('.')[0] in ('boto3', 'botocore')); "
+            "print(bad); sys.exit(1 if bad else 0)")
+    done = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr

@@ -16,16 +16,10 @@ from boto3.s3.transfer import TransferConfig
 
 from pipeline import cli
 from pipeline.errors import AOTFormatError
-from pipeline.sources.download import (
-    JOURNAL_NAME,
-    Journal,
-    RemoteObject,
-    download,
-    etag_matches,
-    local_path,
-    multipart_etag,
-    select_flights,
-)
+from pipeline.sources.download import download
+from pipeline.sources.journal import JOURNAL_NAME, Journal
+from pipeline.sources.selection import RemoteObject, local_path, select_flights
+from pipeline.sources.verify import etag_matches, multipart_etag
 from pipeline.hashing import md5_file
 from pipeline.sources.manifest import MANIFEST_NAME
 from pipeline.sources.s3 import make_client

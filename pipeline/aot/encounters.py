@@ -30,10 +30,6 @@ MIN_ENC_LEN = 30
 MAX_MIN_RANGE_M = 1.1 * 300.0
 SEPARATOR = "\n\n    "
 DOUBLE_PRECISION = 10
-FIELDS = (
-    "encounter_id", "flight_id", "framemin", "framemax", "framecount", "enc_len_with_gaps",
-    "is_above_horizon", "min_enc_range", "max_enc_range", "median_enc_range", "mean_enc_range", "img_name",
-)
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,6 @@ LABEL_FIXES = pa.schema([
 ])
 DICTIONARY_COLUMNS = {"part", "flight_id", "object_id", "class", "split", "rule", "action", "field", "reason"}
 FRAME_KEY = ["part", "flight_id", "frame"]
-OBJECT_KEY = ["part", "flight_id", "frame", "object_id"]
 
 
 def conform(table: pa.Table, schema: pa.Schema) -> pa.Table:

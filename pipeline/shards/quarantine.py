@@ -27,7 +27,6 @@ BAD_IHDR = "bad_ihdr"
 NOT_GRAY8 = "not_gray8"
 SIZE_MISMATCH = "size_mismatch"
 TRUNCATED = "truncated"
-REASONS = (MISSING, NOT_PNG, BAD_IHDR, NOT_GRAY8, SIZE_MISMATCH, TRUNCATED)
 
 
 @dataclass(frozen=True)

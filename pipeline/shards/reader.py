@@ -38,11 +38,6 @@ def shard_paths(shard_dir: str | Path) -> list[Path]:
     return [shard_dir / s["tar"]["name"] for s in read_manifest(shard_dir)["shards"]]
 
 
-def parquet_paths(shard_dir: str | Path) -> list[Path]:
-    shard_dir = Path(shard_dir)
-    return [shard_dir / s["parquet"]["name"] for s in read_manifest(shard_dir)["shards"]]
-
-
 def _iter_tar(path: Path) -> Iterator[tuple[str, dict[str, Any], bytes]]:
     """``(key, meta, png bytes)`` per sample; members of a sample are consecutive (the WebDataset rule)."""
     key, parts = None, {}

@@ -16,15 +16,13 @@ Every key is checked against the AOT layout before a local path is built from it
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import random
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,124 +30,39 @@ from botocore.exceptions import BotoCoreError, ClientError
 from tqdm import tqdm
 from urllib3.exceptions import HTTPError as Urllib3HTTPError
 
-from pipeline.aot.encounters import PartialSelection, read_encounters
 from pipeline.aot.layout import (
     BUCKET,
-    GROUNDTRUTH_CSV,
     GROUNDTRUTH_JSON,
-    IMAGESETS_FILES,
-    VALID_ENCOUNTERS_CSV,
     VALID_ENCOUNTERS_JSON,
     parse_image_key,
-    parse_image_name,
     validate_flight_id,
     validate_part,
 )
-from pipeline.aot.stream import index_groundtruth, iter_batches
 from pipeline.errors import AOTFormatError
 from pipeline.hashing import md5_file
 from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
-from pipeline.sources.s3 import is_plain_md5_etag, make_client, strip_etag
+from pipeline.sources.journal import JOURNAL_NAME, PART_SUFFIX, Journal
+from pipeline.sources.s3 import make_client
+from pipeline.sources.selection import (
+    DEFAULT_PARTS,
+    OPTIONAL_IMAGESETS,
+    REQUIRED_IMAGESETS,
+    DownloadResult,
+    RemoteObject,
+    local_path,
+    partial_image_names,
+    select_flights,
+)
+from pipeline.sources.verify import CHUNK, already_present, etag_matches, is_plain_md5_etag, strip_etag
 
-DEFAULT_PARTS = ("part1",)
 DEFAULT_WORKERS = 16
 DEFAULT_ATTEMPTS = 10
-PART_SUFFIX = ".part"
-JOURNAL_NAME = ".aotdepth-download.jsonl"
-REQUIRED_IMAGESETS = (GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON)
-OPTIONAL_IMAGESETS = (GROUNDTRUTH_CSV, VALID_ENCOUNTERS_CSV)
-CHUNK = 1 << 20
-# Part sizes tried when reproducing a multipart ETag: the AWS CLI / boto3 default first, then common choices.
-MULTIPART_SIZES_MIB = (8, 16, 5, 15, 32, 64, 100, 128, 256, 512)
 
 
 class DownloadError(RuntimeError):
     """Objects that could not be fetched after every attempt (the link, not the input, is at fault)."""
 
 
-@dataclass(frozen=True)
-class RemoteObject:
-    key: str
-    size: int
-    etag: str | None
-
-
-@dataclass
-class DownloadResult:
-    rows: list[dict[str, Any]]
-    counts: dict[str, int] = field(default_factory=dict)
-
-
-# ----------------------------------------------------------------------------------------------------- keys
-
-
-def local_path(out: str | Path, key: str) -> Path:
-    """The local path of an AOT key, built only after the key passed the layout check.
-
-    Accepted: ``<part>/<one of the ImageSets files>`` and ``<part>/Images/<flight>/<time><flight>.png``. Anything
-    else (``..``, absolute keys, odd characters) raises :class:`AOTFormatError` before a path exists.
-    """
-    part, _, rest = key.partition("/") if isinstance(key, str) else ("", "", "")
-    if not (rest in IMAGESETS_FILES and _is_part(part)):
-        parse_image_key(key)  # raises with the key in the message
-    root = Path(os.path.abspath(out))
-    path = root.joinpath(*key.split("/"))
-    # Belt and braces, lexically (the part folder may be a link made by the local source).
-    if root not in Path(os.path.normpath(path)).parents:
-        raise AOTFormatError(f"key {key!r} would leave the target directory")
-    return path
-
-
-def _is_part(part: str) -> bool:
-    try:
-        validate_part(part)
-    except AOTFormatError:
-        return False
-    return True
-
-
-def select_flights(flight_ids: Iterable[str], n: int | None) -> list[str]:
-    """The deterministic subset ``--flights N``: the first ``n`` flight ids in sorted order (all when None)."""
-    ordered = sorted(set(flight_ids))
-    if n is None:
-        return ordered
-    if n < 1:
-        raise ValueError(f"flights must be >= 1 or None, got {n}")
-    return ordered[:n]
-
-
-def partial_image_names(
-    groundtruth_path: str | Path, encounters_path: str | Path, *, flights: int | None = None
-) -> dict[str, list[str]]:
-    """Flight id -> sorted image names of the frames the partial set keeps (the first ``flights`` flights).
-
-    The frame -> image name mapping comes from the ground truth's entities (one per frame and object; empty
-    frames have one too), read with the streaming reader :mod:`pipeline.aot.stream` (bounded memory: the real
-    file is 434 MiB). Entities that are not JSON objects are left to ingest, which reports them.
-    """
-    selection = PartialSelection(read_encounters(str(encounters_path)))
-    for flight_id in selection.flights:
-        validate_flight_id(flight_id, file=str(encounters_path))
-    wanted = set(select_flights(selection.flights, flights))
-    names: dict[str, set[str]] = {f: set() for f in wanted}
-    index = index_groundtruth(groundtruth_path)
-    with open(groundtruth_path, "rb") as fh:
-        for entry in index.flights:
-            if entry.flight_id not in wanted:
-                continue
-            record = f"samples[{entry.flight_id}]"
-            for batch in iter_batches(fh.fileno(), entry):
-                for ent in batch.entities:
-                    frame = ent.get("blob", {}).get("frame") if isinstance(ent, dict) else None
-                    if not isinstance(frame, int) or not selection.keeps(entry.flight_id, frame):
-                        continue
-                    name = ent.get("img_name")
-                    _, name_flight = parse_image_name(name, file=str(groundtruth_path), record=record)
-                    if name_flight != entry.flight_id:
-                        raise AOTFormatError(f"image {name!r} belongs to flight {name_flight}",
-                                             file=str(groundtruth_path), record=record)
-                    names[entry.flight_id].add(name)
-    return {f: sorted(n) for f, n in sorted(names.items())}
 
 
 # -------------------------------------------------------------------------------------------------- listing
@@ -257,113 +170,8 @@ def plan_images(
     return objects, missing
 
 
-# -------------------------------------------------------------------------------------------------- journal
 
 
-class Journal:
-    """Append-only record of finished files (last line per key wins); a torn last line from a kill is ignored."""
-
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self.entries: dict[str, dict[str, Any]] = {}
-        if self.path.exists():
-            with open(self.path, encoding="utf-8") as fh:
-                for line in fh:
-                    try:
-                        entry = json.loads(line)
-                    except json.JSONDecodeError:
-                        continue
-                    if isinstance(entry, dict) and "key" in entry:
-                        self.entries[entry["key"]] = entry
-        self._lock = threading.Lock()
-        self._fh = None
-
-    def get(self, key: str) -> dict[str, Any] | None:
-        return self.entries.get(key)
-
-    def record(self, entry: dict[str, Any]) -> None:
-        with self._lock:
-            self.entries[entry["key"]] = entry
-            if self._fh is None:
-                self.path.parent.mkdir(parents=True, exist_ok=True)
-                self._fh = open(self.path, "a", encoding="utf-8")
-            self._fh.write(json.dumps(entry, sort_keys=True) + "\n")
-            self._fh.flush()
-
-    def compact(self) -> None:
-        """Rewrites one line per key, sorted (atomically), so the journal does not grow run after run."""
-        with self._lock:
-            if self._fh is not None:
-                self._fh.close()
-                self._fh = None
-            if not self.entries:
-                return
-            tmp = self.path.with_name(self.path.name + PART_SUFFIX)
-            with open(tmp, "w", encoding="utf-8") as fh:
-                for key in sorted(self.entries):
-                    fh.write(json.dumps(self.entries[key], sort_keys=True) + "\n")
-            os.replace(tmp, self.path)
-
-
-# --------------------------------------------------------------------------------------------- verification
-
-
-def multipart_etag(path: str | Path, part_size: int) -> str:
-    """The ETag S3 gives a multipart upload: MD5 of the parts' MD5 digests, ``-<number of parts>``."""
-    digests = []
-    with open(path, "rb") as fh:
-        while True:
-            part, left = hashlib.md5(), part_size
-            while left and (block := fh.read(min(CHUNK, left))):  # bounded memory even for 512 MiB parts
-                part.update(block)
-                left -= len(block)
-            if left == part_size:
-                break
-            digests.append(part.digest())
-    return f"{hashlib.md5(b''.join(digests)).hexdigest()}-{len(digests)}"
-
-
-def etag_matches(path: str | Path, md5: str, obj: RemoteObject) -> bool:
-    """True when the file provably is the object: MD5 == plain ETag, or a reproduced multipart ETag."""
-    etag = obj.etag
-    if not etag:
-        return False
-    if is_plain_md5_etag(etag):
-        return md5 == etag
-    head, _, n = etag.rpartition("-")
-    if not head or not n.isdigit() or int(n) < 1:
-        return False
-    n_parts, mib = int(n), 1 << 20
-    derived = -(-obj.size // n_parts)  # the smallest part size giving n parts, rounded up to whole MiB
-    candidates = [-(-derived // mib) * mib] + [s * mib for s in MULTIPART_SIZES_MIB]
-    seen = set()
-    for size in candidates:
-        if size in seen or -(-obj.size // size) != n_parts:
-            continue
-        seen.add(size)
-        if multipart_etag(path, size) == etag:
-            return True
-    return False
-
-
-def _present(path: Path, obj: RemoteObject, journal: Journal) -> tuple[str, bool] | None:
-    """(md5, verified) if ``path`` already holds the object, else None (fetch it)."""
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        return None
-    if st.st_size != obj.size:
-        return None
-    entry = journal.get(obj.key)
-    if entry is not None:
-        if entry.get("etag") != obj.etag:
-            return None  # the object changed in the bucket since we fetched it
-        if entry.get("size") == st.st_size and entry.get("mtime_ns") == st.st_mtime_ns:
-            return entry["md5"], bool(entry.get("verified"))
-    md5 = md5_file(path)
-    if etag_matches(path, md5, obj):
-        return md5, True
-    return None  # content differs, or a multipart ETag we cannot reproduce and no journal to trust
 
 
 # ---------------------------------------------------------------------------------------------------- fetch
@@ -400,7 +208,7 @@ def fetch_object(
     """Brings one object to ``out/<key>``; returns (manifest row, 'skipped' | 'fetched')."""
     path = local_path(out, obj.key)
     progress = progress or _Progress(obj.size, obj.key, False)
-    present = _present(path, obj, journal)
+    present = already_present(path, obj, journal)
     if present is not None:
         md5, verified = present
         _remember(journal, path, obj, md5, verified)

@@ -7,8 +7,11 @@ import json
 import sys
 
 from pipeline.aot.layout import BUCKET
-from pipeline.sources.download import DEFAULT_ATTEMPTS, DEFAULT_PARTS, DEFAULT_WORKERS, DownloadError, download
-from pipeline.sources.local import use_local
+from pipeline.sources.dispatch import SourceLinkError, fetch
+from pipeline.sources.selection import DEFAULT_PARTS
+
+DEFAULT_WORKERS = 16   # parallel transfers (params.yaml download.s3.workers)
+DEFAULT_ATTEMPTS = 10  # tries per request and per object (download.s3.attempts)
 
 HELP = "download the AOT tree (S3, anonymous; or verify a local copy) and write its manifest"
 
@@ -55,20 +58,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    common = {"parts": args.parts, "partial": args.partial, "flights": args.flights, "workers": args.workers}
+    if args.source == "s3":
+        opts = {**common, "bucket": args.bucket, "attempts": args.attempts, "endpoint_url": args.endpoint_url,
+                "profile": args.profile}
+    else:
+        opts = {**common, "root": args.local_root, "hash": args.hash}
     try:
-        if args.source == "s3":
-            result = download(
-                args.out, bucket=args.bucket, parts=args.parts, partial=args.partial, flights=args.flights,
-                workers=args.workers, attempts=args.attempts, endpoint_url=args.endpoint_url, profile=args.profile,
-                progress=args.progress,
-            )
-        else:
-            result = use_local(
-                args.local_root or args.out, args.out, parts=args.parts, partial=args.partial, flights=args.flights,
-                workers=args.workers, hash_files=args.hash, progress=args.progress,
-            )
-    except DownloadError as exc:
+        counts = fetch(args.source, args.out, opts, progress=args.progress)
+    except SourceLinkError as exc:
         print(f"aotdepth download: error: {exc}", file=sys.stderr)
         return 1
-    print(json.dumps(result.counts, sort_keys=True))
+    print(json.dumps(counts, sort_keys=True))
     return 0

@@ -20,22 +20,20 @@ from tqdm import tqdm
 
 from pipeline.aot.layout import GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON, parse_image_key, validate_part
 from pipeline.errors import AOTFormatError
-from pipeline.sources.download import (
+from pipeline.hashing import md5_file
+from pipeline.sources.journal import JOURNAL_NAME, PART_SUFFIX, Journal
+from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
+from pipeline.sources.selection import (
     DEFAULT_PARTS,
-    DEFAULT_WORKERS,
-    JOURNAL_NAME,
     OPTIONAL_IMAGESETS,
-    PART_SUFFIX,
     REQUIRED_IMAGESETS,
     DownloadResult,
-    Journal,
     local_path,
     partial_image_names,
     select_flights,
 )
-from pipeline.hashing import md5_file
-from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
 
+DEFAULT_WORKERS = 4  # verification (MD5) threads; params.yaml download.local.workers
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 

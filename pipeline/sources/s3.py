@@ -57,13 +57,3 @@ def make_client(
         region_name=region or session.region_name or DEFAULT_REGION,
         config=config,
     )
-
-
-def strip_etag(etag: str | None) -> str | None:
-    """S3 returns ETags quoted (``'"abc"'``); the manifest stores them bare."""
-    return etag.strip('"') if etag else None
-
-
-def is_plain_md5_etag(etag: str | None) -> bool:
-    """A single-part upload's ETag is the object's MD5; multipart ETags carry ``-<parts>``."""
-    return bool(etag) and len(etag) == 32 and "-" not in etag and all(c in "0123456789abcdef" for c in etag)

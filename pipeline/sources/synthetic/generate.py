@@ -31,7 +31,7 @@ from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_HFOV_DEG, 
 from pipeline.sources.synthetic.frames import iter_frames
 from pipeline.sources.synthetic.labels import frame_entities
 from pipeline.sources.synthetic.render import encode_png, render_frame
-from pipeline.sources.synthetic.scene import camera1_view, flight_id_for, flight_seed, plan_flight
+from pipeline.sources.synthetic.scene import CAMERA1_YAW_DEG, camera1_view, flight_id_for, flight_seed, plan_flight
 
 DEFAULT_PARTS = ("part1", "part2", "part3")
 DEFAULT_WORKERS = 2
@@ -207,7 +207,8 @@ def generate(
         for part, results in groupby(_run(tasks, workers), key=lambda r: r.part):
             (out / part / "ImageSets").mkdir(parents=True, exist_ok=True)
             metadata = {**FILE_METADATA,
-                        "description": f"Synthetic AOT (aotdepth, seed {seed}), camera {camera_of(part)} "}
+                        "description": f"Synthetic AOT (aotdepth, seed {seed}), camera {camera_of(part)}"
+                                       + (f" ({CAMERA1_YAW_DEG:g} deg right of camera 0) " if camera_of(part) else " ")}
             planned_rows: list = []
 
             def flights_of(results=results, planned_rows=planned_rows):
