@@ -256,3 +256,18 @@ def test_encounters_format_is_the_bytes_pandas_writes():
     assert any(len(repr(r["mean_enc_range"])) > 14 for r in records), "long decimals, so rounding is tested"
     expected = pd.DataFrame(records).to_json(orient="records", lines=True, indent=4)
     assert ours == expected.rstrip("\n") + "\n"
+
+
+def test_partial_set_membership_is_one_rule_for_scalars_and_arrays():
+    import numpy as np
+
+    from pipeline.aot.encounters import PartialSelection, in_spans, in_spans_mask
+
+    sel = PartialSelection([{"flight_id": "f", "framemin": 3, "framemax": 5}, {"flight_id": "f", "framemin": 6,
+                                                                            "framemax": 8},
+                            {"flight_id": "f", "framemin": 20, "framemax": 20}])
+    assert sel.spans == {"f": [(3, 8), (20, 20)]}
+    frames = np.arange(0, 25)
+    mask = in_spans_mask(frames, sel.spans["f"])
+    assert mask.tolist() == [in_spans(int(f), sel.spans["f"]) for f in frames] == [sel.keeps("f", int(f)) for f in frames]
+    assert frames[mask].tolist() == [3, 4, 5, 6, 7, 8, 20] and not sel.keeps("g", 4)

@@ -22,6 +22,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from pipeline.errors import AOTFormatError
 
 MAX_RANGE_M = 700.0
@@ -173,7 +175,21 @@ class PartialSelection:
         return list(self.spans)
 
     def keeps(self, flight_id: str, frame: int) -> bool:
-        return any(lo <= frame <= hi for lo, hi in self.spans.get(flight_id, ()))
+        return in_spans(frame, self.spans.get(flight_id, ()))
+
+
+# The one rule of partial-set membership (download, local, ingest's exact and fast paths all use it): a frame
+# belongs when framemin <= frame <= framemax of one of its flight's (merged) encounter spans.
+def in_spans(frame: int, spans: Iterable[tuple[int, int]]) -> bool:
+    return any(lo <= frame <= hi for lo, hi in spans)
+
+
+def in_spans_mask(frames: np.ndarray, spans: Iterable[tuple[int, int]]) -> np.ndarray:
+    """:func:`in_spans` over an array of frame numbers (the columnar ingest path)."""
+    keep = np.zeros(len(frames), bool)
+    for lo, hi in spans:
+        keep |= (frames >= lo) & (frames <= hi)
+    return keep
 
 
 def _merge(spans: list[tuple[int, int]]) -> list[tuple[int, int]]:

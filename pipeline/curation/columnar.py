@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.json as pj
 
+from pipeline.aot.encounters import in_spans_mask
 from pipeline.aot.stream import EntityBatch, FlightEntry, batch_body
 from pipeline.curation.downloaded import fetched_frames
 from pipeline.curation.tables import FRAMES, OBJECTS
@@ -244,11 +245,7 @@ def read_flight(fd: int, entry: FlightEntry, part: str, width: int, height: int,
     time = np.concatenate([c.time for c in parts])
     is_obj = np.concatenate([c.is_obj for c in parts])
     n = len(frame)
-    keep = np.ones(n, bool)
-    if spans is not None:
-        keep = np.zeros(n, bool)
-        for lo, hi in spans:
-            keep |= (frame >= lo) & (frame <= hi)
+    keep = np.ones(n, bool) if spans is None else in_spans_mask(frame, spans)
     not_selected = int(n - keep.sum())
     not_downloaded = 0
     if downloaded is not None:

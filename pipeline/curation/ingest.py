@@ -31,7 +31,7 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from pipeline.aot import GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON, validate_flight_id
-from pipeline.aot.encounters import PartialSelection, read_encounters
+from pipeline.aot.encounters import PartialSelection, in_spans, read_encounters
 from pipeline.aot.layout import PART_RE
 from pipeline.aot.stream import BATCH_BYTES, Batch, FlightEntry, index_groundtruth, read_batch
 from pipeline.curation.columnar import read_flight
@@ -113,10 +113,6 @@ def _in_order(fn: Callable[[Any], Any], items: Iterable[Any], workers: int) -> I
         while pending:
             done, future = pending.popleft()
             yield done, future.result()
-
-
-def _in_spans(frame: int, spans: list[tuple[int, int]]) -> bool:
-    return any(lo <= frame <= hi for lo, hi in spans)
 
 
 def _resolution(entry: FlightEntry, path: str) -> tuple[int, int]:
@@ -241,7 +237,7 @@ class _Ingest:
             fetched |= {p.frame for _, p, _ in problems if p.frame is not None and p.time_ns in wanted}
         not_selected = not_downloaded = 0
         for idx, p, raw in problems:
-            if p.frame is not None and spans is not None and not _in_spans(p.frame, spans):
+            if p.frame is not None and spans is not None and not in_spans(p.frame, spans):
                 not_selected += 1  # outside the partial set: not ingested, so not a reject either
             elif p.frame is not None and fetched is not None and p.frame not in fetched:
                 not_downloaded += 1

@@ -23,6 +23,7 @@ from typing import Any
 import pyarrow as pa
 
 from pipeline.aot import class_from_id
+from pipeline.aot.encounters import in_spans
 from pipeline.curation.tables import FRAMES, OBJECTS
 from pipeline.errors import AOTFormatError
 
@@ -148,7 +149,7 @@ class FlightRecords:
         records = self.records
         outside = not_downloaded = 0
         if spans is not None:
-            kept = [r for r in records if any(lo <= r[1][0] <= hi for lo, hi in spans)]
+            kept = [r for r in records if in_spans(r[1][0], spans)]
             outside, records = len(records) - len(kept), kept
         if fetched is not None:
             kept = [r for r in records if r[1][0] in fetched]
