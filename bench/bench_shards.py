@@ -20,6 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -134,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--samples-per-shard", type=int, default=1000)
     p.add_argument("--bytes-per-shard", type=int, default=500_000_000)
+    p.add_argument("--workers", default="1,2",
+                   help="comma-separated shard.workers counts to time ours with (default: %(default)s); use shards "
+                        "smaller than the split (--samples-per-shard) so that there is work to spread")
     p.add_argument("--workdir", help="scratch folder (default: a temporary one, removed afterwards)")
     p.add_argument("--json", help="also write the figures to this JSON file")
     args = p.parse_args(argv)
@@ -151,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         for r in records:  # warm the page cache so every method reads from memory
             r.image_path.read_bytes()
         opts = ShardOptions(samples_per_shard=args.samples_per_shard, bytes_per_shard=args.bytes_per_shard)
+        worker_counts = [int(w) for w in args.workers.split(",") if w.strip()]
         out_root = scratch / "out"
         out_root.mkdir(exist_ok=True)
         methods = {
@@ -158,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
             "ours": lambda out: run_ours(records, out, opts),
             "wds.ShardWriter": lambda out: run_shardwriter(records, out, opts),
         }
+        for w in worker_counts:
+            if w != 1:
+                methods[f"ours, {w} workers"] = lambda out, w=w: run_ours(records, out, replace(opts, workers=w))
         results = {}
         # Interleave the methods round by round, so slow phases of the shared machine hit all of them alike.
         for _ in range(args.repeats):
@@ -169,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
             "mean_image_bytes": total // max(1, len(records)), "repeats": args.repeats,
             "best_s": best, "median_s": {k: statistics.median(v) for k, v in results.items()},
             "ours_vs_cp": best["ours"] / best["cp"], "ours_vs_shardwriter": best["ours"] / best["wds.ShardWriter"],
+            "speedup_by_workers": {w: best["ours"] / best[f"ours, {w} workers"] for w in worker_counts if w != 1},
+            "workers_vs_cp": {w: best[f"ours, {w} workers"] / best["cp"] for w in worker_counts if w != 1},
         }
         print(f"{len(records)} samples, {total / 1e6:.1f} MB of PNG ({args.images}), best of {args.repeats}:")
         print("| method | best s | median s | MB/s |")
@@ -177,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {k} | {best[k]:.3f} | {report['median_s'][k]:.3f} | {total / 1e6 / best[k]:.0f} |")
         print(f"ours / cp = {report['ours_vs_cp']:.2f} (target <= 1.5); "
               f"ours / ShardWriter = {report['ours_vs_shardwriter']:.2f} (target <= 1.0)")
+        for w, x in report["speedup_by_workers"].items():
+            print(f"{w} workers: {x:.2f}x the 1-worker speed, {report['workers_vs_cp'][w]:.2f}x cp")
         if args.json:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
             Path(args.json).write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
