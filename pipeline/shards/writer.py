@@ -144,13 +144,22 @@ def _write_shard_job(job: tuple) -> dict[str, Any]:
     return write_shard(*job)
 
 
-def _run_shards(jobs: list[tuple], workers: int):
-    """Manifest entries in plan order, from ``workers`` spawned processes (one shard each at a time) or in-process."""
+def _run_shards(jobs: list[tuple], workers: int, pool=None):
+    """Manifest entries in plan order, from a pool of spawned processes (one shard each at a time) or in-process.
+
+    ``pool``: one shared by the splits (:func:`shard_dataset`), so the processes start once per run."""
     if workers <= 1 or len(jobs) <= 1:
         yield from map(_write_shard_job, jobs)
-        return
-    with multiprocessing.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+    elif pool is not None:
         yield from pool.imap(_write_shard_job, jobs)
+    else:
+        with shard_pool(min(workers, len(jobs))) as own:
+            yield from own.imap(_write_shard_job, jobs)
+
+
+def shard_pool(workers: int):
+    """Spawned, not forked: the caller may hold threads (polars, pyarrow) that a fork would copy mid-state."""
+    return multiprocessing.get_context("spawn").Pool(workers)
 
 
 def _clear_split_dir(split_dir: Path, split: str) -> None:
@@ -161,7 +170,7 @@ def _clear_split_dir(split_dir: Path, split: str) -> None:
 
 
 def write_split(records: Sequence[SampleRecord], split_dir: str | Path, split: str, opts: ShardOptions,
-                *, progress: bool = False) -> dict[str, Any]:
+                *, progress: bool = False, pool=None) -> dict[str, Any]:
     """Writes every shard of one split and its manifest; returns the manifest."""
     split_dir = Path(split_dir)
     good, bad = quarantine(records, progress=progress)
@@ -179,7 +188,7 @@ def write_split(records: Sequence[SampleRecord], split_dir: str | Path, split: s
     jobs = [(split_dir, split, index, len(plan), [good[i] for i in span], opts) for index, span in enumerate(plan)]
     shards = []
     with tqdm(total=len(good), desc=f"shard {split}", unit="img", disable=not progress) as bar:
-        for entry in _run_shards(jobs, opts.workers):
+        for entry in _run_shards(jobs, opts.workers, pool):
             shards.append(entry)
             bar.update(entry["samples"])
     manifest = build_manifest(split, shards, bad, opts.as_dict())
@@ -192,7 +201,10 @@ def shard_dataset(curated_dir: str | Path, raw_dir: str | Path, out_dir: str | P
     """Every split of the curated tables -> ``out_dir/<split>/``; returns the manifests by split."""
     frames, objects, splits = read_curated(curated_dir)
     by_split = build_split_records(frames, objects, splits, raw_dir, read_raw_paths(raw_dir))
-    return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress) for s in SPLITS}
+    if opts.workers <= 1:
+        return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress) for s in SPLITS}
+    with shard_pool(opts.workers) as pool:
+        return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress, pool=pool) for s in SPLITS}
 
 
 def shard_metrics(manifests: dict[str, dict[str, Any]]) -> dict[str, Any]:
