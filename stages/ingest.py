@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pipeline.curation.ingest import DEFAULT_WORKERS, ingest
+from pipeline.curation.ingest import ingest, ingest_options
 from pipeline.curation.tables import write_metrics
 from pipeline.errors import AOTFormatError
 from pipeline.params import section
@@ -21,8 +21,8 @@ MANIFEST = f"{RAW}/{MANIFEST_NAME}"
 METRICS = f"{OUT}/ingest_metrics.json"
 
 
-def manifest_to_match(p: dict) -> str | None:
-    if not p.get("match_manifest", True):
+def manifest_to_match(match_manifest: bool) -> str | None:
+    if not match_manifest:
         return None
     if not Path(MANIFEST).is_file():
         print(f"ingest: note: no {MANIFEST}; every frame of the ground truth is ingested", file=sys.stderr)
@@ -31,11 +31,11 @@ def manifest_to_match(p: dict) -> str | None:
 
 
 def main(params_path: str = "params.yaml") -> int:
-    p = section("ingest", params_path)
+    p = ingest_options(section("ingest", params_path), params_path)
     try:
-        metrics = ingest(RAW, OUT, partial=bool(p["partial"]), strict=bool(p["strict"]),
-                         box_tolerance_px=float(p["box_tolerance_px"]), batch_bytes=int(float(p["batch_mib"]) * 2**20),
-                         manifest=manifest_to_match(p), workers=int(p.get("workers", DEFAULT_WORKERS)), progress=True)
+        metrics = ingest(RAW, OUT, partial=p.partial, strict=p.strict, box_tolerance_px=p.box_tolerance_px,
+                         batch_bytes=int(p.batch_mib * 2**20), manifest=manifest_to_match(p.match_manifest),
+                         workers=p.workers, progress=True)
     except AOTFormatError as exc:
         print(f"ingest: error: {exc}", file=sys.stderr)
         return 2

@@ -118,6 +118,13 @@ def test_a_typo_in_a_curation_section_is_refused(work: Path, capsys):
 
 
 def test_subsample_and_split_options_are_strict_and_equal_params_yaml():
+    from pipeline.curation.ingest import IngestOptions, ingest_options
+
+    assert ingest_options(project_section("ingest")) == IngestOptions()
+    with pytest.raises(ParamsError, match="ingest.workers"):
+        ingest_options({"workers": 1.5})
+    with pytest.raises(ParamsError, match="match_manifests"):
+        ingest_options({"match_manifests": False})
     assert subsample_options(project_section("subsample")) == SubsampleOptions()
     assert split_options(project_section("split")) == SplitOptions()
     with pytest.raises(ParamsError, match="keep_every"):

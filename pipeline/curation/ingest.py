@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 from bisect import bisect_right
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +39,7 @@ from pipeline.curation.downloaded import Downloaded, downloaded_images
 from pipeline.curation.tables import FRAMES, OBJECTS, REJECTS, ParquetSink, write_table
 from pipeline.curation.validate import FlightRecords, RecordProblem, check_entity
 from pipeline.errors import AOTFormatError
+from pipeline.params import ParamsError, config_from_section
 
 FRAMES_FILE, OBJECTS_FILE, REJECTS_FILE = "frames.parquet", "objects.parquet", "rejects.parquet"
 DEFAULT_WORKERS = 2
@@ -265,6 +266,28 @@ class _Ingest:
         rows = sorted(self.rejects, key=lambda r: (r["part"], r["flight_id"], r["entity_index"]))
         table = pa.Table.from_pylist(rows, schema=REJECTS) if rows else REJECTS.empty_table()
         write_table(out_dir / REJECTS_FILE, table, REJECTS)
+
+
+@dataclass(frozen=True)
+class IngestOptions:
+    """The ``ingest`` section of params.yaml (defaults = the file's; a test compares them)."""
+
+    partial: bool = True
+    strict: bool = False
+    box_tolerance_px: float = 0.0
+    batch_mib: float = 8.0
+    match_manifest: bool = True
+    workers: int = DEFAULT_WORKERS
+
+    def __post_init__(self):
+        if self.box_tolerance_px < 0 or self.batch_mib <= 0 or self.workers < 1:
+            raise ParamsError(f"ingest: box_tolerance_px must be >= 0, batch_mib > 0 and workers >= 1 (got "
+                              f"{self.box_tolerance_px}, {self.batch_mib}, {self.workers})")
+
+
+def ingest_options(cfg: Mapping[str, Any] | None, file: str = "params.yaml") -> IngestOptions:
+    """The section read strictly (unknown keys refused, numbers checked, never truncated)."""
+    return config_from_section(IngestOptions, cfg, "ingest", file=file)
 
 
 def ingest(
