@@ -381,12 +381,13 @@ def test_cli_synth_writes_a_tree_and_reports_bad_input_in_one_line(tmp_path, cap
     from pipeline.cli import main
 
     out = tmp_path / "cli"
-    argv = ["synth", "--out", str(out), "--seed", "3", "--flights", "2", "--seconds", "1", "--width", "64",
+    argv = ["synth", "--out", str(out), "--seed", "3", "--flights", "3", "--seconds", "1", "--width", "64",
             "--height", "48", "--workers", "1", "--no-progress"]
     assert main(argv) == 0
     doc = json.loads((out / "part2" / GT).read_text())
     assert next(iter(doc["samples"].values()))["metadata"]["resolution"] == {"height": 48, "width": 64}
     assert (out / "manifest.parquet").is_file() and list((out / "part1" / "Images").iterdir())
+    assert (out / "part3" / GT).is_file()  # the default parts: part1-3
     assert main(["synth", "--out", str(tmp_path / "x"), "--seed", "3", "--flights", "2", "--seconds", "1",
                  "--parts", "part1,nope", "--labels-only"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
