@@ -24,6 +24,9 @@ stages:
       - pipeline/hashing.py
       - pipeline/sources
       - pipeline/aot
+      - pipeline/hashing.py
+      - pipeline/errors.py
+      - pipeline/params.py
     params:
       - download
     outs:
@@ -45,6 +48,9 @@ stages:
       - pipeline/curation/columnar.py
       - pipeline/curation/downloaded.py
       - pipeline/curation/tables.py
+      - pipeline/sources/manifest.py
+      - pipeline/errors.py
+      - pipeline/params.py
       - data/raw/manifest.parquet   # stands for the ground truth and valid-encounters files
     params:
       - ingest
@@ -64,6 +70,7 @@ stages:
       - pipeline/curation/__init__.py
       - pipeline/curation/rules.py
       - pipeline/curation/tables.py
+      - pipeline/params.py
       - data/interim/frames.parquet
       - data/interim/objects.parquet
     params:
@@ -83,6 +90,7 @@ stages:
       - pipeline/curation/__init__.py
       - pipeline/curation/subsample.py
       - pipeline/curation/tables.py
+      - pipeline/params.py
       - data/interim/frames.parquet
       - data/interim/objects_fixed.parquet
     params:
@@ -104,7 +112,12 @@ stages:
       - pipeline/curation/tables.py
       - pipeline/aot
       - pipeline/curation/split.py
+      - pipeline/curation/divergence.py
+      - pipeline/curation/tables.py
       - pipeline/depthbins.py
+      - pipeline/aot/classes.py
+      - pipeline/errors.py
+      - pipeline/params.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
     params:
@@ -125,6 +138,10 @@ stages:
       - pipeline/aot
       - pipeline/hashing.py
       - pipeline/shards
+      - pipeline/aot/layout.py
+      - pipeline/hashing.py
+      - pipeline/errors.py
+      - pipeline/params.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/splits.csv
@@ -150,6 +167,14 @@ stages:
       - pipeline/figures.py
       - pipeline/datasheet.py
       - pipeline/depthbins.py
+      - pipeline/curation/divergence.py
+      - pipeline/aot/classes.py
+      - pipeline/shards
+      - pipeline/aot/layout.py
+      - pipeline/hashing.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - data/curated/objects.parquet      # placeholder boxes per distance bin
       - data/shards/train/manifest.json   # the manifests change whenever a shard does
       - data/shards/val/manifest.json
       - data/shards/test/manifest.json

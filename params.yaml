@@ -10,8 +10,12 @@ download:
   out: data/raw
   synthetic:               # the embedded default (pipeline/sources/synthetic): a generated AOT tree, quirks included
     seed: 7                # same seed -> byte-identical tree; every flight has its own seed from (seed, part, index)
-    parts: [part1, part2]  # one ground truth per part; the first flight id of part1 repeats in part2, as in AOT
-    flights: 24            # in all parts together (spread evenly)
+    # One ground truth per part. part1 and part2 are camera 0 and share no flight id; part3 is camera 1 (about 57
+    # degrees to the right) and re-records every 2nd of its flights from part1/part2 under the same flight id
+    # (AOT: 716 of 1,531), so the default exercises the split by flight id across parts.
+    parts: [part1, part2, part3]
+    flights: 24            # in all parts together (spread evenly): 19 flight ids; 992 train frames after subsample
+                           # and split (1,056 with the two camera-0 parts alone), so training time stays the same
     seconds: 60            # per flight, at 10 Hz (AOT's sequences are about 120 s)
     images: true           # false: labels only (ground truth + valid encounters, no PNGs; for benchmarks)
     # The default camera: AOT's pixel pitch (about 0.48 mrad/px, its 2448 x 2048 px over 67.8 x 56.8 deg) on a
@@ -59,6 +63,15 @@ fix_labels:
                            # speeds reach ~70 m/s; +30 m/s margin) ...
   range_noise_m: 5.0       # ... by more than this much on top (GPS/label noise over short steps)
   clip_margin_px: 0.5      # flag a box within this distance of the image border (the object is probably cut off)
+  # Glitch runs (AOT.md): every real range below 10 m sits inside a run of one object whose range jumps between
+  # ~0 m and ~1.2 km, 20+ steps faster than 300 m/s; a real closing speed stays below ~100 m/s.
+  glitch_rate_mps: 300.0   # a range step faster than this (|dr| / dt, dt from the timestamps) is a glitch step
+  glitch_min_steps: 20     # a run needs at least this many glitch steps ...
+  glitch_max_gap_s: 2.0    # ... each within this many seconds of the previous one
+  glitch_runs: drop_range  # flag | drop_range. The default drops: the 10 m rule alone leaves the run's other
+                           # (bogus, ~1 km) ranges in the training targets; the paper profile flags only
+  placeholder_sizes_px: [[6, 6], [16, 16]]  # boxes of exactly these w x h (px) are AOT's fixed placeholders:
+                           # flagged (column placeholder_box), still trained on
 
 # subsample (pipeline/curation/subsample.py): 10 Hz -> 2 Hz. The grid follows frame NUMBERS, not time or row order:
 # a frame is kept iff frame % keep_every == phase, so kept frames are keep_every/10 s apart and a gap (missing or
@@ -82,6 +95,7 @@ shard:
   parquet_row_group_size: 128     # rows per Parquet row group (fixed: same rows -> same bytes)
   embed_images: false             # true: the Parquet shards also carry the PNG bytes (self-contained)
   strict: false                   # true: any quarantined frame (missing/corrupt image) fails the stage
+  workers: 1                      # processes writing shards (one shard each at a time); the bytes do not depend on it
 
 # train@<variant> (models/train.py): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU default: 2d_only
 # ~10 min (frames 512 x 432 letterboxed to 320, ~7 train images/s), each depth variant ~1 min from the 2d_only
