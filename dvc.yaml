@@ -167,6 +167,7 @@ stages:
       - pipeline/figures.py
       - pipeline/datasheet.py
       - pipeline/depthbins.py
+      - pipeline/curation/__init__.py
       - pipeline/curation/divergence.py
       - pipeline/aot/classes.py
       - pipeline/shards
