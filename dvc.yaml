@@ -116,7 +116,7 @@ stages:
   train:
     foreach: ${variants}
     do:
-      cmd: python -m stages.train --variant ${key}
+      cmd: ${train.launcher} -m stages.train --variant ${key}
       deps:
         - stages/train.py
         - models

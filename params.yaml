@@ -99,8 +99,16 @@ train:
     brightness: 0.1          # max additive change, fraction of 255
     contrast: 0.2            # gain in [1 - c, 1 + c]
   seed: 0
-  workers: 2                 # batches prepared ahead in a background thread (0: none)
+  workers: 2                 # data-loader worker processes per rank (0: none); results do not depend on it
   trainable: all             # all | depth_head (detector frozen, only the depth head learns)
+  resize: letterbox          # letterbox (keep aspect, pad grey) | stretch (each axis to input_size, the paper's)
+  device: auto               # auto (CUDA when present) | cpu | cuda | cuda:N; not part of the resume fingerprint
+  precision: fp32            # fp32 | fp16 (CUDA, with GradScaler) | bf16 (autocast; the loss stays fp32)
+  channels_last: false       # NHWC memory format (faster convolutions on recent GPUs)
+  sync_bn: false             # SyncBatchNorm across DDP ranks (CUDA only)
+  launcher: python           # runs `<launcher> -m stages.train`: python (one process) or e.g. "torchrun --standalone
+                             # --nproc_per_node 2" (DDP over 2 GPUs; batch stays the global batch)
+  dist_timeout_s: 600        # a DDP collective waiting longer than this fails the run (a dead rank never hangs it)
 
 # predict@<variant> (models/predict.py): score = objectness x class probability; class-aware NMS.
 predict:

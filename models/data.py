@@ -3,7 +3,9 @@
 Augmentation keeps depth honest (PAPER.md): horizontal flip, translation and brightness/contrast change neither an
 object's apparent size nor its range; there is deliberately no scale augmentation (it would require d' = d / s).
 The letterbox places the resized frame at the top-left of a square canvas (pad grey 114, as YOLOX); translation
-moves that paste position. Every random draw comes from an RNG seeded by (seed, epoch, sample index).
+moves that paste position. ``stretch`` (the paper: "upsample and slightly stretch" 2448 x 2048 to 2464 x 2464)
+scales each axis on its own to fill the square. Every random draw comes from an RNG seeded by (seed, epoch, sample
+index), never by worker or rank, so batches do not depend on how many processes prepared them.
 """
 
 from __future__ import annotations
@@ -20,11 +22,12 @@ import torch
 
 from pipeline.aot.classes import CLASS_INDEX
 
-# OpenCV's own thread pool fights torch's OpenMP threads for the cores (10x slower training here);
-# the images are small, so resize single-threaded.
-cv2.setNumThreads(1)
+# OpenCV's own thread pool fights torch's OpenMP threads for the cores (10x slower training here): decode and
+# resize single-threaded; parallelism comes from data-loader worker processes instead.
+cv2.setNumThreads(0)
 
 PAD_VALUE = 114
+RESIZE_MODES = ("letterbox", "stretch")
 MIN_BOX_PX = 1.0  # boxes cut to less than this (in input pixels) by translation are dropped
 
 
@@ -36,19 +39,17 @@ class SampleLike(Protocol):
 
 @dataclass(frozen=True)
 class AugmentConfig:
-    hflip: float = 0.0        # probability
-    translate: float = 0.0    # max shift as a fraction of the input size, each axis
-    brightness: float = 0.0   # max additive change as a fraction of 255
-    contrast: float = 0.0     # max multiplicative change (gain in [1 - c, 1 + c])
+    hflip: float = 0.5        # probability
+    translate: float = 0.1    # max shift as a fraction of the input size, each axis
+    brightness: float = 0.1   # max additive change as a fraction of 255
+    contrast: float = 0.2     # max multiplicative change (gain in [1 - c, 1 + c])
 
     @classmethod
-    def from_params(cls, p: Mapping[str, Any] | None) -> "AugmentConfig":
-        p = dict(p or {})
-        unknown = set(p) - {"hflip", "translate", "brightness", "contrast"}
-        if unknown:
-            raise ValueError(f"train.augment: unknown key(s) {sorted(unknown)} (no scale augmentation: it would "
-                             f"change apparent distance)")
-        return cls(**{k: float(p[k]) for k in ("hflip", "translate", "brightness", "contrast") if k in p})
+    def from_params(cls, p: Mapping[str, Any] | None, *, file: str = "params.yaml") -> "AugmentConfig":
+        from pipeline.params import config_from_section
+
+        # no scale augmentation (it would change apparent distance): such a key is refused as unknown
+        return config_from_section(cls, p, "train.augment", file=file)
 
     @property
     def enabled(self) -> bool:
@@ -59,19 +60,23 @@ class AugmentConfig:
 class Letterboxed:
     image: np.ndarray          # (S, S) uint8
     labels: np.ndarray         # [n, 6] float32: class, cx, cy, w, h (input px), range_m (NaN unknown)
-    ratio: float               # input px per frame px
+    ratio: tuple[float, float]  # input px per frame px (x, y): equal for letterbox
     offset: tuple[float, float]  # where the frame's top-left landed on the canvas (input px)
     frame_wh: tuple[int, int]
 
 
 @dataclass
 class Batch:
-    images: torch.Tensor       # [B, 3, S, S] float32 0-255, grey copied to 3 channels
+    images: torch.Tensor       # [B, 3, S, S] float32 0-255, grey copied to 3 channels (grey: [B, 1, S, S] uint8)
     labels: list[torch.Tensor]
     keys: list[str]
-    ratios: list[float]
+    ratios: list[tuple[float, float]]
     offsets: list[tuple[float, float]]
     frame_whs: list[tuple[int, int]]
+
+    def pin_memory(self) -> "Batch":
+        """Page-locked images (DataLoader's pin_memory calls this): the copy to the GPU can then overlap."""
+        return Batch(self.images.pin_memory(), self.labels, self.keys, self.ratios, self.offsets, self.frame_whs)
 
 
 def object_labels(meta: Mapping[str, Any]) -> np.ndarray:
@@ -84,16 +89,27 @@ def object_labels(meta: Mapping[str, Any]) -> np.ndarray:
     return np.asarray(rows, dtype=np.float32).reshape(-1, 6)
 
 
+def resize_ratios(frame_wh: tuple[int, int], size: int, resize: str) -> tuple[float, float]:
+    """Input px per frame px along x and y: one ratio keeping the aspect (letterbox), or one per axis (stretch)."""
+    w, h = frame_wh
+    if resize == "letterbox":
+        r = min(size / h, size / w)
+        return r, r
+    if resize == "stretch":
+        return size / w, size / h
+    raise ValueError(f"resize must be one of {RESIZE_MODES}, got {resize!r}")
+
+
 def letterbox(image: np.ndarray, labels: np.ndarray, size: int, *, aug: AugmentConfig | None = None,
-              rng: np.random.Generator | None = None) -> Letterboxed:
-    """Resize (keeping aspect) into a size x size canvas, optionally augmented; labels follow."""
+              rng: np.random.Generator | None = None, resize: str = "letterbox") -> Letterboxed:
+    """Resize into a size x size canvas (keeping the aspect, or stretched), optionally augmented; labels follow."""
     h, w = image.shape[:2]
-    ratio = min(size / h, size / w)
-    nw, nh = max(1, round(w * ratio)), max(1, round(h * ratio))
+    rx, ry = resize_ratios((w, h), size, resize)
+    nw, nh = (size, size) if resize == "stretch" else (max(1, round(w * rx)), max(1, round(h * ry)))
     # INTER_AREA: objects are a few pixels wide; area averaging keeps them instead of aliasing them away.
     resized = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_AREA)
     labels = labels.copy()
-    labels[:, 1:5] *= ratio
+    labels[:, 1:5] *= np.array([rx, ry, rx, ry], dtype=np.float32)
     ox = oy = 0
     if aug is not None and aug.enabled:
         assert rng is not None, "augmentation needs an RNG"
@@ -114,7 +130,7 @@ def letterbox(image: np.ndarray, labels: np.ndarray, size: int, *, aug: AugmentC
     if x1 > x0 and y1 > y0:
         canvas[y0:y1, x0:x1] = resized[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
     labels = _shift_and_clip(labels, ox, oy, (x0, y0, x1, y1))
-    return Letterboxed(canvas, labels, ratio, (float(ox), float(oy)), (w, h))
+    return Letterboxed(canvas, labels, (rx, ry), (float(ox), float(oy)), (w, h))
 
 
 def _shift_and_clip(labels: np.ndarray, ox: int, oy: int, visible: tuple[int, int, int, int]) -> np.ndarray:
@@ -134,10 +150,12 @@ def sample_rng(seed: int, epoch: int, index: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(epoch), int(index)])
 
 
-def collate(items: list[Letterboxed], keys: list[str]) -> Batch:
-    images = torch.from_numpy(np.stack([it.image for it in items])).float()
+def collate(items: list[Letterboxed], keys: list[str], *, grey: bool = False) -> Batch:
+    """``grey``: images stay uint8 [B, 1, S, S] (the training loader: a quarter of the bytes of float, made into 3
+    float channels on the device); else float [B, 3, S, S]."""
+    images = torch.from_numpy(np.stack([it.image for it in items]))[:, None]
     return Batch(
-        images=images[:, None].expand(-1, 3, -1, -1).contiguous(),  # grey -> 3 identical channels
+        images=images if grey else images.float().expand(-1, 3, -1, -1).contiguous(),  # grey -> 3 channels
         labels=[torch.from_numpy(it.labels) for it in items],
         keys=keys,
         ratios=[it.ratio for it in items],
@@ -146,13 +164,25 @@ def collate(items: list[Letterboxed], keys: list[str]) -> Batch:
     )
 
 
+def prepare(sample: SampleLike, index: int, size: int, *, aug: AugmentConfig | None, seed: int, epoch: int,
+            resize: str = "letterbox", file: str = "") -> Letterboxed:
+    """One sample -> network input: decoded (when it holds PNG bytes; ``file`` names where they came from in an
+    error), resized, augmented by its own seeded RNG."""
+    image = sample.image
+    if isinstance(image, (bytes, bytearray)):
+        from pipeline.shards.reader import decode_png
+
+        image = decode_png(image, {"key": sample.key, **sample.meta}, file=file)
+    rng = sample_rng(seed, epoch, index) if aug is not None and aug.enabled else None
+    return letterbox(image, object_labels(sample.meta), size, aug=aug, rng=rng, resize=resize)
+
+
 def iter_batches(samples: Iterable[SampleLike], batch_size: int, size: int, *, aug: AugmentConfig | None = None,
-                 seed: int = 0, epoch: int = 0) -> Iterator[Batch]:
+                 seed: int = 0, epoch: int = 0, resize: str = "letterbox") -> Iterator[Batch]:
     """Batches in sample order; the last one may be smaller."""
     items, keys = [], []
     for i, s in enumerate(samples):
-        rng = sample_rng(seed, epoch, i) if aug is not None and aug.enabled else None
-        items.append(letterbox(s.image, object_labels(s.meta), size, aug=aug, rng=rng))
+        items.append(prepare(s, i, size, aug=aug, seed=seed, epoch=epoch, resize=resize))
         keys.append(s.key)
         if len(items) == batch_size:
             yield collate(items, keys)
@@ -190,15 +220,18 @@ def prefetch(iterator: Iterator[Batch], depth: int) -> Iterator[Batch]:
 class SampleSource:
     samples_for_epoch: Callable[[int], Iterable[SampleLike]]
     num_samples: int
+    name: str = ""             # where the samples come from (named in errors)
 
 
 def shard_source(shard_dir: str, shuffle_seed: int | None) -> SampleSource:
-    """The samples of one split's WebDataset shards (shuffled per epoch when a seed is given)."""
+    """The samples of one split's WebDataset shards (shuffled per epoch when a seed is given), PNG bytes not yet
+    decoded: a data-loader worker decodes only the samples that are its own."""
     from pipeline.shards.manifest import read_manifest
     from pipeline.shards.reader import iter_samples
 
     n = int(read_manifest(shard_dir)["samples"])
-    return SampleSource(lambda epoch: iter_samples(shard_dir, shuffle_seed=shuffle_seed, epoch=epoch), n)
+    return SampleSource(lambda epoch: iter_samples(shard_dir, shuffle_seed=shuffle_seed, epoch=epoch, decode=False),
+                        n, str(shard_dir))
 
 
 def list_source(samples: list[SampleLike], shuffle_seed: int | None) -> SampleSource:

@@ -51,12 +51,13 @@ def cxcywh_to_xyxy(b: torch.Tensor) -> torch.Tensor:
     return torch.cat((b[..., :2] - b[..., 2:] / 2, b[..., :2] + b[..., 2:] / 2), dim=-1)
 
 
-def to_frame_pixels(boxes_xyxy: torch.Tensor, ratio: float, offset: tuple[float, float],
+def to_frame_pixels(boxes_xyxy: torch.Tensor, ratio: float | tuple[float, float], offset: tuple[float, float],
                     frame_wh: tuple[int, int]) -> torch.Tensor:
-    """Input-pixel boxes -> frame-pixel boxes, undoing the letterbox (scale ``ratio``, paste at ``offset``) and
-    clipping to the frame."""
+    """Input-pixel boxes -> frame-pixel boxes, undoing the resize (``ratio``: one for letterbox, (x, y) for
+    stretch) and the paste at ``offset``, clipping to the frame."""
+    rx, ry = ratio if isinstance(ratio, (tuple, list)) else (ratio, ratio)
     ox, oy = offset
     out = boxes_xyxy.clone()
-    out[..., 0::2] = ((out[..., 0::2] - ox) / ratio).clamp(0, frame_wh[0])
-    out[..., 1::2] = ((out[..., 1::2] - oy) / ratio).clamp(0, frame_wh[1])
+    out[..., 0::2] = ((out[..., 0::2] - ox) / rx).clamp(0, frame_wh[0])
+    out[..., 1::2] = ((out[..., 1::2] - oy) / ry).clamp(0, frame_wh[1])
     return out

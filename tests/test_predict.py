@@ -18,22 +18,66 @@ from tests.model_fixtures import RegressionCodec, blob_samples, one_torch_thread
 def test_letterbox_and_back_to_frame_pixels(translate):
     sample = blob_samples(1, h=432, w=512, seed=4)[0]
     labels = object_labels(sample.meta)
-    aug = AugmentConfig(translate=translate)
+    aug = AugmentConfig(hflip=0.0, translate=translate, brightness=0.0, contrast=0.0)
     lb = letterbox(sample.image, labels, 320, aug=aug, rng=np.random.default_rng(0))
-    assert lb.image.shape == (320, 320) and lb.ratio == pytest.approx(320 / 512)
-    assert lb.image[300:, :].min() == 114 or translate  # the letterbox pads below the 320 x 270 frame
+    assert lb.image.shape == (320, 320) and lb.ratio == pytest.approx((320 / 512, 320 / 512))
+    ox, oy = (int(v) for v in lb.offset)
+    assert (ox, oy) == (0, 0) if translate == 0 else (ox, oy) != (0, 0)
+    # the 320 x 270 frame sits at the offset; everything else is the grey pad
+    pasted = np.zeros((320, 320), bool)
+    pasted[max(oy, 0):min(oy + 270, 320), max(ox, 0):min(ox + 320, 320)] = True
+    assert (lb.image[~pasted] == 114).all() and (lb.image[pasted] != 114).any()
     back = to_frame_pixels(cxcywh_to_xyxy(torch.from_numpy(lb.labels[:, 1:5]).double()), lb.ratio, lb.offset,
                            lb.frame_wh)
     want = torch.tensor([[o["x"], o["y"], o["x"] + o["w"], o["y"] + o["h"]] for o in sample.meta["objects"]],
                         dtype=torch.float64)
-    assert torch.allclose(back, want, atol=1e-4)
+    assert len(back) == len(want) and torch.allclose(back, want, atol=1e-4)
     assert np.array_equal(lb.labels[:, 5], labels[:, 5], equal_nan=True)  # ranges untouched (no scale aug)
+
+
+@pytest.mark.parametrize("translate", [0.0, 0.1])
+def test_stretch_fills_the_square_and_boxes_map_back_exactly(translate):
+    # AOT's 2448 x 2048 aspect at a quarter of the size, stretched to a square as the paper does
+    sample = blob_samples(1, h=512, w=612, seed=7)[0]
+    labels = object_labels(sample.meta)
+    aug = AugmentConfig(hflip=0.0, translate=translate, brightness=0.0, contrast=0.0)
+    lb = letterbox(sample.image, labels, 640, aug=aug, rng=np.random.default_rng(1), resize="stretch")
+    assert lb.ratio == pytest.approx((640 / 612, 640 / 512))
+    if translate == 0:
+        import cv2
+
+        # no padding at all: the whole canvas is the frame, resized once
+        assert np.array_equal(lb.image, cv2.resize(sample.image, (640, 640), interpolation=cv2.INTER_AREA))
+    back = to_frame_pixels(cxcywh_to_xyxy(torch.from_numpy(lb.labels[:, 1:5]).double()), lb.ratio, lb.offset,
+                           lb.frame_wh)
+    want = torch.tensor([[o["x"], o["y"], o["x"] + o["w"], o["y"] + o["h"]] for o in sample.meta["objects"]],
+                        dtype=torch.float64)
+    assert len(back) == len(want) and (back - want).abs().max() < 1e-4
+    # the bright object lands where its stretched box says
+    x1, y1, x2, y2 = (int(round(float(v))) for v in cxcywh_to_xyxy(torch.from_numpy(lb.labels[0, 1:5])))
+    assert lb.image[y1 + 1:y2 - 1, x1 + 1:x2 - 1].mean() > 200
+
+
+def test_predictions_of_a_stretched_input_land_on_the_objects():
+    """A detection at an object's place in the stretched input comes back as that object's frame box."""
+    from models.data import collate
+    from models.predict import detection_rows, Detections
+
+    sample = blob_samples(1, h=512, w=612, seed=8)[0]
+    lb = letterbox(sample.image, object_labels(sample.meta), 640, resize="stretch")
+    batch = collate([lb], [sample.key])
+    boxes = cxcywh_to_xyxy(torch.from_numpy(lb.labels[:, 1:5]))
+    n = len(boxes)
+    det = Detections(boxes, torch.full((n,), 0.9), torch.zeros(n, dtype=torch.long), torch.zeros(n, 0))
+    rows = detection_rows(sample.key, det, batch.ratios[0], batch.offsets[0], batch.frame_whs[0])
+    for row, o in zip(rows, sample.meta["objects"]):
+        assert (row["x"], row["y"], row["w"], row["h"]) == pytest.approx((o["x"], o["y"], o["w"], o["h"]), abs=1e-4)
 
 
 def test_hflip_mirrors_boxes():
     sample = blob_samples(1, seed=5)[0]
     labels = object_labels(sample.meta)
-    lb = letterbox(sample.image, labels, 64, aug=AugmentConfig(hflip=1.0), rng=np.random.default_rng(0))
+    lb = letterbox(sample.image, labels, 64, aug=AugmentConfig(hflip=1.0, translate=0.0, brightness=0.0, contrast=0.0), rng=np.random.default_rng(0))
     assert np.allclose(lb.labels[:, 1], 64 - labels[:, 1])   # ratio 1 for a 64 px wide frame
     assert np.array_equal(lb.image[:48], sample.image[:, ::-1])
 

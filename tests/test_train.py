@@ -134,9 +134,28 @@ def test_depth_model_initialised_from_a_2d_checkpoint(tmp_path):
 def test_train_config_from_params():
     cfg = TrainConfig.from_params({"input_size": 320, "epochs": 4, "batch": 8, "warmup_epochs": 1,
                                    "augment": {"hflip": 0.5, "translate": 0.1}})
-    assert cfg.epochs == 4 and cfg.augment.hflip == 0.5 and cfg.augment.contrast == 0.0
+    assert cfg.epochs == 4 and cfg.augment.hflip == 0.5 and cfg.augment.translate == 0.1
     with pytest.raises(ValueError, match="multiple of 32"):
         TrainConfig.from_params({"input_size": 300})
+    # strict: an integer field never truncates, unknown keys are named with their section
+    with pytest.raises(ValueError, match=r"train\.no_aug_epochs: expected int, got 1\.5"):
+        TrainConfig.from_params({"no_aug_epochs": 1.5})
+    with pytest.raises(ValueError, match=r"train: unknown key\(s\) \['epoch'\]"):
+        TrainConfig.from_params({"epoch": 3})
+    with pytest.raises(ValueError, match=r"train\.augment: unknown key\(s\) \['scale'\]"):
+        TrainConfig.from_params({"augment": {"scale": 0.5}})
+    with pytest.raises(ValueError, match="resize must be one of"):
+        TrainConfig.from_params({"resize": "crop"})
+
+
+def test_code_defaults_equal_params_yaml():
+    from dataclasses import asdict
+
+    from pipeline.params import project_section
+
+    section = project_section("train")
+    assert asdict(TrainConfig.from_params(section)) == asdict(TrainConfig())
+    assert set(section) == set(asdict(TrainConfig())), "every train setting is written out in params.yaml"
 
 
 def test_coco_weights_load_everything_but_the_class_layers(tmp_path):

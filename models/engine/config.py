@@ -1,0 +1,75 @@
+"""``TrainConfig``: params.yaml ``train`` read strictly (pipeline.params); code defaults equal params.yaml's."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from models.data import RESIZE_MODES, AugmentConfig
+from models.engine.device import PRECISIONS
+from models.engine.schedule import TRAINABLE
+from pipeline.params import ParamsError, config_from_section
+
+# Settings that decide where and how fast a run goes, not what it computes: a checkpoint resumes across them
+# (another device, more workers, another launcher). Precision stays in the fingerprint: it changes the numbers.
+NOT_FINGERPRINTED = ("device", "workers", "launcher", "dist_timeout_s")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    input_size: int = 320
+    epochs: int = 4
+    batch: int = 8                # the GLOBAL batch: split over the ranks under torchrun
+    lr_per_image: float = 0.00015625
+    warmup_epochs: float = 1.0
+    no_aug_epochs: int = 1        # final epochs: no augmentation, L1 loss on
+    min_lr_ratio: float = 0.05
+    weight_decay: float = 5e-4
+    momentum: float = 0.9
+    ema_decay: float = 0.9998
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    seed: int = 0
+    workers: int = 2              # data-loader worker processes per rank (0: prepare batches in the training process)
+    trainable: str = "all"        # all | depth_head (the detector frozen: BN statistics and weights kept)
+    resize: str = "letterbox"     # letterbox | stretch
+    device: str = "auto"          # auto | cpu | cuda | cuda:N
+    precision: str = "fp32"       # fp32 | fp16 (CUDA) | bf16
+    channels_last: bool = False
+    sync_bn: bool = False         # SyncBatchNorm across ranks (CUDA only)
+    launcher: str = "python"      # dvc.yaml runs `<launcher> -m stages.train`; e.g. "torchrun --standalone --nproc_per_node 2"
+    dist_timeout_s: float = 600.0  # a collective waiting longer than this fails the run
+
+    @classmethod
+    def from_params(cls, p: Mapping[str, Any] | None, *, file: str = "params.yaml") -> "TrainConfig":
+        cfg = config_from_section(cls, p, "train", file=file,
+                                  nested={"augment": lambda v: AugmentConfig.from_params(v, file=file)})
+        checks = (
+            (cfg.input_size > 0 and cfg.input_size % 32 == 0, "input_size must be a positive multiple of 32"),
+            (cfg.epochs >= 1, "epochs must be >= 1"),
+            (cfg.batch >= 1, "batch must be >= 1"),
+            (cfg.workers >= 0, "workers must be >= 0"),
+            (0 <= cfg.no_aug_epochs <= cfg.epochs, "no_aug_epochs must be in [0, epochs]"),
+            (cfg.warmup_epochs >= 0, "warmup_epochs must be >= 0"),
+            (cfg.dist_timeout_s > 0, "dist_timeout_s must be > 0"),
+            (cfg.trainable in TRAINABLE, f"trainable must be one of {TRAINABLE}"),
+            (cfg.resize in RESIZE_MODES, f"resize must be one of {RESIZE_MODES}"),
+            (cfg.precision in PRECISIONS, f"precision must be one of {PRECISIONS}"),
+        )
+        for ok, message in checks:
+            if not ok:
+                raise ParamsError(f"{file}: train: {message} ({_values(cfg)})")
+        return cfg
+
+
+def _values(cfg: TrainConfig) -> str:
+    d = asdict(cfg)
+    return ", ".join(f"{k}={d[k]!r}" for k in ("input_size", "epochs", "batch", "workers", "no_aug_epochs",
+                                                 "trainable", "resize", "precision"))
+
+
+def fingerprinted(cfg: TrainConfig) -> dict[str, Any]:
+    d = asdict(cfg)
+    for k in NOT_FINGERPRINTED:
+        d.pop(k)
+    return d

@@ -1,0 +1,133 @@
+"""Where and in what precision the network runs: ``device`` auto | cpu | cuda | cuda:N, ``precision`` fp32 | fp16 |
+bf16 (torch autocast; a GradScaler for fp16), optional channels_last, and timing that waits for the device.
+
+Only the network's forward pass runs under autocast: the loss (SimOTA costs, IoU, log-softmax of depth bins, the
+ordinal loss) is computed from the outputs cast to fp32, so those parts never see half precision.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+DEVICES_HELP = "auto | cpu | cuda | cuda:N"
+PRECISIONS = ("fp32", "fp16", "bf16")
+DTYPES = {"fp16": torch.float16, "bf16": torch.bfloat16}
+
+
+class DeviceError(ValueError):
+    """A device or precision that this machine cannot give: one line, no traceback."""
+
+
+def resolve_device(name: str, *, local_rank: int | None = None) -> torch.device:
+    """``auto`` = CUDA when present; under torchrun a bare ``cuda`` (or auto) means this rank's GPU."""
+    name = str(name).strip().lower()
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cpu":
+        return torch.device("cpu")
+    if name == "cuda" or name.startswith("cuda:"):
+        if not torch.cuda.is_available():
+            raise DeviceError(f"device {name!r} asked for, but this machine has no CUDA device "
+                              f"(torch {torch.__version__}); use device: cpu or auto")
+        if name == "cuda":
+            index = local_rank or 0
+        else:
+            try:
+                index = int(name.split(":", 1)[1])
+            except ValueError:
+                raise DeviceError(f"device {name!r}: expected {DEVICES_HELP}") from None
+        if not 0 <= index < torch.cuda.device_count():
+            raise DeviceError(f"device cuda:{index} asked for, but this machine has "
+                              f"{torch.cuda.device_count()} CUDA device(s)")
+        return torch.device("cuda", index)
+    raise DeviceError(f"device {name!r}: expected {DEVICES_HELP}")
+
+
+def check_precision(precision: str, device: torch.device) -> str:
+    if precision not in PRECISIONS:
+        raise DeviceError(f"precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
+    if precision == "fp16" and device.type != "cuda":
+        raise DeviceError("precision fp16 needs a CUDA device (CPU autocast is bf16 only); use bf16 or fp32")
+    return precision
+
+
+@dataclass
+class Precision:
+    """Autocast for the forward pass and the matching loss scaling (fp16 only)."""
+    device: torch.device
+    precision: str = "fp32"
+
+    def __post_init__(self):
+        check_precision(self.precision, self.device)
+        self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
+
+    def autocast(self) -> contextlib.AbstractContextManager:
+        if self.precision == "fp32":
+            return contextlib.nullcontext()
+        return torch.autocast(self.device.type, dtype=DTYPES[self.precision])
+
+    def backward_and_step(self, loss: torch.Tensor, optimizer: torch.optim.Optimizer) -> None:
+        if self.scaler is None:
+            loss.backward()
+            optimizer.step()
+            return
+        self.scaler.scale(loss).backward()
+        self.scaler.step(optimizer)  # skips the step when the scaled gradients overflowed
+        self.scaler.update()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {} if self.scaler is None else self.scaler.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any] | None) -> None:
+        if self.scaler is not None and state:
+            self.scaler.load_state_dict(state)
+
+
+def to_device(model: torch.nn.Module, device: torch.device, channels_last: bool = False) -> torch.nn.Module:
+    model = model.to(device)
+    return model.to(memory_format=torch.channels_last) if channels_last else model
+
+
+def images_to_device(images: torch.Tensor, device: torch.device, channels_last: bool = False) -> torch.Tensor:
+    """uint8 [B, 1, S, S] (or float [B, 3, S, S]) -> float32 [B, 3, S, S] 0-255 on the device: the grey channel
+    is copied to 3 there, so a third of the bytes cross the bus."""
+    x = images.to(device, non_blocking=True)
+    if x.dtype == torch.uint8:
+        x = x.float()
+    if x.shape[1] == 1:
+        x = x.expand(-1, 3, -1, -1)
+    x = x.contiguous(memory_format=torch.channels_last if channels_last else torch.contiguous_format)
+    return x
+
+
+def set_cpu_threads(local_world_size: int = 1) -> int:
+    """All the cores for torch, shared between the processes of one machine (no oversubscription)."""
+    n = max(1, (os.cpu_count() or 1) // max(1, local_world_size))
+    torch.set_num_threads(n)
+    return n
+
+
+class Timer:
+    """Milliseconds of a call: CUDA events on a GPU (its calls are asynchronous), perf_counter on the CPU."""
+
+    def __init__(self, device: torch.device):
+        self.cuda = device.type == "cuda"
+
+    def time_ms(self, fn: Callable[[], Any]) -> float:
+        if self.cuda:
+            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            start.record()
+            fn()
+            end.record()
+            end.synchronize()
+            return float(start.elapsed_time(end))
+        t = time.perf_counter()
+        fn()
+        return (time.perf_counter() - t) * 1000

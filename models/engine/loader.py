@@ -1,0 +1,85 @@
+"""The training data loader: a torch DataLoader over one epoch's sample order with ``workers`` processes.
+
+Global batch ``b`` of the epoch is prepared by worker ``b % workers``, and a rank keeps its positions of each
+global batch (``distributed.batch_positions``); DataLoader hands the workers' batches back round-robin, i.e. in
+batch order. A worker reads the sample stream (cheap: PNG bytes) and decodes, resizes and augments only its own
+samples, each with the RNG of (seed, epoch, sample index): the batches, and so the weights, are the same for any
+number of workers. The last global batch is padded to one sample per rank if it is shorter (the epoch's first
+samples again, see ``distributed.padded_epoch_length``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import cv2
+import torch
+from torch.utils.data import DataLoader, IterableDataset, get_worker_info
+
+from models.data import AugmentConfig, Batch, SampleSource, collate, prepare
+from models.engine.distributed import World, batch_positions
+
+
+@dataclass(frozen=True)
+class EpochPlan:
+    epoch: int
+    batch: int                 # global batch
+    size: int                  # input side
+    aug: AugmentConfig | None
+    seed: int
+    resize: str = "letterbox"
+
+
+class EpochBatches(IterableDataset):
+    """This rank's part of every global batch of one epoch, each batch prepared by one worker."""
+
+    def __init__(self, source: SampleSource, plan: EpochPlan, world: World):
+        self.source, self.plan, self.world = source, plan, world
+
+    def _own(self, batch_index: int, workers: int, worker: int) -> bool:
+        return batch_index % workers == worker
+
+    def __iter__(self) -> Iterator[Batch]:
+        info = get_worker_info()
+        workers, worker = (1, 0) if info is None else (info.num_workers, info.id)
+        if info is not None:
+            cv2.setNumThreads(0)   # one thread per worker process: the workers are the parallelism
+        plan, world = self.plan, self.world
+        first: list = []           # the epoch's first samples: the pad of a short last batch
+        pending: list = []         # (index, sample) of the current global batch
+        n_batches = 0
+        for i, s in enumerate(self.source.samples_for_epoch(plan.epoch)):
+            if len(first) < world.size:
+                first.append((i, s))
+            pending.append((i, s))
+            if len(pending) == plan.batch:
+                if self._own(n_batches, workers, worker):
+                    yield self._batch(pending)
+                pending, n_batches = [], n_batches + 1
+        if pending:
+            if len(pending) < world.size:
+                pending = pending + first[: world.size - len(pending)]
+            if self._own(n_batches, workers, worker):
+                yield self._batch(pending)
+
+    def _batch(self, pending: list) -> Batch:
+        plan = self.plan
+        mine = [pending[j] for j in batch_positions(len(pending), self.world)]
+        items = [prepare(s, i, plan.size, aug=plan.aug, seed=plan.seed, epoch=plan.epoch, resize=plan.resize,
+                         file=self.source.name) for i, s in mine]
+        return collate(items, [s.key for _, s in mine], grey=True)
+
+
+def _keep(batch: Batch) -> Batch:
+    return batch
+
+
+def epoch_loader(source: SampleSource, plan: EpochPlan, world: World, *, workers: int,
+                 pin_memory: bool = False) -> Iterator[Batch]:
+    """This rank's batches of one epoch in order; ``workers`` 0 prepares them in this process."""
+    dataset = EpochBatches(source, plan, world)
+    if workers <= 0:
+        return iter(dataset)
+    return iter(DataLoader(dataset, batch_size=None, num_workers=workers, pin_memory=pin_memory,
+                           collate_fn=_keep, prefetch_factor=2, persistent_workers=False))
