@@ -141,6 +141,7 @@ stages:
         - data/shards/test/manifest.json
       params:
         - train.input_size
+        - train.resize
         - predict
         - variants.${key}
       outs:
@@ -157,9 +158,12 @@ stages:
         - data/shards/test/manifest.json
       params:
         - train.input_size
+        - train.resize
         - predict
         - runtime.runs
         - runtime.warmup
+        - runtime.device
+        - runtime.precision
       outs:
         - results/runtime/${key}.json:
             cache: false

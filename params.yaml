@@ -117,11 +117,14 @@ predict:
   max_detections: 100        # per frame (COCO maxDets)
   batch: 8
   splits: [val, test]
+  device: auto               # auto | cpu | cuda | cuda:N (fp32 everywhere: evaluation does not depend on it)
 
-# runtime@<variant> (models/runtime.py): batch 1, median after warm-up; CUDA FP16 if present, else CPU FP32.
+# runtime@<name> (models/runtime.py): batch 1, median after warm-up (CUDA events on a GPU).
 runtime:
   runs: 30
   warmup: 5
+  device: auto               # auto | cpu | cuda | cuda:N
+  precision: auto            # auto (fp16 on CUDA, fp32 on the CPU) | fp32 | fp16
   models:                    # table 02's rows: name -> trained variant + bin interpolation timed with it
     2d_only: {variant: 2d_only, interpolation: none}
     sigmoid_sl1: {variant: sigmoid_sl1, interpolation: none}

@@ -4,6 +4,7 @@ rows of the predictions table (pipeline.predictions, docs/CONTRACTS.md)."""
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,19 +20,29 @@ from pipeline.aot.classes import CLASSES
 
 @dataclass(frozen=True)
 class PredictConfig:
-    input_size: int = 320
+    input_size: int = 320         # train.input_size
+    resize: str = "letterbox"     # train.resize: predictions are made on the input the model was trained on
     conf_threshold: float = 0.01
     nms_iou: float = 0.65
     max_detections: int = 100
     batch: int = 8
+    device: str = "auto"          # auto | cpu | cuda | cuda:N (fp32: evaluation numbers do not depend on it)
 
     @classmethod
-    def from_params(cls, predict: Mapping[str, Any], train: Mapping[str, Any]) -> "PredictConfig":
-        return cls(input_size=int(train.get("input_size", cls.input_size)),
-                   conf_threshold=float(predict.get("conf_threshold", cls.conf_threshold)),
-                   nms_iou=float(predict.get("nms_iou", cls.nms_iou)),
-                   max_detections=int(predict.get("max_detections", cls.max_detections)),
-                   batch=int(predict.get("batch", cls.batch)))
+    def from_params(cls, predict: Mapping[str, Any] | None, train: Mapping[str, Any] | None, *,
+                    file: str = "params.yaml") -> "PredictConfig":
+        """params.yaml ``predict`` read strictly (``splits`` is the stage's), plus the train input settings."""
+        from pipeline.params import check_keys, coerce, config_from_section
+
+        section = check_keys(predict, PREDICT_KEYS, "predict", file)
+        cfg = config_from_section(cls, {k: v for k, v in section.items() if k != "splits"}, "predict", file=file)
+        train = dict(train or {})
+        size = coerce(train.get("input_size", cls.input_size), int, "train.input_size", file)
+        resize = coerce(train.get("resize", cls.resize), str, "train.resize", file)
+        return dataclasses.replace(cfg, input_size=size, resize=resize)
+
+
+PREDICT_KEYS = ("conf_threshold", "nms_iou", "max_detections", "batch", "device", "splits")
 
 
 @dataclass
@@ -58,7 +69,7 @@ def postprocess(raw: torch.Tensor, anchors: Anchors, num_classes: int, cfg: Pred
     return result
 
 
-def detection_rows(key: str, det: Detections, ratio: float, offset: tuple[float, float],
+def detection_rows(key: str, det: Detections, ratio: tuple[float, float], offset: tuple[float, float],
                    frame_wh: tuple[int, int], codec: Any = None) -> list[dict[str, Any]]:
     """Rows of the predictions table for one image (frame pixels, left/top/width/height)."""
     boxes = to_frame_pixels(det.boxes, ratio, offset, frame_wh).double()
@@ -90,7 +101,7 @@ def predict_samples(model: torch.nn.Module, samples: Iterable[SampleLike], cfg: 
     anchors = make_anchors((cfg.input_size, cfg.input_size), model.strides)  # post-processing runs on the CPU
     num_classes = model.config.num_classes
     bar = tqdm(total=total, unit="img", disable=not progress, dynamic_ncols=True, desc="predict")
-    for batch in prefetch(iter_batches(samples, cfg.batch, cfg.input_size), workers):
+    for batch in prefetch(iter_batches(samples, cfg.batch, cfg.input_size, resize=cfg.resize), workers):
         raw = model(batch.images.to(device)).float().cpu()
         dets = postprocess(raw, anchors, num_classes, cfg)
         for key, det, ratio, offset, wh in zip(batch.keys, dets, batch.ratios, batch.offsets, batch.frame_whs):
@@ -100,10 +111,13 @@ def predict_samples(model: torch.nn.Module, samples: Iterable[SampleLike], cfg: 
 
 
 def load_for_inference(checkpoint: str | Path, device: str = "cpu") -> torch.nn.Module:
-    """The EMA weights of a training checkpoint, in a network built from the checkpoint's own settings."""
+    """The EMA weights of a training checkpoint (made on any device: it is read onto the CPU first), in a network
+    built from the checkpoint's own settings, on ``device`` (auto | cpu | cuda | cuda:N)."""
     from models.checkpoint import load_checkpoint
+    from models.engine.device import resolve_device
     from models.network.yolox import YOLOX, NetworkConfig
 
+    device = resolve_device(device)
     ckpt = load_checkpoint(checkpoint)
     model = YOLOX(NetworkConfig(**ckpt["network"]))
     model.load_state_dict(ckpt["ema"])

@@ -78,7 +78,7 @@ def input_fingerprint(variant, train_shards: str | Path, coco_weights: str | Non
 
 
 def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coco_weights: str | None = None,
-                  resume: bool = True, progress: bool = True) -> dict[str, Any]:
+                  resume: bool = True, progress: bool = True, stop_after_epochs: int | None = None) -> dict[str, Any]:
     """Train one registry variant on a split's shards into ``out_dir`` (last.pt + train_summary.json).
 
     Under torchrun (RANK / WORLD_SIZE set) this is one rank of a DistributedDataParallel job: the process group is
@@ -104,7 +104,8 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
                 model.head.depth_pred.bias.copy_(codec.initial_bias().expand_as(model.head.depth_pred.bias))
         summary = fit(model, shard_source(str(train_shards), cfg.seed), cfg, out_dir, codec=codec,
                       w_de=variant.w_de, extra_fingerprint=input_fingerprint(variant, train_shards, coco_weights),
-                      resume=resume, init_report=init_report, progress=progress, world=world)
+                      resume=resume, init_report=init_report, progress=progress, world=world,
+                      stop_after_epochs=stop_after_epochs)
         summary = {"variant": variant.name, "world_size": world.size, **summary}
         if world.is_main:
             Path(out_dir, "train_summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")

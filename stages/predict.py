@@ -29,15 +29,21 @@ def main(argv: list[str] | None = None) -> int:
     try:
         variant = get_variant(args.variant, args.params)
         predict = load_params(args.params).get("predict") or {}
-        cfg = PredictConfig.from_params(predict, variant.train)
+        cfg = PredictConfig.from_params(predict, variant.train, file=args.params)
+        splits = predict.get("splits", ["val", "test"])
+        if not isinstance(splits, list) or not all(isinstance(s, str) for s in splits):
+            raise ValueError(f"{args.params}: predict.splits: expected a list of split names, got {splits!r}")
         set_threads()
-        model = load_for_inference(CHECKPOINTS / variant.name / "last.pt")
+        checkpoint = CHECKPOINTS / variant.name / "last.pt"
+        if not checkpoint.exists():
+            raise ValueError(f"{checkpoint}: no checkpoint (run train@{variant.name} first)")
+        model = load_for_inference(checkpoint, cfg.device)
         codec = build_codec(variant)
-        for split in predict.get("splits", ["val", "test"]):
+        for split in splits:
             out = PREDICTIONS / variant.name / f"{split}.parquet"
             n = predict_split(model, SHARDS / split, out, cfg, codec=codec)
             print(f"predict@{variant.name}: {split}: {n} detections -> {out}")
-    except AOTFormatError as exc:
+    except (AOTFormatError, ValueError) as exc:
         print(f"predict: error: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -3,8 +3,10 @@
 The models timed are params.yaml ``runtime.models`` (the paper's representative rows): name -> variant and an
 optional bin interpolation, whose cost is part of the post-processing.
 
-Times a real test frame (the first of ``data/shards/test``) so NMS sees realistic candidates; CUDA FP16 when a
-GPU is present, else CPU FP32. Writes ``results/runtime/<variant>.json`` (docs/CONTRACTS.md).
+Times a real test frame (the first of ``data/shards/test``) so NMS sees realistic candidates; params.yaml
+``runtime.device`` / ``runtime.precision`` (auto: CUDA FP16 when a GPU is present, else CPU FP32). Writes
+``results/runtime/<name>.json`` (docs/CONTRACTS.md): ``name`` is table 02's row, ``variant`` the trained variant,
+and ``machine`` / ``threads`` / ``torch`` say what produced the figures.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
     args = parser.parse_args(argv)
     from models.predict import PredictConfig, load_for_inference
-    from models.runtime import benchmark, write_runtime
+    from models.runtime import RuntimeConfig, benchmark, write_runtime
     from models.train import set_threads
     from models.variants import build_codec, get_variant
     from pipeline.shards.reader import iter_samples
@@ -37,20 +39,23 @@ def main(argv: list[str] | None = None) -> int:
     try:
         params = load_params(args.params)
         variant = get_variant(args.variant, args.params)
-        runtime = params.get("runtime") or {}
-        cfg = PredictConfig.from_params(params.get("predict") or {}, variant.train)
+        runtime = RuntimeConfig.from_params(params.get("runtime"), file=args.params)
+        cfg = PredictConfig.from_params(params.get("predict"), variant.train, file=args.params)
         set_threads()
-        model = load_for_inference(CHECKPOINTS / variant.name / "last.pt")
+        checkpoint = CHECKPOINTS / variant.name / "last.pt"
+        if not checkpoint.exists():
+            raise ValueError(f"{checkpoint}: no checkpoint (run train@{variant.name} first)")
+        model = load_for_inference(checkpoint)
         image = next(iter(iter_samples(SHARDS / "test")), None)
         result = benchmark(model, cfg, codec=build_codec(variant), image=None if image is None else image.image,
-                           runs=int(runtime.get("runs", 50)), warmup=int(runtime.get("warmup", 10)),
-                           interpolation=args.interpolation)
-    except AOTFormatError as exc:
+                           runs=runtime.runs, warmup=runtime.warmup, device=runtime.device,
+                           precision=runtime.precision, interpolation=args.interpolation)
+    except (AOTFormatError, ValueError) as exc:
         print(f"runtime: error: {exc}", file=sys.stderr)
         return 2
     name = args.name or variant.name
     out = RUNTIME / f"{name}.json"
-    write_runtime(out, name, result)
+    write_runtime(out, result, name=name, variant=variant.name)
     print(f"runtime@{name}: {result['inference_ms']:.1f} ms + {result['postprocess_ms']:.1f} ms "
           f"({result['device']}, {result['precision']}, {result['input_size']} px) -> {out}")
     return 0

@@ -2,6 +2,11 @@
 
 Writes ``results/checkpoints/<variant>/last.pt`` (after every epoch; an interrupted run resumes from it) and
 ``train_summary.json`` (per-epoch mean losses, what the init loaded).
+
+One GPU (or the CPU): ``python -m stages.train --variant 2d_only``. N GPUs on one machine (DistributedDataParallel;
+``train.batch`` is the global batch): ``torchrun --standalone --nproc_per_node N -m stages.train --variant
+2d_only``; params.yaml ``train.launcher`` makes ``dvc repro`` use that launcher. A rank that fails prints its
+message and exits non-zero, and torchrun then stops the others.
 """
 
 from __future__ import annotations
@@ -25,16 +30,21 @@ def main(argv: list[str] | None = None) -> int:
                              "are re-initialised")
     parser.add_argument("--no-resume", action="store_true", help="start over even if an unfinished checkpoint exists")
     args = parser.parse_args(argv)
+    from models.engine.distributed import world_from_env
     from models.train import train_variant
     from models.variants import get_variant
 
+    world = world_from_env()
+    where = f"train (rank {world.rank}/{world.size})" if world.distributed else "train"
     try:
         variant = get_variant(args.variant, args.params)
         summary = train_variant(variant, SHARDS / "train", CHECKPOINTS / variant.name,
                                 coco_weights=args.coco_weights, resume=not args.no_resume)
-    except (AOTFormatError, ValueError) as exc:  # bad params or data: one clear line
-        print(f"train: error: {exc}", file=sys.stderr)
+    except (AOTFormatError, ValueError) as exc:  # bad params, device or data: one clear line
+        print(f"{where}: error: {exc}", file=sys.stderr)
         return 2
+    if not world.is_main:
+        return 0
     last = summary["history"][-1] if summary["history"] else {}
     print(f"train@{variant.name}: {summary['epochs_done']} epoch(s), final mean loss {last.get('total', float('nan')):.4f}"
           f" -> {CHECKPOINTS / variant.name / 'last.pt'}")

@@ -124,8 +124,10 @@ def test_predictions_round_trip_through_the_parquet_contract(tmp_path, codec):
 
 
 def test_runtime_benchmark_reports_the_contract_fields_and_times_interpolation():
+    import os
+
     from models.depth.codec import build_codec
-    from models.runtime import benchmark
+    from models.runtime import benchmark, cpu_model
 
     codec = build_codec({"head": "classification", "loss": "sa_sl1"})
     model = build_yolox(codec.num_outputs)
@@ -134,4 +136,81 @@ def test_runtime_benchmark_reports_the_contract_fields_and_times_interpolation()
     with_fit = benchmark(model, cfg, codec=codec, runs=2, warmup=1, device="cpu", interpolation="sinfit")
     assert plain["parameters"] == 5_201_369 and plain["precision"] == "fp32" and plain["input_size"] == 64
     assert plain["interpolation"] == "none" and with_fit["interpolation"] == "sinfit"
-    assert plain["inference_ms"] > 0 and with_fit["postprocess_ms"] > 0
+    # each runtime JSON says what machine made it
+    assert plain["threads"] == torch.get_num_threads() == 1 and plain["torch"] == torch.__version__
+    assert plain["machine"] == f"{cpu_model()} ({os.cpu_count()} cores)" and cpu_model()
+    assert plain["device"].startswith("cpu (1 threads")
+
+
+def test_runtime_median_times_each_run_and_ignores_the_warm_up():
+    import time
+
+    from models.engine.device import Timer
+    from models.runtime import _median_ms
+
+    calls = []
+
+    def work():
+        calls.append(1)
+        time.sleep(0.05 if len(calls) <= 2 else 0.005)   # two slow warm-up calls, then 5 ms runs
+
+    ms = _median_ms(work, runs=5, warmup=2, timer=Timer(torch.device("cpu")))
+    assert len(calls) == 7 and 4.5 <= ms < 40
+
+
+def test_runtime_config_defaults_equal_params_yaml_and_are_strict():
+    from dataclasses import asdict
+
+    from models.runtime import RuntimeConfig
+    from pipeline.params import project_section
+
+    section = project_section("runtime")
+    assert asdict(RuntimeConfig.from_params(section)) == asdict(RuntimeConfig())
+    assert set(section) - {"models"} == set(asdict(RuntimeConfig()))
+    with pytest.raises(ValueError, match=r"runtime\.runs: expected int, got 2\.5"):
+        RuntimeConfig.from_params({"runs": 2.5})
+    with pytest.raises(ValueError, match=r"runtime: unknown key\(s\) \['run'\]"):
+        RuntimeConfig.from_params({"run": 3})
+
+
+def test_predict_config_defaults_equal_params_yaml_and_are_strict():
+    from dataclasses import asdict
+
+    from pipeline.params import project_section
+
+    predict, train = project_section("predict"), project_section("train")
+    assert asdict(PredictConfig.from_params(predict, train)) == asdict(PredictConfig())
+    assert set(predict) - {"splits"} == set(asdict(PredictConfig())) - {"input_size", "resize"}
+    assert PredictConfig.from_params({}, {"input_size": 640, "resize": "stretch"}).resize == "stretch"
+    with pytest.raises(ValueError, match=r"predict\.max_detections: expected int, got 99\.5"):
+        PredictConfig.from_params({"max_detections": 99.5}, {})
+    with pytest.raises(ValueError, match=r"predict: unknown key\(s\) \['input_size'\]"):
+        PredictConfig.from_params({"input_size": 640}, {})
+
+
+def test_a_checkpoint_loads_for_inference_with_its_ema_weights(tmp_path):
+    from models.checkpoint import save_checkpoint
+    from models.predict import load_for_inference
+    from dataclasses import asdict
+
+    torch.manual_seed(0)
+    model, ema = build_yolox(1), build_yolox(1)
+    save_checkpoint(tmp_path / "last.pt", {"model": model.state_dict(), "ema": ema.state_dict(),
+                                           "network": asdict(model.config)})
+    loaded = load_for_inference(tmp_path / "last.pt", "cpu")
+    assert not loaded.training and next(loaded.parameters()).device.type == "cpu"
+    for k, v in loaded.state_dict().items():
+        assert torch.equal(v, ema.state_dict()[k]), k
+    assert any(not torch.equal(v, model.state_dict()[k]) for k, v in loaded.state_dict().items())
+
+
+def test_cuda_asked_for_without_cuda_is_one_clear_line(monkeypatch):
+    from models.engine.device import DeviceError, resolve_device
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(DeviceError, match="no CUDA device") as info:
+        resolve_device("cuda")
+    assert "\n" not in str(info.value)
+    assert resolve_device("auto").type == "cpu"
+    with pytest.raises(DeviceError, match="expected auto | cpu"):
+        resolve_device("tpu")

@@ -1,0 +1,135 @@
+"""The DVC stage mains of training, prediction and runtime, run on a tiny shard tree (tests/shard_tree.py)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pipeline.shards.writer import ShardOptions, shard_dataset
+from tests.model_fixtures import one_torch_thread  # noqa: F401
+from tests.shard_tree import make_tree
+
+TINY_TRAIN = {"input_size": 64, "epochs": 2, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
+              "device": "cpu"}
+
+
+def _params(tmp: Path, **train) -> Path:
+    params = yaml.safe_load(Path("params.yaml").read_text())
+    params["train"] = {**params["train"], **TINY_TRAIN, **train}
+    params["predict"] = {**params["predict"], "splits": ["val", "test"], "batch": 4, "conf_threshold": 0.0,
+                         "max_detections": 3}
+    params["runtime"] = {**params["runtime"], "runs": 2, "warmup": 1, "device": "cpu"}
+    keep = {"2d_only", "sigmoid_sl1"}
+    params["variants"] = {k: v for k, v in params["variants"].items() if k in keep}
+    path = tmp / "params.yaml"
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    return path
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tree")
+    tree = make_tree(root)
+    shard_dataset(tree["curated"], tree["raw"], root / "shards",
+                  ShardOptions(samples_per_shard=4, bytes_per_shard=10**9, parquet_row_group_size=3))
+    return root / "shards"
+
+
+@pytest.fixture
+def project(tmp_path, shards, monkeypatch):
+    """A project folder: data/shards copied in, params.yaml tiny; the stages run in it (their paths are relative)."""
+    params = _params(tmp_path)
+    shutil.copytree(shards, tmp_path / "data" / "shards")
+    monkeypatch.chdir(tmp_path)
+    # the stages take every core; tiny tensors on shared cores run far faster on one thread
+    import models.train
+
+    monkeypatch.setattr(models.train, "set_threads", lambda world=None: 1)
+    return params
+
+
+def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
+    from stages import predict, runtime, train
+
+    assert train.main(["--variant", "2d_only"]) == 0
+    ckpt = Path("results/checkpoints/2d_only/last.pt")
+    summary = json.loads(Path("results/checkpoints/2d_only/train_summary.json").read_text())
+    assert ckpt.exists() and summary["epochs_done"] == 2 and summary["iters_per_epoch"] == 4  # 15 frames / 4
+    assert summary["world_size"] == 1 and len(summary["history"]) == 2
+
+    assert predict.main(["--variant", "2d_only"]) == 0
+    from pipeline.predictions import read_predictions
+
+    for split in ("val", "test"):
+        table = read_predictions(Path(f"results/predictions/2d_only/{split}.parquet"))
+        assert table.num_rows == 5 * 3   # 5 frames a split, max_detections 3 at threshold 0
+
+    assert runtime.main(["--variant", "2d_only", "--name", "row_2d", "--interpolation", "none"]) == 0
+    result = json.loads(Path("results/runtime/row_2d.json").read_text())
+    assert result["name"] == "row_2d" and result["variant"] == "2d_only"
+    assert result["precision"] == "fp32" and result["runs"] == 2 and result["input_size"] == 64
+    assert {"machine", "threads", "torch", "device"} <= set(result)
+    out = capsys.readouterr().out
+    assert "train@2d_only: 2 epoch(s)" in out and "runtime@row_2d" in out
+
+
+def test_mains_refuse_bad_params_and_missing_inputs_in_one_line(project, capsys, tmp_path):
+    from stages import predict, runtime, train
+
+    bad = _params(tmp_path, no_aug_epochs=1.5)
+    assert train.main(["--variant", "2d_only", "--params", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "train.no_aug_epochs: expected int, got 1.5" in err
+
+    assert predict.main(["--variant", "2d_only"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "results/checkpoints/2d_only/last.pt: no checkpoint" in err and err.count("\n") == 0
+    assert runtime.main(["--variant", "2d_only"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+
+    cuda = _params(tmp_path, device="cuda")
+    import torch
+
+    if not torch.cuda.is_available():
+        assert train.main(["--variant", "2d_only", "--params", str(cuda)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "no CUDA device" in err
+
+
+def test_a_changed_train_manifest_with_the_same_samples_starts_over(project, capsys):
+    from models.train import train_variant
+    from models.variants import get_variant
+
+    variant = get_variant("2d_only", "params.yaml")
+    shards, out = Path("data/shards/train"), Path("results/checkpoints/2d_only")
+    train_variant(variant, shards, out, progress=False, stop_after_epochs=1)
+    train_variant(variant, shards, out, progress=False, stop_after_epochs=0)   # same inputs: resumes
+    assert capsys.readouterr().out.startswith("resuming results/checkpoints/2d_only/last.pt after epoch 1/2")
+
+    manifest = shards / "manifest.json"
+    data = json.loads(manifest.read_text())
+    manifest.write_text(json.dumps(data, indent=1))     # other bytes, same sample count
+    summary = train_variant(variant, shards, out, progress=False, stop_after_epochs=1)
+    printed = capsys.readouterr().out
+    assert not any(line.startswith("resuming") for line in printed.splitlines())
+    notice = [line for line in printed.splitlines() if line.startswith("not resuming")]
+    assert len(notice) == 1 and "train_manifest_sha256" in notice[0] and "starting over" in notice[0]
+    assert [h["epoch"] for h in summary["history"]] == [1]
+
+
+def test_a_depth_variant_fingerprints_its_init_checkpoint_and_codec(project):
+    from models.train import input_fingerprint
+    from models.variants import get_variant
+
+    from stages import train
+
+    assert train.main(["--variant", "2d_only"]) == 0
+    variant = get_variant("sigmoid_sl1", "params.yaml")
+    fp = input_fingerprint(variant, "data/shards/train", None)
+    assert fp["depth"] == variant.depth and len(fp["init_sha256"]) == 64 and len(fp["train_manifest_sha256"]) == 64
+    Path(variant.init).write_bytes(Path(variant.init).read_bytes() + b"\0")
+    assert input_fingerprint(variant, "data/shards/train", None)["init_sha256"] != fp["init_sha256"]
