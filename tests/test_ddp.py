@@ -1,0 +1,172 @@
+"""DistributedDataParallel on the CPU (gloo), 2 processes: rank shares, identical weights, resume, the 1-process
+equivalence, and a failing rank failing the run. Processes are started by torch.multiprocessing, each with the
+environment torchrun would give it, so the code under test is the one ``torchrun -m stages.train`` runs."""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.multiprocessing as mp
+from torch import nn
+
+from models.data import AugmentConfig, list_source
+from models.engine.distributed import World, padded_epoch_length
+from models.engine.loader import EpochPlan, epoch_loader
+from models.train import TrainConfig
+from tests.model_fixtures import FakeSample, blob_samples, one_torch_thread  # noqa: F401
+
+# fork: the children start in a blink with torch already imported (spawn costs seconds of imports per rank)
+START_METHOD = "fork"
+AUG = AugmentConfig(hflip=0.5, translate=0.1, brightness=0.1, contrast=0.1)
+
+
+def _cfg(**kw) -> TrainConfig:
+    base = dict(input_size=64, epochs=2, batch=4, lr_per_image=0.01 / 4, warmup_epochs=0.5, no_aug_epochs=1,
+                augment=AUG, seed=3, workers=0, device="cpu", dist_timeout_s=60.0)
+    return TrainConfig(**{**base, **kw})
+
+
+@pytest.mark.parametrize("n,batch,world,workers", [(8, 4, 2, 0), (9, 4, 2, 2), (7, 3, 2, 1), (5, 4, 3, 0)])
+def test_rank_shares_are_disjoint_and_their_union_is_the_epoch(n, batch, world, workers):
+    samples = blob_samples(n, seed=1)
+    source = list_source(samples, 5)
+    plan = EpochPlan(epoch=2, batch=batch, size=64, aug=AUG, seed=3)
+    order = [s.key for s in source.samples_for_epoch(2)]
+    per_rank = []
+    for rank in range(world):
+        batches = list(epoch_loader(source, plan, World(rank, world, rank, world), workers=workers))
+        assert len(batches) == -(-padded_epoch_length(n, batch, world) // batch)  # same step count on every rank
+        per_rank.append([k for b in batches for k in b.keys])
+    pad = padded_epoch_length(n, batch, world) - n
+    everything = sorted(k for keys in per_rank for k in keys)
+    assert everything == sorted(order + order[:pad])        # nothing dropped; only the documented pad doubled
+    if pad == 0:
+        assert not set(per_rank[0]) & set(per_rank[1])
+    # one process sees exactly the epoch, in order, and its images do not depend on the workers
+    single = list(epoch_loader(source, plan, World(), workers=workers))
+    assert [k for b in single for k in b.keys] == order
+    again = list(epoch_loader(source, plan, World(), workers=0))
+    assert all(torch.equal(a.images, b.images) for a, b in zip(single, again))
+
+
+class FrozenBN(nn.BatchNorm2d):
+    """BatchNorm that always normalises with its running statistics: the batch split cannot change it."""
+
+    def train(self, mode: bool = True):
+        return super().train(False)
+
+
+def _freeze_bn(model: nn.Module) -> nn.Module:
+    for m in model.modules():
+        if type(m) is nn.BatchNorm2d:
+            m.__class__ = FrozenBN
+    return model
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _rank_main(rank: int, world_size: int, port: int, out: str, job: dict) -> None:
+    """One rank, as torchrun would start it: its environment, the process group, ``fit``."""
+    os.environ.update({"MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port), "RANK": str(rank),
+                       "WORLD_SIZE": str(world_size), "LOCAL_RANK": str(rank),
+                       "LOCAL_WORLD_SIZE": str(world_size)})
+    torch.set_num_threads(1)
+    from models.engine.distributed import destroy_process_group, init_process_group, world_from_env
+    from models.engine.loop import fit
+    from models.network.yolox import build_yolox
+
+    world = world_from_env()
+    cfg = job["cfg"]
+    init_process_group(world, torch.device("cpu"), cfg.dist_timeout_s)
+    try:
+        torch.manual_seed(0)
+        model = _freeze_bn(build_yolox())
+        samples = job.get("samples") or blob_samples(job.get("n", 8), seed=2)
+        fit(model, list_source(samples, job.get("shuffle", 3)), cfg, job["ckpt_dir"], progress=False,
+            world=world, stop_after_epochs=job.get("stop"))
+        torch.save(model.state_dict(), Path(out) / f"rank{rank}.pt")
+    finally:
+        destroy_process_group()
+
+
+def _launch(tmp: Path, name: str, job: dict, world_size: int = 2) -> list[dict]:
+    out = tmp / name
+    out.mkdir()
+    mp.start_processes(_rank_main, args=(world_size, _free_port(), str(out), job), nprocs=world_size,
+                       start_method=START_METHOD, join=True)
+    return [torch.load(out / f"rank{r}.pt") for r in range(world_size)]
+
+
+def _single(tmp: Path, cfg: TrainConfig) -> dict:
+    from models.engine.loop import fit
+    from models.network.yolox import build_yolox
+
+    torch.manual_seed(0)
+    model = _freeze_bn(build_yolox())
+    fit(model, list_source(blob_samples(8, seed=2), 3), cfg, tmp / "single", progress=False)
+    return model.state_dict()
+
+
+def test_two_ranks_hold_identical_weights_after_a_step(tmp_path):
+    cfg = _cfg(input_size=32, epochs=1, no_aug_epochs=0, warmup_epochs=0.0)   # one step at the full lr
+    a = _launch(tmp_path, "one_step", {"cfg": cfg, "ckpt_dir": str(tmp_path / "ck"), "n": 4})
+    init = _init_state()
+    assert any(not torch.equal(a[0][k], init[k]) for k in init)     # it trained
+    for k in a[0]:
+        assert torch.equal(a[0][k], a[1][k]), k
+
+
+@pytest.mark.slow  # four short trainings, two of them 2-process: about a minute on 2 shared cores
+def test_two_ranks_train_identical_weights_resume_exactly_and_match_one_process(tmp_path):
+    cfg = _cfg()
+    a = _launch(tmp_path, "straight", {"cfg": cfg, "ckpt_dir": str(tmp_path / "ck_straight")})
+    assert a[0].keys() == a[1].keys()
+    for k in a[0]:
+        assert torch.equal(a[0][k], a[1][k]), k             # DDP: every rank holds the same weights
+
+    # interrupted after epoch 1 and resumed from rank 0's checkpoint: bit-identical to the straight run
+    ck = str(tmp_path / "ck_resumed")
+    _launch(tmp_path, "part1", {"cfg": cfg, "ckpt_dir": ck, "stop": 1})
+    b = _launch(tmp_path, "part2", {"cfg": cfg, "ckpt_dir": ck})
+    for k in a[0]:
+        assert torch.equal(a[0][k], b[0][k]), k
+
+    # global batch 4 over 2 ranks vs batch 4 in one process (BN frozen): the same samples per step, gradients
+    # averaged over ranks; only the loss normalisation (YOLOX divides by each rank's own foreground count) differs
+    one = _single(tmp_path, cfg)
+    init = {k: v for k, v in _init_state().items()}
+    moved = sum(float((one[k] - init[k]).float().norm()) for k in one if one[k].is_floating_point())
+    diff = sum(float((one[k] - a[0][k]).float().norm()) for k in one if one[k].is_floating_point())
+    assert moved > 0 and diff / moved < 0.05, (diff, moved)
+
+
+def _init_state() -> dict:
+    from models.network.yolox import build_yolox
+
+    torch.manual_seed(0)
+    return _freeze_bn(build_yolox()).state_dict()
+
+
+def test_a_rank_that_raises_fails_the_run_with_its_message(tmp_path):
+    from pipeline.errors import AOTFormatError  # noqa: F401  (the error the bad sample raises)
+
+    samples = blob_samples(8, seed=2)
+    # sample 1 (unshuffled) is position 1 of the first global batch: rank 1's, and it is not a PNG
+    samples[1] = FakeSample(samples[1].key, b"not a png", {**samples[1].meta, "width": 64, "height": 48})
+    job = {"cfg": _cfg(dist_timeout_s=30.0), "ckpt_dir": str(tmp_path / "ck"), "samples": samples,
+           "shuffle": None}
+    t0 = time.monotonic()
+    with pytest.raises(Exception, match="not an 8-bit grayscale PNG") as info:
+        _launch(tmp_path, "fails", job)
+    assert "Process 1" in str(info.value) and time.monotonic() - t0 < 60
+    assert not (tmp_path / "ck" / "last.pt").exists()
