@@ -19,31 +19,44 @@ shard:
   samples_per_shard: 2000
   bytes_per_shard: 4000000000
 train:
-  input_size: 2464           # 2448 x 2048 frames up-sampled (letterboxed here) to a square multiple of 32
+  input_size: 2464           # 2448 x 2048 frames up-sampled and slightly stretched to a square multiple of 32
+  resize: stretch            # the paper stretches (each axis on its own); predict maps boxes back exactly
   epochs: 15
-  batch: 14                  # the paper: 14 over 2 RTX 3090
+  batch: 14                  # the paper: 14 over 2 RTX 3090 (the global batch: 7 per GPU)
   warmup_epochs: 1
   no_aug_epochs: 2
-  workers: 8
+  workers: 8                 # data-loader processes per GPU: decoding 2448 x 2048 PNGs keeps up with the GPU
+  device: auto               # each torchrun rank takes its own GPU (LOCAL_RANK)
+  precision: fp16            # autocast + GradScaler; the loss (SimOTA, IoU, depth) stays fp32
+  channels_last: true
+  sync_bn: true              # 7 images per GPU: BatchNorm statistics over the global batch of 14
+  launcher: torchrun --standalone --nproc_per_node 2
+predict:
+  device: auto
 runtime:
   runs: 100
   warmup: 10
-# Every depth variant trains jointly with the detector, as the paper does (the CPU default freezes the detector and
-# fine-tunes the depth head only); starting from the 2d_only checkpoint stands in for the paper's COCO weights.
+  device: auto
+  precision: fp16            # the paper's table 02: FP16, batch 1
+# Every model gets the same schedule from the same start, as in the paper: each depth variant trains jointly with
+# the detector for the same 15 epochs from the same init as 2D only (random, or the COCO weights given with
+# --coco-weights), not from the 2d_only checkpoint: a head start from 2d_only would give depth variants 30 detector
+# epochs against 2D only's 15 and bias table 00's 2D mAP column. (The CPU default fine-tunes from 2d_only instead.)
 joint_training: &joint {epochs: 15, warmup_epochs: 1, no_aug_epochs: 2, trainable: all}
+same_start: &same_start {init: null, train_dep: data/shards/train/manifest.json, train: *joint}
 variants:
-  direct_sl1: {train: *joint}
-  direct_mse: {train: *joint}
-  direct_berhu: {train: *joint}
-  inverse_sl1: {train: *joint}
-  inverse_mse: {train: *joint}
-  log_sl1: {train: *joint}
-  log_mse: {train: *joint}
-  sigmoid_sl1: {train: *joint}
-  sigmoid_mse: {train: *joint}
-  relu_sl1: {train: *joint}
-  relu_mse: {train: *joint}
-  cls_ce: {train: *joint}
-  cls_sa_sl1: {train: *joint}
-  cls_sa_mse: {train: *joint}
-  ordinal: {train: *joint}
+  direct_sl1: *same_start
+  direct_mse: *same_start
+  direct_berhu: *same_start
+  inverse_sl1: *same_start
+  inverse_mse: *same_start
+  log_sl1: *same_start
+  log_mse: *same_start
+  sigmoid_sl1: *same_start
+  sigmoid_mse: *same_start
+  relu_sl1: *same_start
+  relu_mse: *same_start
+  cls_ce: *same_start
+  cls_sa_sl1: *same_start
+  cls_sa_mse: *same_start
+  ordinal: *same_start

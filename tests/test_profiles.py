@@ -31,5 +31,10 @@ def test_profile_gives_valid_training_for_every_variant(profile, tmp_path):
     if profile == "paper":
         assert merged["download"]["source"] == "s3" and configs["2d_only"].input_size == 2464
         assert all(c.trainable == "all" and c.epochs == 15 for c in configs.values())
+        # the same start for every model: no depth variant starts from the 2d_only checkpoint
+        assert all(v.init is None for v in variants.values())
+        c = configs["ordinal"]
+        assert (c.resize, c.batch, c.precision, c.input_size) == ("stretch", 14, "fp16", 2464)
+        assert merged["train"]["launcher"] == "torchrun --standalone --nproc_per_node 2"
     else:
         assert configs["ordinal"].trainable == "depth_head"

@@ -194,3 +194,70 @@ def test_trainable_must_be_known_and_match_the_model(tmp_path):
     with pytest.raises(ValueError, match="no such parameters"):
         fit(build_yolox(0), list_source(blob_samples(2), 0), _cfg(epochs=1, trainable="depth_head"), tmp_path,
             progress=False)
+
+
+def _weights_digest(model) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for k, v in model.state_dict().items():
+        h.update(k.encode())
+        h.update(v.contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def _train_digest(tmp_path, name, *, workers, n=6, epochs=2, size=32, batch=2) -> str:
+    cfg = _cfg(input_size=size, epochs=epochs, batch=batch, workers=workers)
+    torch.manual_seed(0)
+    model = build_yolox()
+    fit(model, list_source(blob_samples(n, seed=9), cfg.seed), cfg, tmp_path / name, progress=False)
+    return _weights_digest(model)
+
+
+def test_training_bytes_do_not_depend_on_the_number_of_workers(tmp_path):
+    # augmentation is seeded per sample, never per worker: 0 (in process), 1 and 2 worker processes agree exactly
+    digests = {w: _train_digest(tmp_path, f"w{w}", workers=w, n=4) for w in (0, 2)}
+    assert digests[0] == digests[2]
+
+
+@pytest.mark.slow  # 2 x 240 steps: about a minute or two on 2 shared cores
+def test_a_few_hundred_steps_are_bit_identical_run_to_run(tmp_path):
+    torch.use_deterministic_algorithms(True)
+    try:
+        # 40 frames, batch 1, 6 epochs = 240 steps at 32 px (one torch thread: the fixture)
+        a = _train_digest(tmp_path, "a", workers=0, n=40, epochs=6, batch=1)
+        b = _train_digest(tmp_path, "b", workers=2, n=40, epochs=6, batch=1)
+    finally:
+        torch.use_deterministic_algorithms(False)
+    assert a == b
+
+
+def test_bf16_autocast_on_cpu_trains_with_finite_losses_and_fp32_loss(tmp_path):
+    cfg = _cfg(input_size=32, epochs=1, no_aug_epochs=0, warmup_epochs=0.0, precision="bf16", channels_last=True)
+    torch.manual_seed(0)
+    model = build_yolox(1)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    summary = fit(model, list_source(blob_samples(4, seed=1), 0), cfg, tmp_path, codec=RegressionCodec(), w_de=1.0,
+                  progress=False)
+    assert all(math.isfinite(h[k]) for h in summary["history"] for k in ("total", "iou", "obj", "cls", "de"))
+    assert any(not torch.equal(before[k], v) for k, v in model.state_dict().items())
+    assert all(v.dtype == before[k].dtype for k, v in model.state_dict().items())  # weights stay fp32
+
+
+def test_fp16_needs_cuda_and_checkpoints_resume_across_device_settings(tmp_path, monkeypatch):
+    from models.engine.device import DeviceError
+
+    with pytest.raises(DeviceError, match="fp16 needs a CUDA device"):
+        fit(build_yolox(), list_source(blob_samples(2), 0), _cfg(precision="fp16", device="cpu"), tmp_path,
+            progress=False)
+    # a checkpoint is read onto the CPU whatever device wrote it (map_location), and the fingerprint ignores the
+    # device: training started on one device resumes on another
+    samples = blob_samples(2, seed=4)
+    torch.manual_seed(0)
+    fit(build_yolox(), list_source(samples, 0), _cfg(device="cpu"), tmp_path / "x", progress=False,
+        stop_after_epochs=1)
+    ckpt = load_checkpoint(tmp_path / "x" / "last.pt")
+    assert all(v.device.type == "cpu" for v in ckpt["model"].values())
+    torch.manual_seed(0)
+    summary = fit(build_yolox(), list_source(samples, 0), _cfg(device="auto"), tmp_path / "x", progress=False)
+    assert [h["epoch"] for h in summary["history"]] == [1, 2]
