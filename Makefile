@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # DVC runs each stage's `python -m stages.X` through the shell: the venv's python must come first on PATH.
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: repro test smoke bench venv lock clean-venv
+.PHONY: repro test smoke bench gpu-check venv lock clean-venv
 
 # The pinned environment (requirements.lock: every package, pip and setuptools included, torch's CPU build), then
 # the project itself without re-resolving dependencies. Regenerate the lock with `make lock` after a change.
@@ -33,6 +33,11 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.bench_shards
 	$(BIN)/python -m bench.bench_download
 	$(BIN)/python -m bench.bench_fitness
+	$(BIN)/python -m bench.bench_train
+	$(BIN)/python -m bench.bench_decode
+
+gpu-check: $(STAMP)
+	$(BIN)/python -m bench.bench_gpu
 
 lock: $(STAMP)
 	$(BIN)/pip freeze --all --exclude-editable | grep -v '^aotdepth' > requirements.lock

@@ -1,0 +1,65 @@
+"""Benchmark: the whole training loop of ``train@2d_only`` (models.engine.loop.fit: data loader, augmentation, EMA,
+LR schedule, checkpoints) against our bare train step (forward, loss, backward, SGD on one fixed batch), side by
+side in one run on the CPU at the CPU default's settings (batch 8, 320 px, letterbox). The ratio is the share of
+a step's time that data preparation and bookkeeping still cost once the loader's workers run beside training.
+
+    python -m bench.bench_train                     # 64 synthetic frames at the default camera, 16 steps each
+    python -m bench.bench_train --workers 0 2 --steps 24
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from bench.bench_gpu import bare_step_speed, synthetic_samples
+
+
+def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_dir: Path) -> float:
+    """Images/s of the whole loop over ``steps`` steps (augmented epochs, as train@2d_only's first ones)."""
+    from models.data import list_source
+    from models.engine.config import TrainConfig
+    from models.engine.loop import fit
+    from models.network.yolox import build_yolox
+
+    n = steps * batch
+    cfg = TrainConfig(input_size=size, epochs=2, batch=batch, no_aug_epochs=0, workers=workers, device="cpu")
+    torch.manual_seed(0)
+    model = build_yolox()
+    t0 = time.perf_counter()
+    fit(model, list_source(samples[:n // 2], 0), cfg, out_dir, progress=False, resume=False)
+    return n / (time.perf_counter() - t0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.bench_train", description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=16, help="steps of each measurement (default 16)")
+    parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--size", type=int, default=320)
+    parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
+    args = parser.parse_args(argv)
+    from models.engine.device import set_cpu_threads
+
+    threads = set_cpu_threads()
+    with tempfile.TemporaryDirectory() as tmp:
+        frames = args.steps * args.batch // 2
+        samples = synthetic_samples(Path(tmp) / "synth", width=512, height=432, flights=max(1, frames // 50),
+                                    seconds=max(1.0, frames / max(1, frames // 50) / 10))
+        print(f"CPU, {threads} torch threads: batch {args.batch} at {args.size} px, {len(samples)} synthetic frames")
+        bare = bare_step_speed(samples, device="cpu", size=args.size, batch=args.batch, precision="fp32",
+                               steps=max(2, args.steps // 2), resize="letterbox")
+        print(f"  bare train step:            {bare:6.2f} images/s")
+        for w in args.workers:
+            loop = loop_speed(samples, steps=args.steps, batch=args.batch, size=args.size, workers=w,
+                              out_dir=Path(tmp) / f"ckpt{w}")
+            print(f"  whole loop, workers {w}:      {loop:6.2f} images/s  ({loop / bare:.2f}x the bare step)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
