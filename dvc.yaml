@@ -120,6 +120,7 @@ stages:
       deps:
         - stages/train.py
         - models
+        - pipeline/params.py                # the strict reader of the train/predict/runtime sections
         - data/shards/train/manifest.json   # stands for the train shards
         - ${item.train_dep}                 # the init checkpoint folder of depth variants (2d_only: the manifest)
       params:
@@ -135,6 +136,7 @@ stages:
       deps:
         - stages/predict.py
         - models
+        - pipeline/params.py                # the strict reader of the train/predict/runtime sections
         - pipeline/predictions.py
         - results/checkpoints/${key}
         - data/shards/val/manifest.json
@@ -153,6 +155,7 @@ stages:
       deps:
         - stages/runtime.py
         - models
+        - pipeline/params.py                # the strict reader of the train/predict/runtime sections
         - pipeline/interpolation.py
         - results/checkpoints/${item.variant}
         - data/shards/test/manifest.json

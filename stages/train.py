@@ -41,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
         summary = train_variant(variant, SHARDS / "train", CHECKPOINTS / variant.name,
                                 coco_weights=args.coco_weights, resume=not args.no_resume)
     except (AOTFormatError, ValueError) as exc:  # bad params, device or data: one clear line
-        print(f"{where}: error: {exc}", file=sys.stderr)
+        if not getattr(exc, "rank_reported", False):
+            print(f"{where}: error: {exc}", file=sys.stderr)
         return 2
     if not world.is_main:
         return 0

@@ -157,7 +157,7 @@ def _init_state() -> dict:
     return _freeze_bn(build_yolox()).state_dict()
 
 
-def test_a_rank_that_raises_fails_the_run_with_its_message(tmp_path):
+def test_a_rank_that_raises_fails_the_run_with_its_message(tmp_path, capfd):
     from pipeline.errors import AOTFormatError  # noqa: F401  (the error the bad sample raises)
 
     samples = blob_samples(8, seed=2)
@@ -166,7 +166,12 @@ def test_a_rank_that_raises_fails_the_run_with_its_message(tmp_path):
     job = {"cfg": _cfg(dist_timeout_s=30.0), "ckpt_dir": str(tmp_path / "ck"), "samples": samples,
            "shuffle": None}
     t0 = time.monotonic()
-    with pytest.raises(Exception, match="not an 8-bit grayscale PNG") as info:
+    with pytest.raises(Exception, match="terminated with the following error"):
         _launch(tmp_path, "fails", job)
-    assert "Process 1" in str(info.value) and time.monotonic() - t0 < 60
+    assert time.monotonic() - t0 < 60                  # failed, not hung until the 30 s collective timeout x 2
+    # whichever rank torch.multiprocessing reports first (rank 0 may only see a closed connection), the failing
+    # rank said which it is and why, in one line
+    err = capfd.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("rank 1/2: error:")]
+    assert len(lines) == 1 and "not an 8-bit grayscale PNG" in lines[0] and "000001" in lines[0]
     assert not (tmp_path / "ck" / "last.pt").exists()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import random
+import sys
 import time
 from collections.abc import Mapping
 from dataclasses import asdict
@@ -129,52 +130,59 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
                disable=not (progress and world.is_main), dynamic_ncols=True)
     t0, images_seen = time.perf_counter(), 0
     last_epoch = cfg.epochs if stop_after_epochs is None else min(cfg.epochs, start_epoch + stop_after_epochs)
-    for epoch in range(start_epoch, last_epoch):
-        final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
-        plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed,
-                         cfg.resize)
-        set_train_mode(model, cfg.trainable)
-        sums = dict.fromkeys(LOSS_KEYS, 0.0)
-        n_iter = 0
-        batches = epoch_loader(source, plan, world, workers=cfg.workers, pin_memory=device.type == "cuda")
-        for i, batch in enumerate(batches):
-            lr = learning_rate(epoch * iters_per_epoch + i, iters_per_epoch, cfg)
-            for group in optimizer.param_groups:
-                group["lr"] = lr
-            images = images_to_device(batch.images, device, cfg.channels_last)
-            with precision.autocast():
-                raw = train_model(images)
-            labels = [t.to(device, non_blocking=True) for t in batch.labels]
-            # the loss in fp32 from here: SimOTA costs, IoU, depth log-softmax and the ordinal loss
-            losses = yolox_loss(raw.float(), labels, anchors, num_classes, use_l1=final_phase, codec=codec,
-                                w_de=w_de)
-            if not torch.isfinite(losses["total"]):
-                raise FloatingPointError(f"rank {world.rank}: non-finite loss at epoch {epoch + 1}, iteration "
-                                         f"{i + 1}: { {k: float(v) for k, v in losses.items()} }")
-            optimizer.zero_grad(set_to_none=True)
-            precision.backward_and_step(losses["total"], optimizer)
-            ema.update(model)
-            n_iter += 1
-            images_seen += batch.images.shape[0]
-            values = {k: float(losses[k].detach()) for k in LOSS_KEYS}
-            for k in LOSS_KEYS:
-                sums[k] += values[k]
-            if world.is_main and progress:
-                bar.set_description(f"epoch {epoch + 1}/{cfg.epochs}")
-                bar.set_postfix({k: f"{values[k]:.3f}" for k in LOSS_KEYS if k != "de" or codec is not None}
-                                | {"lr": f"{lr:.2e}"}, refresh=False)
-            bar.update(1)
-        # rank 0's mean losses (each rank sees its own share of the batch)
-        history.append({"epoch": epoch + 1, "iterations": n_iter,
-                        **{k: sums[k] / max(n_iter, 1) for k in LOSS_KEYS}})
-        if world.is_main:
-            save_checkpoint(ckpt_path, {
-                "fingerprint": fp, "epoch": epoch + 1, "iteration": (epoch + 1) * iters_per_epoch,
-                "model": _cpu(model.state_dict()), "ema": _cpu(ema.ema.state_dict()), "ema_updates": ema.updates,
-                "optimizer": optimizer.state_dict(), "scaler": precision.state_dict(), "rng": _rng_state(),
-                "history": history, "network": asdict(unwrap(model).config), "init": dict(init_report or {}),
-            })
-        barrier(world)
+    try:
+        for epoch in range(start_epoch, last_epoch):
+            final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
+            plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed,
+                             cfg.resize)
+            set_train_mode(model, cfg.trainable)
+            sums = dict.fromkeys(LOSS_KEYS, 0.0)
+            n_iter = 0
+            batches = epoch_loader(source, plan, world, workers=cfg.workers, pin_memory=device.type == "cuda")
+            for i, batch in enumerate(batches):
+                lr = learning_rate(epoch * iters_per_epoch + i, iters_per_epoch, cfg)
+                for group in optimizer.param_groups:
+                    group["lr"] = lr
+                images = images_to_device(batch.images, device, cfg.channels_last)
+                with precision.autocast():
+                    raw = train_model(images)
+                labels = [t.to(device, non_blocking=True) for t in batch.labels]
+                # the loss in fp32 from here: SimOTA costs, IoU, depth log-softmax and the ordinal loss
+                losses = yolox_loss(raw.float(), labels, anchors, num_classes, use_l1=final_phase, codec=codec,
+                                    w_de=w_de)
+                if not torch.isfinite(losses["total"]):
+                    raise FloatingPointError(f"rank {world.rank}: non-finite loss at epoch {epoch + 1}, iteration "
+                                             f"{i + 1}: { {k: float(v) for k, v in losses.items()} }")
+                optimizer.zero_grad(set_to_none=True)
+                precision.backward_and_step(losses["total"], optimizer)
+                ema.update(model)
+                n_iter += 1
+                images_seen += batch.images.shape[0]
+                values = {k: float(losses[k].detach()) for k in LOSS_KEYS}
+                for k in LOSS_KEYS:
+                    sums[k] += values[k]
+                if world.is_main and progress:
+                    bar.set_description(f"epoch {epoch + 1}/{cfg.epochs}")
+                    bar.set_postfix({k: f"{values[k]:.3f}" for k in LOSS_KEYS if k != "de" or codec is not None}
+                                    | {"lr": f"{lr:.2e}"}, refresh=False)
+                bar.update(1)
+            # rank 0's mean losses (each rank sees its own share of the batch)
+            history.append({"epoch": epoch + 1, "iterations": n_iter,
+                            **{k: sums[k] / max(n_iter, 1) for k in LOSS_KEYS}})
+            if world.is_main:
+                save_checkpoint(ckpt_path, {
+                    "fingerprint": fp, "epoch": epoch + 1, "iteration": (epoch + 1) * iters_per_epoch,
+                    "model": _cpu(model.state_dict()), "ema": _cpu(ema.ema.state_dict()), "ema_updates": ema.updates,
+                    "optimizer": optimizer.state_dict(), "scaler": precision.state_dict(), "rng": _rng_state(),
+                    "history": history, "network": asdict(unwrap(model).config), "init": dict(init_report or {}),
+                })
+            barrier(world)
+    except BaseException as exc:
+        if world.distributed:
+            # the other ranks only see a closed connection or a timeout: this line says which rank failed and why
+            print(f"rank {world.rank}/{world.size}: error: {exc}", file=sys.stderr, flush=True)
+            exc.rank_reported = True
+        raise
     bar.close()
     elapsed = time.perf_counter() - t0
     if images_seen and progress and world.is_main:
