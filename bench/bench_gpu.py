@@ -186,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     from models.engine.device import set_cpu_threads
 
     set_cpu_threads()
-    dev_name = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else f"cpu ({torch.get_num_threads()} threads)"
+    cuda = args.device.startswith("cuda")
+    dev_name = torch.cuda.get_device_name(0) if cuda else f"cpu ({torch.get_num_threads()} threads)"
     print(f"bench_gpu on {dev_name}, torch {torch.__version__}, {torch.cuda.device_count()} CUDA device(s)")
     results: dict[str, Any] = {"device": dev_name, "torch": torch.__version__}
     with tempfile.TemporaryDirectory() as tmp:

@@ -77,7 +77,8 @@ def test_predictions_of_a_stretched_input_land_on_the_objects():
 def test_hflip_mirrors_boxes():
     sample = blob_samples(1, seed=5)[0]
     labels = object_labels(sample.meta)
-    lb = letterbox(sample.image, labels, 64, aug=AugmentConfig(hflip=1.0, translate=0.0, brightness=0.0, contrast=0.0), rng=np.random.default_rng(0))
+    aug = AugmentConfig(hflip=1.0, translate=0.0, brightness=0.0, contrast=0.0)
+    lb = letterbox(sample.image, labels, 64, aug=aug, rng=np.random.default_rng(0))
     assert np.allclose(lb.labels[:, 1], 64 - labels[:, 1])   # ratio 1 for a 64 px wide frame
     assert np.array_equal(lb.image[:48], sample.image[:, ::-1])
 

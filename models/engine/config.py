@@ -37,7 +37,7 @@ class TrainConfig:
     precision: str = "fp32"       # fp32 | fp16 (CUDA) | bf16
     channels_last: bool = False
     sync_bn: bool = False         # SyncBatchNorm across ranks (CUDA only)
-    launcher: str = "python"      # dvc.yaml runs `<launcher> -m stages.train`; e.g. "torchrun --standalone --nproc_per_node 2"
+    launcher: str = "python"      # dvc.yaml runs `<launcher> -m stages.train` (e.g. torchrun ...)
     dist_timeout_s: float = 600.0  # a collective waiting longer than this fails the run
 
     @classmethod

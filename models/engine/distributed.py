@@ -46,7 +46,10 @@ def init_process_group(world: World, device: torch.device, timeout_s: float) -> 
     if not world.distributed or dist.is_initialized():
         return
     backend = "nccl" if device.type == "cuda" else "gloo"
-    kwargs = {"device_id": device} if device.type == "cuda" else {}
+    kwargs = {}
+    if device.type == "cuda":
+        torch.cuda.set_device(device)   # NCCL binds each rank to its own GPU
+        kwargs = {"device_id": device}
     dist.init_process_group(backend, rank=world.rank, world_size=world.size, timeout=timedelta(seconds=timeout_s),
                             **kwargs)
 
