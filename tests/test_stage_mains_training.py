@@ -133,3 +133,14 @@ def test_a_depth_variant_fingerprints_its_init_checkpoint_and_codec(project):
     assert fp["depth"] == variant.depth and len(fp["init_sha256"]) == 64 and len(fp["train_manifest_sha256"]) == 64
     Path(variant.init).write_bytes(Path(variant.init).read_bytes() + b"\0")
     assert input_fingerprint(variant, "data/shards/train", None)["init_sha256"] != fp["init_sha256"]
+
+
+def test_dvc_runs_training_through_the_train_launcher():
+    from dvc.repo import Repo
+
+    root = Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    assert params["train"]["launcher"] == "python"   # one process by default
+    stage = Repo(str(root)).stage.collect("train@2d_only")[0]
+    assert stage.cmd == "python -m stages.train --variant 2d_only"
+    assert "train" in {p for dep in stage.deps if hasattr(dep, "params") for p in (dep.params or [])}
