@@ -220,13 +220,13 @@ def test_training_bytes_do_not_depend_on_the_number_of_workers(tmp_path):
     assert digests[0] == digests[2]
 
 
-@pytest.mark.slow  # 2 x 240 steps: about a minute or two on 2 shared cores
+@pytest.mark.slow  # 2 x 200 steps: about a minute or two on 2 shared cores
 def test_a_few_hundred_steps_are_bit_identical_run_to_run(tmp_path):
     torch.use_deterministic_algorithms(True)
     try:
-        # 40 frames, batch 1, 6 epochs = 240 steps at 32 px (one torch thread: the fixture)
-        a = _train_digest(tmp_path, "a", workers=0, n=40, epochs=6, batch=1)
-        b = _train_digest(tmp_path, "b", workers=2, n=40, epochs=6, batch=1)
+        # 40 frames, batch 2, 10 epochs = 200 steps at 32 px (one torch thread: the fixture)
+        a = _train_digest(tmp_path, "a", workers=0, n=40, epochs=10, batch=2)
+        b = _train_digest(tmp_path, "b", workers=2, n=40, epochs=10, batch=2)
     finally:
         torch.use_deterministic_algorithms(False)
     assert a == b
