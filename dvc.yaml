@@ -196,7 +196,7 @@ stages:
   train:
     foreach: ${variants}
     do:
-      cmd: python -m stages.train --variant ${key}
+      cmd: ${train.launcher} -m stages.train --variant ${key}
       deps:
         - stages/train.py
         - models
@@ -224,6 +224,7 @@ stages:
       deps:
         - stages/predict.py
         - models
+        - pipeline/params.py                # the strict reader of the train/predict/runtime sections
         - pipeline/predictions.py
         - stages/__init__.py
         - pipeline/__init__.py
@@ -239,6 +240,7 @@ stages:
         - data/shards/test/manifest.json
       params:
         - train.input_size
+        - train.resize
         - predict
         - variants.${key}
       outs:
@@ -250,6 +252,7 @@ stages:
       deps:
         - stages/runtime.py
         - models
+        - pipeline/params.py                # the strict reader of the train/predict/runtime sections
         - pipeline/interpolation.py
         - stages/__init__.py
         - pipeline/__init__.py
@@ -265,10 +268,13 @@ stages:
         - data/shards/test/manifest.json
       params:
         - train.input_size
+        - train.resize
         - predict
         - runtime.runs
         - runtime.warmup
         - variants.${item.variant}          # the variant timed (its depth head and codec)
+        - runtime.device
+        - runtime.precision
       outs:
         - results/runtime/${key}.json:
             cache: false

@@ -18,22 +18,67 @@ from tests.model_fixtures import RegressionCodec, blob_samples, one_torch_thread
 def test_letterbox_and_back_to_frame_pixels(translate):
     sample = blob_samples(1, h=432, w=512, seed=4)[0]
     labels = object_labels(sample.meta)
-    aug = AugmentConfig(translate=translate)
+    aug = AugmentConfig(hflip=0.0, translate=translate, brightness=0.0, contrast=0.0)
     lb = letterbox(sample.image, labels, 320, aug=aug, rng=np.random.default_rng(0))
-    assert lb.image.shape == (320, 320) and lb.ratio == pytest.approx(320 / 512)
-    assert lb.image[300:, :].min() == 114 or translate  # the letterbox pads below the 320 x 270 frame
+    assert lb.image.shape == (320, 320) and lb.ratio == pytest.approx((320 / 512, 320 / 512))
+    ox, oy = (int(v) for v in lb.offset)
+    assert (ox, oy) == (0, 0) if translate == 0 else (ox, oy) != (0, 0)
+    # the 320 x 270 frame sits at the offset; everything else is the grey pad
+    pasted = np.zeros((320, 320), bool)
+    pasted[max(oy, 0):min(oy + 270, 320), max(ox, 0):min(ox + 320, 320)] = True
+    assert (lb.image[~pasted] == 114).all() and (lb.image[pasted] != 114).any()
     back = to_frame_pixels(cxcywh_to_xyxy(torch.from_numpy(lb.labels[:, 1:5]).double()), lb.ratio, lb.offset,
                            lb.frame_wh)
     want = torch.tensor([[o["x"], o["y"], o["x"] + o["w"], o["y"] + o["h"]] for o in sample.meta["objects"]],
                         dtype=torch.float64)
-    assert torch.allclose(back, want, atol=1e-4)
+    assert len(back) == len(want) and torch.allclose(back, want, atol=1e-4)
     assert np.array_equal(lb.labels[:, 5], labels[:, 5], equal_nan=True)  # ranges untouched (no scale aug)
+
+
+@pytest.mark.parametrize("translate", [0.0, 0.1])
+def test_stretch_fills_the_square_and_boxes_map_back_exactly(translate):
+    # AOT's 2448 x 2048 aspect at a quarter of the size, stretched to a square as the paper does
+    sample = blob_samples(1, h=512, w=612, seed=7)[0]
+    labels = object_labels(sample.meta)
+    aug = AugmentConfig(hflip=0.0, translate=translate, brightness=0.0, contrast=0.0)
+    lb = letterbox(sample.image, labels, 640, aug=aug, rng=np.random.default_rng(1), resize="stretch")
+    assert lb.ratio == pytest.approx((640 / 612, 640 / 512))
+    if translate == 0:
+        import cv2
+
+        # no padding at all: the whole canvas is the frame, resized once
+        assert np.array_equal(lb.image, cv2.resize(sample.image, (640, 640), interpolation=cv2.INTER_AREA))
+    back = to_frame_pixels(cxcywh_to_xyxy(torch.from_numpy(lb.labels[:, 1:5]).double()), lb.ratio, lb.offset,
+                           lb.frame_wh)
+    want = torch.tensor([[o["x"], o["y"], o["x"] + o["w"], o["y"] + o["h"]] for o in sample.meta["objects"]],
+                        dtype=torch.float64)
+    assert len(back) == len(want) and (back - want).abs().max() < 1e-4
+    # the bright object lands where its stretched box says
+    x1, y1, x2, y2 = (int(round(float(v))) for v in cxcywh_to_xyxy(torch.from_numpy(lb.labels[0, 1:5])))
+    assert lb.image[y1 + 1:y2 - 1, x1 + 1:x2 - 1].mean() > 200
+
+
+def test_predictions_of_a_stretched_input_land_on_the_objects():
+    """A detection at an object's place in the stretched input comes back as that object's frame box."""
+    from models.data import collate
+    from models.predict import detection_rows, Detections
+
+    sample = blob_samples(1, h=512, w=612, seed=8)[0]
+    lb = letterbox(sample.image, object_labels(sample.meta), 640, resize="stretch")
+    batch = collate([lb], [sample.key])
+    boxes = cxcywh_to_xyxy(torch.from_numpy(lb.labels[:, 1:5]))
+    n = len(boxes)
+    det = Detections(boxes, torch.full((n,), 0.9), torch.zeros(n, dtype=torch.long), torch.zeros(n, 0))
+    rows = detection_rows(sample.key, det, batch.ratios[0], batch.offsets[0], batch.frame_whs[0])
+    for row, o in zip(rows, sample.meta["objects"]):
+        assert (row["x"], row["y"], row["w"], row["h"]) == pytest.approx((o["x"], o["y"], o["w"], o["h"]), abs=1e-4)
 
 
 def test_hflip_mirrors_boxes():
     sample = blob_samples(1, seed=5)[0]
     labels = object_labels(sample.meta)
-    lb = letterbox(sample.image, labels, 64, aug=AugmentConfig(hflip=1.0), rng=np.random.default_rng(0))
+    aug = AugmentConfig(hflip=1.0, translate=0.0, brightness=0.0, contrast=0.0)
+    lb = letterbox(sample.image, labels, 64, aug=aug, rng=np.random.default_rng(0))
     assert np.allclose(lb.labels[:, 1], 64 - labels[:, 1])   # ratio 1 for a 64 px wide frame
     assert np.array_equal(lb.image[:48], sample.image[:, ::-1])
 
@@ -80,8 +125,10 @@ def test_predictions_round_trip_through_the_parquet_contract(tmp_path, codec):
 
 
 def test_runtime_benchmark_reports_the_contract_fields_and_times_interpolation():
+    import os
+
     from models.depth.codec import build_codec
-    from models.runtime import benchmark
+    from models.runtime import benchmark, cpu_model
 
     codec = build_codec({"head": "classification", "loss": "sa_sl1"})
     model = build_yolox(codec.num_outputs)
@@ -90,4 +137,81 @@ def test_runtime_benchmark_reports_the_contract_fields_and_times_interpolation()
     with_fit = benchmark(model, cfg, codec=codec, runs=2, warmup=1, device="cpu", interpolation="sinfit")
     assert plain["parameters"] == 5_201_369 and plain["precision"] == "fp32" and plain["input_size"] == 64
     assert plain["interpolation"] == "none" and with_fit["interpolation"] == "sinfit"
-    assert plain["inference_ms"] > 0 and with_fit["postprocess_ms"] > 0
+    # each runtime JSON says what machine made it
+    assert plain["threads"] == torch.get_num_threads() == 1 and plain["torch"] == torch.__version__
+    assert plain["machine"] == f"{cpu_model()} ({os.cpu_count()} cores)" and cpu_model()
+    assert plain["device"].startswith("cpu (1 threads")
+
+
+def test_runtime_median_times_each_run_and_ignores_the_warm_up():
+    import time
+
+    from models.engine.device import Timer
+    from models.runtime import _median_ms
+
+    calls = []
+
+    def work():
+        calls.append(1)
+        time.sleep(0.05 if len(calls) <= 2 else 0.005)   # two slow warm-up calls, then 5 ms runs
+
+    ms = _median_ms(work, runs=5, warmup=2, timer=Timer(torch.device("cpu")))
+    assert len(calls) == 7 and 4.5 <= ms < 40
+
+
+def test_runtime_config_defaults_equal_params_yaml_and_are_strict():
+    from dataclasses import asdict
+
+    from models.runtime import RuntimeConfig
+    from pipeline.params import project_section
+
+    section = project_section("runtime")
+    assert asdict(RuntimeConfig.from_params(section)) == asdict(RuntimeConfig())
+    assert set(section) - {"models"} == set(asdict(RuntimeConfig()))
+    with pytest.raises(ValueError, match=r"runtime\.runs: expected int, got 2\.5"):
+        RuntimeConfig.from_params({"runs": 2.5})
+    with pytest.raises(ValueError, match=r"runtime: unknown key\(s\) \['run'\]"):
+        RuntimeConfig.from_params({"run": 3})
+
+
+def test_predict_config_defaults_equal_params_yaml_and_are_strict():
+    from dataclasses import asdict
+
+    from pipeline.params import project_section
+
+    predict, train = project_section("predict"), project_section("train")
+    assert asdict(PredictConfig.from_params(predict, train)) == asdict(PredictConfig())
+    assert set(predict) - {"splits"} == set(asdict(PredictConfig())) - {"input_size", "resize"}
+    assert PredictConfig.from_params({}, {"input_size": 640, "resize": "stretch"}).resize == "stretch"
+    with pytest.raises(ValueError, match=r"predict\.max_detections: expected int, got 99\.5"):
+        PredictConfig.from_params({"max_detections": 99.5}, {})
+    with pytest.raises(ValueError, match=r"predict: unknown key\(s\) \['input_size'\]"):
+        PredictConfig.from_params({"input_size": 640}, {})
+
+
+def test_a_checkpoint_loads_for_inference_with_its_ema_weights(tmp_path):
+    from models.checkpoint import save_checkpoint
+    from models.predict import load_for_inference
+    from dataclasses import asdict
+
+    torch.manual_seed(0)
+    model, ema = build_yolox(1), build_yolox(1)
+    save_checkpoint(tmp_path / "last.pt", {"model": model.state_dict(), "ema": ema.state_dict(),
+                                           "network": asdict(model.config)})
+    loaded = load_for_inference(tmp_path / "last.pt", "cpu")
+    assert not loaded.training and next(loaded.parameters()).device.type == "cpu"
+    for k, v in loaded.state_dict().items():
+        assert torch.equal(v, ema.state_dict()[k]), k
+    assert any(not torch.equal(v, model.state_dict()[k]) for k, v in loaded.state_dict().items())
+
+
+def test_cuda_asked_for_without_cuda_is_one_clear_line(monkeypatch):
+    from models.engine.device import DeviceError, resolve_device
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(DeviceError, match="no CUDA device") as info:
+        resolve_device("cuda")
+    assert "\n" not in str(info.value)
+    assert resolve_device("auto").type == "cpu"
+    with pytest.raises(DeviceError, match="expected auto | cpu"):
+        resolve_device("tpu")
