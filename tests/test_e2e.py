@@ -1,11 +1,20 @@
-"""End to end: the whole DVC pipeline on the smoke profile in a scratch copy (what `make smoke` runs)."""
+"""End to end: the whole DVC pipeline on the smoke profile in a scratch copy (what `make smoke` runs).
+
+Every check compares one output with another or with the params (counts that must add up, keys that must hold
+numbers in range, one row per variant), so that a stage writing nonsense fails here.
+"""
 
 from __future__ import annotations
 
+import csv
 import json
+import math
+import os
 import subprocess
 import sys
+from pathlib import Path
 
+import polars as pl
 import pyarrow.parquet as pq
 import pytest
 import yaml
@@ -14,42 +23,177 @@ from tests.smoke import run_smoke
 
 pytestmark = pytest.mark.slow
 
+SPLITS = ("train", "val", "test")
+
 
 @pytest.fixture(scope="module")
 def smoke_repo(tmp_path_factory):
     return run_smoke(tmp_path_factory.mktemp("smoke") / "repo")
 
 
-def test_every_stage_ran_and_dvc_is_up_to_date(smoke_repo):
-    status = subprocess.run([sys.executable, "-m", "dvc", "status", "--json"], cwd=smoke_repo,
-                            capture_output=True, text=True, check=True)
-    assert json.loads(status.stdout or "{}") == {}
+@pytest.fixture(scope="module")
+def params(smoke_repo):
+    return yaml.safe_load((smoke_repo / "params.yaml").read_text())
 
 
-def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo):
-    variants = yaml.safe_load((smoke_repo / "params.yaml").read_text())["variants"]
+def _json(repo: Path, rel: str) -> dict:
+    return json.loads((repo / rel).read_text())
+
+
+def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    return subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, capture_output=True, text=True, check=True,
+                          env=env)
+
+
+def _status(repo: Path) -> dict:
+    return json.loads(_dvc(repo, "status", "--json").stdout or "{}")
+
+
+def _fraction(value, name: str, where: str) -> None:
+    assert isinstance(value, (int, float)) and not isinstance(value, bool), f"{where}: {name} = {value!r}"
+    assert 0.0 <= value <= 1.0, f"{where}: {name} = {value} outside [0, 1]"
+
+
+def test_dvc_is_up_to_date_and_a_second_repro_runs_nothing(smoke_repo):
+    assert _status(smoke_repo) == {}
+    run = _dvc(smoke_repo, "repro")
+    assert "Running stage" not in run.stdout + run.stderr, run.stdout + run.stderr
+    assert _status(smoke_repo) == {}
+
+
+def test_changing_the_depth_bins_reruns_every_stage_that_uses_them(smoke_repo, params):
+    # the point of complete deps: an edit of pipeline/depthbins.py must invalidate the models and numbers
+    bins = smoke_repo / "pipeline" / "depthbins.py"
+    original = bins.read_bytes()
+    try:
+        bins.write_bytes(original + b"\n# an edit\n")
+        changed = set(_status(smoke_repo))
+    finally:
+        bins.write_bytes(original)
+    variants, rows = list(params["variants"]), list(params["runtime"]["models"])
+    # the issue's acceptance: train, predict, evaluate, runtime and tables of every variant notice the edit; the
+    # curation stages before split do not use the bins and must not re-run
+    expected = {f"{stage}@{v}" for stage in ("train", "predict", "evaluate") for v in variants}
+    expected |= {f"runtime@{r}" for r in rows} | {"tables"}
+    assert not expected - changed, f"stages that did not notice the edit: {sorted(expected - changed)}"
+    assert not changed & {"download", "ingest", "fix_labels", "subsample"}, sorted(changed)
+    assert _status(smoke_repo) == {}
+
+
+def test_ingest_accounts_for_every_record(smoke_repo):
+    m = _json(smoke_repo, "data/interim/ingest_metrics.json")
+    assert m["records_in"] > 0 and m["objects"] > 0 and m["frames"] > 0
+    assert m["records_in"] == m["records_out"] + m["rejects"] + m["not_selected"] + m["not_downloaded"]
+    assert m["objects"] == pq.read_metadata(smoke_repo / "data/interim/objects.parquet").num_rows
+    assert m["frames"] == pq.read_metadata(smoke_repo / "data/interim/frames.parquet").num_rows
+    assert m["rejects"] == pq.read_metadata(smoke_repo / "data/interim/rejects.parquet").num_rows
+    assert m["rejects"] == sum(m["rejects_by_reason"].values())
+    assert m["flights"] > 0 and m["flights"] + m["flights_not_selected"] == m["flights_in_files"]
+
+
+def test_label_fixes_and_subsampling_keep_the_counts(smoke_repo, params):
+    fixes = _json(smoke_repo, "data/curated/fix_labels_metrics.json")
+    interim_objects = pq.read_metadata(smoke_repo / "data/interim/objects.parquet").num_rows
+    assert fixes["objects"] == interim_objects   # rules fix or flag, they never drop an object
+    assert fixes["audit_rows"] == pq.read_metadata(smoke_repo / "data/curated/label_fixes.parquet").num_rows
+    assert fixes["fixed"] + fixes["flagged"] == fixes["audit_rows"] == sum(fixes["by_rule"].values())
+
+    sub = _json(smoke_repo, "data/curated/subsample_metrics.json")
+    frames = pl.read_parquet(smoke_repo / "data/curated/frames.parquet")
+    assert sub["frames_in"] == pq.read_metadata(smoke_repo / "data/interim/frames.parquet").num_rows
+    assert sub["objects_in"] == fixes["objects"]
+    assert sub["frames_kept"] == frames.height > 0
+    assert sub["objects_kept"] == pq.read_metadata(smoke_repo / "data/curated/objects.parquet").num_rows
+    keep, phase = params["subsample"]["keep_every"], params["subsample"]["phase"]
+    assert (frames["frame"] % keep == phase).all()
+
+
+def test_splits_cover_every_flight_and_the_shards_every_frame(smoke_repo):
+    splits = pl.read_csv(smoke_repo / "data/curated/splits.csv", schema_overrides={"flight_id": pl.String})
+    assert splits.columns == ["part", "flight_id", "split"]
+    assert set(splits["split"]) == set(SPLITS)
+    frames = pl.read_parquet(smoke_repo / "data/curated/frames.parquet").join(
+        splits, on=["part", "flight_id"], how="left")
+    assert frames["split"].null_count() == 0, "a curated flight has no split"
+    shard = _json(smoke_repo, "results/metrics/shard.json")
+    for split in SPLITS:
+        m, manifest = shard["splits"][split], _json(smoke_repo, f"data/shards/{split}/manifest.json")
+        curated = int((frames["split"] == split).sum())
+        assert m["samples"] > 0 and m["samples"] + m["quarantined"] == curated, split
+        assert m["samples"] == manifest["samples"] and m["shards"] == len(manifest["shards"]) >= 1
+        assert m["quarantined"] == len(manifest["quarantined"]) == sum(m["quarantined_by_reason"].values())
+    assert shard["total"]["samples"] == sum(shard["splits"][s]["samples"] for s in SPLITS)
+
+
+def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo, params):
+    variants = params["variants"]
     assert len(variants) == 16 and next(iter(variants)) == "2d_only"
-    for name in variants:
-        assert (smoke_repo / "results/checkpoints" / name / "last.pt").is_file()
-        test_preds = pq.read_table(smoke_repo / "results/predictions" / name / "test.parquet")
-        assert test_preds.column_names[:3] == ["key", "x", "y"]
-        metrics = json.loads((smoke_repo / "results/metrics" / f"{name}.json").read_text())
-        assert "map" in json.dumps(metrics).lower()
+    test_samples = _json(smoke_repo, "data/shards/test/manifest.json")["samples"]
+    interpolated = set(params["evaluate"]["interpolate_variants"])
+    for name, spec in variants.items():
+        where = f"results/metrics/{name}.json"
+        summary = _json(smoke_repo, f"results/checkpoints/{name}/train_summary.json")
+        epochs = (spec.get("train") or {}).get("epochs", params["train"]["epochs"])
+        assert summary["epochs_done"] == epochs and len(summary["history"]) == epochs, name
+        assert all(math.isfinite(epoch["total"]) for epoch in summary["history"]), f"{name}: a non-finite loss"
+        preds = pq.read_table(smoke_repo / "results/predictions" / name / "test.parquet")
+        assert preds.column_names[:3] == ["key", "x", "y"]
+        m = _json(smoke_repo, where)
+        assert m["variant"] == name and m["split"] == params["evaluate"]["split"]
+        assert m["frames"] == test_samples, f"{where}: evaluated frames differ from the predicted ones"
+        assert m["detections"] == preds.num_rows, where
+        assert 0 < m["objects_with_range"] <= m["objects"], where
+        for key in ("map", "map50"):
+            _fraction(m[key], key, where)
+        if spec["depth"] is None:
+            assert m["fitness"] is None and m["male"] is None, f"{where}: a 2D-only model has no depth scores"
+        else:
+            for key in ("fitness", "mf1_od", "mf1_de"):
+                _fraction(m[key], key, where)
+            assert m["male_pairs"] >= 0 and (m["male"] is None) == (m["male_pairs"] == 0)
+            if m["male"] is not None:   # the constant predictor is scored on the same matched objects
+                assert m["male"] >= 0.0 and m["constant_range_m"] > 0 and m["male_constant"] >= 0.0, where
+        if name in interpolated:
+            assert set(m["interpolation"]) == set(params["evaluate"]["interpolations"]), where
+            for fn, r in m["interpolation"].items():
+                _fraction(r["fitness"], f"interpolation.{fn}.fitness", where)
+        else:
+            assert "interpolation" not in m, where
 
 
-def test_curation_outputs_account_for_every_record(smoke_repo):
-    ingest = json.loads((smoke_repo / "data/interim/ingest_metrics.json").read_text())
-    assert ingest, "ingest wrote no metrics"
-    splits = (smoke_repo / "data/curated/splits.csv").read_text().splitlines()
-    assert splits[0] == "part,flight_id,split"
-    assert {line.rsplit(",", 1)[1] for line in splits[1:]} == {"train", "val", "test"}
+def test_every_runtime_row_is_timed(smoke_repo, params):
+    for row, spec in params["runtime"]["models"].items():
+        r = _json(smoke_repo, f"results/runtime/{row}.json")
+        assert r["variant"] in (row, spec["variant"]) and r["interpolation"] == spec["interpolation"]
+        assert r["runs"] == params["runtime"]["runs"] and r["input_size"] == params["train"]["input_size"]
+        assert r["inference_ms"] > 0 and r["postprocess_ms"] > 0 and r["parameters"] > 5_000_000
+        assert isinstance(r["device"], str) and r["device"] and r["precision"] in ("fp32", "fp16")
 
 
-def test_tables_and_report_are_written(smoke_repo):
+def test_the_tables_hold_every_variant_with_its_metrics(smoke_repo, params):
     for stem in ("00_results", "01_results_interpolation", "02_performance"):
         for ext in ("tex", "md", "csv"):
             assert (smoke_repo / "results/tables" / f"{stem}.{ext}").stat().st_size > 0
+    with open(smoke_repo / "results/tables/00_results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted(r["variant"] for r in rows) == sorted(params["variants"])
+    for row in rows:
+        m = _json(smoke_repo, f"results/metrics/{row['variant']}.json")
+        assert float(row["map_percent"]) == pytest.approx(100 * m["map"], abs=0.051), row
+        if m["fitness"] is None:
+            assert row["fitness_percent"] == "", row
+        else:
+            assert float(row["fitness_percent"]) == pytest.approx(100 * m["fitness"], abs=0.051), row
+    with open(smoke_repo / "results/tables/02_performance.csv", newline="") as fh:
+        perf = list(csv.DictReader(fh))
+    assert len(perf) == len(params["runtime"]["models"]) and all(float(r["inference_ms"]) > 0 for r in perf)
+
     report = (smoke_repo / "results/REPORT.md").read_text()
-    assert "Fitness" in report and "synthetic" in report
+    assert "synthetic" in report and f"seed {params['download']['synthetic']['seed']}" in report
+    for stem in ("00_results", "01_results_interpolation", "02_performance"):   # the report shows the tables
+        assert (smoke_repo / "results/tables" / f"{stem}.md").read_text().strip() in report, stem
     for fig in ("01_class_data.dat", "02_depth_data.dat", "01_class_histograms.png", "02_depth_histograms.png"):
-        assert (smoke_repo / "results/figures" / fig).is_file()
+        assert (smoke_repo / "results/figures" / fig).stat().st_size > 0
+        assert fig.endswith(".dat") or f"figures/{fig}" in report
