@@ -117,7 +117,9 @@ train:
     brightness: 0.1          # max additive change, fraction of 255
     contrast: 0.2            # gain in [1 - c, 1 + c]
   seed: 0
-  workers: 2                 # data-loader worker processes per rank (0: none); results do not depend on it
+  workers: 0                 # data-loader worker processes per rank (0: none); results do not depend on it. On
+                             # 2 cores, 0 is fastest (bench.bench_train: 3.93 images/s vs 3.17 with 2, bare step 4.49):
+                             # the workers compete with torch's threads; on a GPU machine use 4-8 per GPU
   trainable: all             # all | depth_head (detector frozen, only the depth head learns)
   resize: letterbox          # letterbox (keep aspect, pad grey) | stretch (each axis to input_size, the paper's)
   device: auto               # auto (CUDA when present) | cpu | cuda | cuda:N; not part of the resume fingerprint

@@ -40,6 +40,9 @@ def load_variants(params: Mapping[str, Any], *, file: str = "params.yaml") -> di
         if unknown:
             raise AOTFormatError(f"unknown key(s) {sorted(unknown)}", file=file, record=f"variants.{name}")
         depth = spec.get("depth")
+        if depth is not None and not (isinstance(depth, Mapping) and depth):
+            raise AOTFormatError(f"depth must be null (2D only) or a codec spec, got {depth!r}", file=file,
+                                 record=f"variants.{name}")
         init, train_dep = spec.get("init") or None, spec.get("train_dep")
         # DVC must know that this variant's training reads its init checkpoint, or it would run them in any order
         if init and not (train_dep and Path(init).is_relative_to(Path(train_dep))):
@@ -48,7 +51,7 @@ def load_variants(params: Mapping[str, Any], *, file: str = "params.yaml") -> di
                                  file=file, record=f"variants.{name}")
         out[str(name)] = Variant(
             name=str(name),
-            depth=dict(depth) if depth else None,
+            depth=None if depth is None else dict(depth),   # one rule with pipeline.metrics: null is 2D only
             w_de=float(spec.get("w_de") or 0.0),
             init=init,
             train=deep_merge(base_train, spec.get("train") or {}),

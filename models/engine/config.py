@@ -30,7 +30,7 @@ class TrainConfig:
     ema_decay: float = 0.9998
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     seed: int = 0
-    workers: int = 2              # data-loader worker processes per rank (0: prepare batches in the training process)
+    workers: int = 0              # data-loader worker processes per rank (0: prepare batches in the training process)
     trainable: str = "all"        # all | depth_head (the detector frozen: BN statistics and weights kept)
     resize: str = "letterbox"     # letterbox | stretch
     device: str = "auto"          # auto | cpu | cuda | cuda:N
