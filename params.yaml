@@ -63,7 +63,7 @@ fix_labels:
                            # speeds reach ~70 m/s; +30 m/s margin) ...
   range_noise_m: 5.0       # ... by more than this much on top (GPS/label noise over short steps)
   clip_margin_px: 0.5      # flag a box within this distance of the image border (the object is probably cut off)
-  # Glitch runs (AOT.md): every real range below 10 m sits inside a run of one object whose range jumps between
+  # Glitch runs (docs/AOT.md): every real range below 10 m sits inside a run of one object whose range jumps between
   # ~0 m and ~1.2 km, 20+ steps faster than 300 m/s; a real closing speed stays below ~100 m/s.
   glitch_rate_mps: 300.0   # a range step faster than this (|dr| / dt, dt from the timestamps) is a glitch step
   glitch_min_steps: 20     # a run needs at least this many glitch steps ...
@@ -80,7 +80,8 @@ subsample:
   keep_every: 5
   phase: 0
 
-# split (pipeline/curation/split.py): flights (part, flight_id) -> data/curated/splits.csv.
+# split (pipeline/curation/split.py): flights -> data/curated/splits.csv. A flight is its flight id across parts
+# (part3, camera 1, re-records part1/part2 flights): every (part, flight_id) row of one flight id gets one split.
 split:
   strategy: balanced       # random | balanced: the best of `candidates` seeded assignments (least class + depth-bin
                            # divergence between the splits; reported in data/curated/split_metrics.json)
@@ -169,7 +170,7 @@ variants:
     w_de: 0.0
     init: null
     train_dep: data/shards/train/manifest.json
-  # The 15 depth variants: the depth rows of the paper's table 00_results (PAPER.md "Depth variants"). `depth`
+  # The 15 depth variants: the depth rows of the paper's table 00_results (docs/PAPER.md "Depth variants"). `depth`
   # is read by models/depth/codec.py build_codec, which rejects unknown keys. All start from the trained 2D-only detector and fine-tune briefly.
   # w_de, per family -- figures are L_DE (and the per-object gradient |dL/draw|) at initialisation, for a depth
   # output ~0 and ranges spread over (10, 700) m:
@@ -273,7 +274,7 @@ variants:
     train: *depth_finetune
 
 # evaluate@<variant> (pipeline/metrics): COCO mAP@[.5:.95] and mAP@.5 (pycocotools: its own 10 IoU thresholds,
-# maxDets 100); Fitness = max over (t_c, t_IoU) of F1_comb, the harmonic mean of mF1_OD and mF1_DE (PAPER.md);
+# maxDets 100); Fitness = max over (t_c, t_IoU) of F1_comb, the harmonic mean of mF1_OD and mF1_DE (docs/PAPER.md);
 # MALE at that operating point. The defaults below are the paper's grid: t_c in {0.00, 0.01, ..., 1.00} (101),
 # t_IoU in {0.50, 0.55, ..., 0.95} (10, COCO's values exactly).
 evaluate:
