@@ -73,32 +73,50 @@ def test_groundtruth_takes_the_split_with_empty_frames(tmp_path):
     assert gt.range_m[0] == 150.0 and np.isnan(gt.range_m[1])
 
 
+PARAMS = ("variants:\n  2d_only: {depth: null}\n  cls_sa_sl1: {depth: {head: classification}}\n"
+          "evaluate: {interpolations: [equiangular, sinfit], interpolate_variants: [cls_sa_sl1], "
+          "bootstrap: {samples: 20, seed: 0}%s}\n")
+
+
+def _params(tmp_path, extra: str = "", name: str = "params.yaml"):
+    path = tmp_path / name
+    path.write_text(PARAMS % extra)
+    return path
+
+
+def _cli(pred, cur, params, *more):
+    """The CLI on a predictions file and curated tables without shards (the explicit --all-frames path)."""
+    return cli_main(["evaluate", "--variant", "cls_sa_sl1", "--predictions", str(pred), "--curated", str(cur),
+                     "--params", str(params), "--all-frames", *more])
+
+
 def test_cli_json_and_human_readable(tmp_path, capsys):
     cur = _curated(tmp_path)
     pred = _predictions(tmp_path / "p.parquet")
-    assert cli_main(["evaluate", "--predictions", str(pred), "--split", "test", "--curated", str(cur), "--json"]) == 0
+    params = _params(tmp_path)
+    assert _cli(pred, cur, params, "--split", "test", "--json") == 0
     res = json.loads(capsys.readouterr().out)
+    assert res["variant"] == "cls_sa_sl1" and res["matching"] == "iou"
     assert res["fitness"] == 1.0 and (res["t_c"], res["t_iou"]) == (0.21, 0.5)
     assert res["male"] == 0.0 and res["map"] == pytest.approx(1.0, abs=1e-9)
     assert res["counts"] == {"frames": 3, "objects": 2, "objects_with_range": 1, "detections": 3}
-    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur)]) == 0
+    assert res["bootstrap"]["samples"] == 20 and res["bootstrap"]["intervals"]["fitness"]["lo"] == 1.0
+    assert _cli(pred, cur, params) == 0
     text = capsys.readouterr().out
     assert "Fitness       100.0 % at t_c 0.21, t_IoU 0.50" in text and "MALE          0.0 m" in text
-    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur), "--matching", "centre",
-                     "--params", str(tmp_path / "none.yaml")]) == 2
+    assert "3 frames (every curated frame: --all-frames)" in text
+    assert "intervals     95 % over 20 resamples of 1 flights (seed 0)" in text
+    assert _cli(pred, cur, tmp_path / "none.yaml", "--matching", "centre") == 2
     assert "none.yaml" in capsys.readouterr().err
-    params = tmp_path / "params.yaml"
-    params.write_text("evaluate: {centre: {radius_px: 4.0, radius_factor: 0.0}}\n")
-    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur), "--matching", "centre",
-                     "--params", str(params)]) == 0
+    centre = _params(tmp_path, ", centre: {radius_px: 4.0, radius_factor: 0.0}", "centre.yaml")
+    assert _cli(pred, cur, centre, "--matching", "centre") == 0
     assert "Fitness       100.0 % at t_c 0.21, centre matching" in capsys.readouterr().out
 
 
 def test_cli_interpolation_moves_depth(tmp_path, capsys):
     cur = _curated(tmp_path)
     pred = _predictions(tmp_path / "p.parquet")
-    assert cli_main(["evaluate", "--predictions", str(pred), "--curated", str(cur), "--interpolation", "sinfit",
-                     "--json"]) == 0
+    assert _cli(pred, cur, _params(tmp_path), "--interpolation", "sinfit", "--json") == 0
     res = json.loads(capsys.readouterr().out)
     # The Airplane's probabilities lean to the next bin: the refined depth moves above the 150 m centre.
     assert res["interpolation"] == "sinfit" and res["male"] > 0.0
@@ -106,18 +124,23 @@ def test_cli_interpolation_moves_depth(tmp_path, capsys):
 
 def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
     cur = _curated(tmp_path)
+    params = _params(tmp_path)
     bad = tmp_path / "bad.parquet"
     write_predictions(bad, to_table([{"key": f"part1_{FLIGHT_B}_000000", "class": "Bird", "x": 1.0, "y": 1.0,
                                       "w": 2.0, "h": 2.0, "score": 0.5, "depth_m": None, "depth_probs": None}]))
-    assert cli_main(["evaluate", "--predictions", str(bad), "--curated", str(cur)]) == 2
+    assert _cli(bad, cur, params) == 2
     err = capsys.readouterr().err
     assert "is not a frame of split 'test'" in err and "bad.parquet" in err and err.count("\n") == 1
-    assert cli_main(["evaluate", "--predictions", str(bad), "--curated", str(cur), "--split", "nope"]) == 2
+    assert _cli(bad, cur, params, "--split", "nope") == 2
     assert "no flight in split 'nope'" in capsys.readouterr().err
     two_d = _predictions(tmp_path / "2d.parquet", depth=False)
-    assert cli_main(["evaluate", "--predictions", str(two_d), "--curated", str(cur), "--interpolation",
-                     "sinfit"]) == 2
+    assert _cli(two_d, cur, params, "--interpolation", "sinfit") == 2
     assert "needs depth_probs" in capsys.readouterr().err
+    # without --all-frames the predicted frames come from the shard manifest, which must exist
+    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--predictions", str(two_d), "--curated", str(cur),
+                     "--params", str(params), "--shards", str(tmp_path / "noshards")]) == 2
+    err = capsys.readouterr().err
+    assert "no shard manifest" in err and "noshards/test/manifest.json" in err
 
 
 def _manifest(tmp_path, samples: int, quarantined=()) -> None:
@@ -211,14 +234,52 @@ def test_cli_reads_2d_only_from_the_registry(tmp_path, capsys):
     empty = tmp_path / "empty.parquet"
     write_predictions(empty, to_table([]))
     params = tmp_path / "params.yaml"
-    params.write_text("variants:\n  two: {depth: null}\n  deep: {depth: {head: ordinal}}\n")
-    assert cli_main(["evaluate", "--predictions", str(empty), "--curated", str(cur)]) == 2
-    assert "no detections" in capsys.readouterr().err
-    base = ["evaluate", "--predictions", str(empty), "--curated", str(cur), "--params", str(params), "--json"]
+    params.write_text("variants:\n  two: {depth: null}\n  deep: {depth: {head: ordinal}}\n"
+                      "evaluate: {interpolate_variants: [], bootstrap: {samples: 5}}\n")
+    base = ["evaluate", "--predictions", str(empty), "--curated", str(cur), "--params", str(params), "--json",
+            "--all-frames"]
+    assert cli_main(base + ["--variant", "nope"]) == 2
+    assert "unknown variant 'nope'" in capsys.readouterr().err
     assert cli_main(base + ["--variant", "two"]) == 0
     assert json.loads(capsys.readouterr().out)["fitness"] is None
     assert cli_main(base + ["--variant", "deep"]) == 0
     assert json.loads(capsys.readouterr().out)["fitness"] == 0.0
+
+
+def _project(tmp_path, monkeypatch, quarantined: str):
+    """The project's layout in tmp_path (cwd): params.yaml, data/curated, data/shards, results/predictions."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "data").mkdir()
+    _curated(tmp_path / "data")
+    _manifest(tmp_path / "data", 2, [quarantined])
+    pred = _predictions(tmp_path / "results" / "predictions" / "cls_sa_sl1" / "test.parquet")
+    table = read_predictions(pred)
+    write_predictions(pred, table.filter(pa.array([k != quarantined for k in table.column("key").to_pylist()])))
+
+
+@pytest.mark.parametrize("matching", ["iou", "centre"])
+def test_cli_json_is_the_stages_evaluation_json(tmp_path, monkeypatch, capsys, matching):
+    """One code path: the same frames (quarantined left out), params defaults (split, matching) and JSON."""
+    from stages import evaluate as stage
+
+    quarantined = f"part1_{FLIGHT_A}_000005"     # holds the Bird, never predicted
+    _project(tmp_path, monkeypatch, quarantined)
+    _params(tmp_path, f", matching: {matching}")
+    assert stage.main(["--variant", "cls_sa_sl1"]) == 0
+    written = (tmp_path / "results" / "plots" / "cls_sa_sl1" / "evaluation.json").read_text()
+    capsys.readouterr()
+    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--json"]) == 0
+    printed = capsys.readouterr().out
+    assert printed == written
+    res = json.loads(printed)
+    assert res["matching"] == matching and res["counts"]["frames"] == 2 and res["counts"]["objects"] == 1
+    assert res["bootstrap"]["samples"] == 20 and res["fitness"] == 1.0
+    # --all-frames is the explicit other path: the quarantined frame's Bird counts as a miss
+    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--json", "--all-frames"]) == 0
+    every = json.loads(capsys.readouterr().out)
+    assert every["counts"]["frames"] == 3 and every["counts"]["objects"] == 2 and every["map"] < res["map"]
+    assert cli_main(["evaluate", "--variant", "cls_sa_sl1"]) == 0
+    assert "2 frames (1 quarantined left out)" in capsys.readouterr().out
 
 
 def test_quarantined_frames_are_not_evaluated(tmp_path):

@@ -1,35 +1,60 @@
-"""``aotdepth evaluate``: COCO mAP, Fitness (operating point, mF1_OD, mF1_DE), MALE and the depth confusion of a
-predictions Parquet against one split of the curated labels."""
+"""``aotdepth evaluate``: the ``evaluate@<variant>`` stage's evaluation, printed. COCO mAP, Fitness (operating
+point, mF1_OD, mF1_DE), MALE, per-bin MALE and recall, the depth confusion and the flight-bootstrap intervals of a
+variant's predictions against one split of the curated labels.
+
+One code path with the stage (``pipeline.metrics.stage``): the same frames (the shard manifest's: quarantined
+frames were never predicted and are left out), the same params ``evaluate`` defaults (split, matching, grids,
+centre radius, bootstrap), so ``--json`` prints byte for byte the stage's ``results/plots/<variant>/evaluation.json``.
+``--all-frames`` is the explicit way to score a predictions file on every curated frame of the split without shards.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from dataclasses import replace
+from pathlib import Path
 
 from pipeline.depthbins import LABELS
-from pipeline.metrics.evaluate import evaluate
-from pipeline.metrics.groundtruth import load_groundtruth
-from pipeline.predictions import read_predictions
+from pipeline.metrics.evaluate import MATCHINGS
 
-HELP = "evaluate a predictions Parquet on a split: COCO mAP, Fitness, MALE, depth confusion"
+HELP = ("evaluate a variant's predictions as the evaluate@ stage does: the split's predicted frames (shard manifest, "
+        "quarantined frames left out), params 'evaluate' defaults; COCO mAP, Fitness, MALE, confusion, intervals")
+
+PARAMS = "params.yaml"
+CURATED = Path("data/curated")
+SHARDS = Path("data/shards")
+PREDICTIONS = Path("results/predictions")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--predictions", required=True, help="predictions Parquet (docs/CONTRACTS.md)")
-    parser.add_argument("--split", default="test", help="split of the curated labels (default: test)")
-    parser.add_argument("--curated", default="data/curated",
-                        help="folder with frames.parquet, objects.parquet, splits.csv (default: data/curated)")
+    parser.add_argument("--variant", required=True,
+                        help="the variant of params.yaml 'variants' that made the predictions (its registry entry "
+                             "says whether it is 2D-only; --json's 'variant')")
+    parser.add_argument("--params", default=PARAMS,
+                        help=f"params file with 'variants' and 'evaluate' (default: {PARAMS})")
+    parser.add_argument("--predictions", default=None,
+                        help=f"predictions Parquet (docs/CONTRACTS.md; default: the stage's "
+                             f"{PREDICTIONS}/<variant>/<split>.parquet)")
+    parser.add_argument("--split", default=None, help="split of the curated labels (default: params evaluate.split)")
+    parser.add_argument("--matching", default=None, choices=MATCHINGS,
+                        help="iou (the paper's) or centre distance (radius from params evaluate.centre); default: "
+                             "params evaluate.matching")
+    parser.add_argument("--curated", default=str(CURATED),
+                        help=f"folder with frames.parquet, objects.parquet, splits.csv (default: {CURATED})")
+    frames = parser.add_mutually_exclusive_group()
+    frames.add_argument("--shards", default=str(SHARDS),
+                        help=f"shards folder whose <split>/manifest.json lists the predicted frames (default: "
+                             f"{SHARDS}); the frames it quarantined are left out, as in the stage")
+    frames.add_argument("--all-frames", action="store_true",
+                        help="read no shard manifest: score every curated frame of the split (a quarantined "
+                             "frame's objects then count as misses; not what the stage reports)")
     parser.add_argument("--interpolation", default=None,
                         help="replace depth_m by a bin interpolation of depth_probs: none, equiangular, parabola, "
                              "sinfit, maxfit, sinatanfit (classification models)")
-    parser.add_argument("--variant", default=None,
-                        help="the variant of params.yaml 'variants' that made the predictions: its registry entry "
-                             "says whether it is 2D-only (needed for an empty table; otherwise read from the table)")
-    parser.add_argument("--params", default="params.yaml", help="params file with 'variants' (default: params.yaml)")
-    parser.add_argument("--matching", default="iou", choices=("iou", "centre"),
-                        help="iou (the paper's) or centre distance (radius from params 'evaluate.centre')")
-    parser.add_argument("--json", action="store_true", help="print everything as JSON, the F1_comb grid included")
+    parser.add_argument("--json", action="store_true",
+                        help="print everything as JSON (grid and bootstrap intervals included): without "
+                             "--interpolation and --all-frames, the stage's evaluation.json byte for byte")
 
 
 def _pct(v) -> str:
@@ -40,30 +65,44 @@ def _m(v) -> str:
     return "--" if v is None else f"{v:.1f} m"
 
 
-def format_report(res: dict, predictions: str) -> str:
+def _interval(res: dict, key: str, scale: float, unit: str) -> str:
+    ci = ((res.get("bootstrap") or {}).get("intervals") or {}).get(key) or {}
+    if ci.get("lo") is None or ci.get("hi") is None:
+        return ""
+    return f" [{scale * ci['lo']:.1f}, {scale * ci['hi']:.1f}]{unit}"
+
+
+def format_report(res: dict, predictions: str, frames_note: str = "") -> str:
     c = res["counts"]
     lines = [
         f"predictions   {predictions} ({c['detections']} detections)",
-        f"split         {res['split']}: {c['frames']} frames, {c['objects']} objects, "
+        f"split         {res['split']}: {c['frames']} frames{frames_note}, {c['objects']} objects, "
         f"{c['objects_with_range']} with range",
+        f"matching      {res['matching']}",
     ]
     if res["interpolation"]:
         lines.append(f"interpolation {res['interpolation']}")
     lines += [
-        f"mAP@[.5:.95]  {_pct(res.get('map'))}",
+        f"mAP@[.5:.95]  {_pct(res.get('map'))}{_interval(res, 'map', 100, ' %')}",
         f"mAP@.5        {_pct(res.get('map50'))}",
     ]
     if res["fitness"] is None:
         lines.append("Fitness       -- (no depth predicted)")
+    else:
+        lines += [
+            f"Fitness       {_pct(res['fitness'])} at t_c {res['t_c']:.2f}, "
+            f"{'centre matching' if res['t_iou'] is None else format(res['t_iou'], '.2f').join(['t_IoU ', ''])} "
+            f"(mF1_OD {_pct(res['mf1_od'])}, mF1_DE {_pct(res['mf1_de'])}){_interval(res, 'fitness', 100, ' %')}",
+            f"MALE          {_m(res['male'])} over {res['male_pairs']} matched detections with a range"
+            f"{_interval(res, 'male', 1, ' m')}",
+        ]
+    boot = res.get("bootstrap")
+    if boot:
+        lines.append(f"intervals     95 % over {boot['samples']} resamples of {boot['flights']} flights "
+                     f"(seed {boot['seed']})")
+    if res["fitness"] is None:
         return "\n".join(lines) + "\n"
-    lines += [
-        f"Fitness       {_pct(res['fitness'])} at t_c {res['t_c']:.2f}, "
-        f"{'centre matching' if res['t_iou'] is None else format(res['t_iou'], '.2f').join(['t_IoU ', ''])} "
-        f"(mF1_OD {_pct(res['mf1_od'])}, mF1_DE {_pct(res['mf1_de'])})",
-        f"MALE          {_m(res['male'])} over {res['male_pairs']} matched detections with a range",
-        "",
-        "true range     MALE        n",
-    ]
+    lines += ["", "true range     MALE        n"]
     lines += [f"{label:<12} {_m(v['male']):>8} {v['n']:>8}" for label, v in res["male_per_bin"].items()]
     lines += ["", "depth-bin confusion (rows: true bin, columns: predicted bin)",
               " " * 12 + "".join(f"{lab:>11}" for lab in LABELS)]
@@ -73,30 +112,32 @@ def format_report(res: dict, predictions: str) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    gt = load_groundtruth(args.curated, args.split)
-    table = read_predictions(args.predictions)
-    has_depth, radius = None, (8.0, 0.5)
-    if args.variant is not None or args.matching == "centre":
-        from pipeline.metrics.config import evaluate_config
-        from pipeline.metrics.stage import is_2d_only
-        from pipeline.params import load_params
+    from pipeline.errors import AOTFormatError
+    from pipeline.metrics.config import evaluate_config
+    from pipeline.metrics.stage import (dumps, evaluation_json, is_2d_only, load_inputs, main_evaluation,
+                                        predictions_path)
+    from pipeline.params import ParamsError, load_params
 
-        from pipeline.errors import AOTFormatError
-        from pipeline.params import ParamsError
-
-        try:
-            params = load_params(args.params)
-            c = evaluate_config(params.get("evaluate"), file=args.params).centre
-        except (OSError, ParamsError) as exc:
-            raise AOTFormatError(str(exc), file=args.params) from None
-        if args.variant is not None:
-            has_depth = not is_2d_only(params.get("variants") or {}, args.variant, file=args.params)
-        radius = (c.radius_px, c.radius_factor)
-    res = evaluate(table, gt, args.interpolation, file=str(args.predictions), has_depth=has_depth,
-                   matching=args.matching, centre_radius=radius)
+    try:
+        params = load_params(args.params)
+        variants = params.get("variants") or {}
+        cfg = evaluate_config(params.get("evaluate"), variants=set(variants), file=args.params)
+    except FileNotFoundError:
+        raise AOTFormatError("file not found (evaluate reads 'variants' and 'evaluate' from it)",
+                             file=args.params) from None
+    except (OSError, ParamsError) as exc:
+        raise AOTFormatError(str(exc), file=args.params) from None
+    cfg = replace(cfg, split=args.split or cfg.split, matching=args.matching or cfg.matching)
+    has_depth = not is_2d_only(variants, args.variant, file=args.params)
+    predictions = Path(args.predictions) if args.predictions else predictions_path(PREDICTIONS, args.variant,
+                                                                                   cfg.split)
+    inputs = load_inputs(predictions, cfg, curated=Path(args.curated),
+                         shards_dir=None if args.all_frames else Path(args.shards), has_depth=has_depth)
+    ev = main_evaluation(inputs, cfg, has_depth=has_depth, interpolation=args.interpolation)
     if args.json:
-        json.dump(res, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        sys.stdout.write(dumps(evaluation_json(args.variant, ev)))
     else:
-        sys.stdout.write(format_report(res, str(args.predictions)))
+        note = (" (every curated frame: --all-frames)" if inputs.n_quarantined is None
+                else f" ({inputs.n_quarantined} quarantined left out)")
+        sys.stdout.write(format_report(ev.summary, str(predictions), note))
     return 0

@@ -7,6 +7,9 @@ comparisons of the tables stage.
 
 The frames evaluated are exactly the frames that were predicted: the split's curated frames less the ones the
 shard stage quarantined (``data/shards/<split>/manifest.json``); their number must be the manifest's.
+
+``aotdepth evaluate`` (``pipeline.metrics.cli``) runs the same functions (``load_inputs``, ``main_evaluation``,
+``evaluation_json``, ``dumps``), so its ``--json`` is ``evaluation.json`` byte for byte.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from pipeline.errors import AOTFormatError
 from pipeline.metrics.config import EvaluateConfig
@@ -62,22 +66,64 @@ def predicted_groundtruth(curated: Path, shards_dir: Path, split: str) -> tuple[
     return gt, len(quarantined)
 
 
+@dataclass(frozen=True)
+class EvaluationInputs:
+    """What one evaluation reads: the predictions, the ground truth of the frames scored, the constant predictor."""
+
+    path: Path                   # the predictions Parquet
+    table: pa.Table
+    gt: GroundTruth
+    n_quarantined: int | None    # None: every curated frame of the split (no shard manifest read)
+    constant_m: float | None     # the median training range (depth models only)
+
+
+def predictions_path(predictions_dir: Path, variant: str, split: str) -> Path:
+    return predictions_dir / variant / f"{split}.parquet"
+
+
+def load_inputs(predictions: Path, cfg: EvaluateConfig, *, curated: Path, shards_dir: Path | None,
+                has_depth: bool) -> EvaluationInputs:
+    """``shards_dir``: the frames that were predicted (the split's shard manifest, quarantined frames left out);
+    None: every curated frame of the split, so a quarantined frame's objects count as misses."""
+    if shards_dir is None:
+        gt, n_quarantined = load_groundtruth(curated, cfg.split), None
+    else:
+        gt, n_quarantined = predicted_groundtruth(curated, shards_dir, cfg.split)
+    table = read_predictions(predictions)
+    constant = train_median_range(curated) if has_depth else None
+    return EvaluationInputs(predictions, table, gt, n_quarantined, constant)
+
+
+def _common(inputs: EvaluationInputs, cfg: EvaluateConfig) -> dict[str, Any]:
+    return dict(t_c=cfg.t_c(), t_iou=cfg.t_iou(), file=str(inputs.path),
+                centre_radius=(cfg.centre.radius_px, cfg.centre.radius_factor))
+
+
+def main_evaluation(inputs: EvaluationInputs, cfg: EvaluateConfig, *, has_depth: bool,
+                    interpolation: str | None = None) -> Evaluation:
+    """The evaluation ``evaluation.json`` holds (and ``aotdepth evaluate --json`` prints): params ``evaluate``'s
+    grids, matching and flight bootstrap, the constant predictor scored in it."""
+    return run_evaluation(inputs.table, inputs.gt, interpolation, has_depth=has_depth, matching=cfg.matching,
+                          bootstrap=(cfg.bootstrap.samples, cfg.bootstrap.seed), constant_m=inputs.constant_m,
+                          **_common(inputs, cfg))
+
+
+def evaluation_json(variant: str, evaluation: Evaluation) -> dict[str, Any]:
+    """``results/plots/<variant>/evaluation.json``, byte for byte what ``aotdepth evaluate --json`` prints."""
+    return {"variant": variant, **evaluation.summary}
+
+
 def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predictions_dir: Path, shards_dir: Path,
                      has_depth: bool) -> VariantResult:
     """``has_depth`` from the variant registry (``is_2d_only``): a 2D-only model has no Fitness even when it
     found nothing."""
-    t_c, t_iou = cfg.t_c(), cfg.t_iou()
-    path = predictions_dir / variant / f"{cfg.split}.parquet"
-    gt, n_quarantined = predicted_groundtruth(curated, shards_dir, cfg.split)
-    table = read_predictions(path)
-    constant = train_median_range(curated) if has_depth else None
-    radius = (cfg.centre.radius_px, cfg.centre.radius_factor)
-    common = dict(t_c=t_c, t_iou=t_iou, file=str(path), centre_radius=radius)
+    inputs = load_inputs(predictions_path(predictions_dir, variant, cfg.split), cfg, curated=curated,
+                         shards_dir=shards_dir, has_depth=has_depth)
+    gt, table, constant, common = inputs.gt, inputs.table, inputs.constant_m, _common(inputs, cfg)
     boot = (cfg.bootstrap.samples, cfg.bootstrap.seed)
-    main = run_evaluation(table, gt, has_depth=has_depth, matching=cfg.matching, bootstrap=boot,
-                          constant_m=constant, **common)
+    main = main_evaluation(inputs, cfg, has_depth=has_depth)
     metrics: dict[str, Any] = {"variant": variant, "split": cfg.split, **main.summary["counts"],
-                               "frames_evaluated": len(gt.keys), "frames_quarantined": n_quarantined,
+                               "frames_evaluated": len(gt.keys), "frames_quarantined": inputs.n_quarantined,
                                "matching": cfg.matching}
     metrics.update({k: main.summary.get(k) for k in SCALARS})
     intervals = main.summary["bootstrap"]["intervals"]
@@ -133,9 +179,14 @@ def train_median_range(curated: Path) -> float:
     return float(np.median(ranges)) if len(ranges) else float("nan")
 
 
+def dumps(data: Any) -> str:
+    """The JSON text of every evaluate output (and of ``aotdepth evaluate --json``)."""
+    return json.dumps(data, indent=2, allow_nan=False) + "\n"
+
+
 def _dump(path: Path, data: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    path.write_text(dumps(data), encoding="utf-8")
 
 
 def write_outputs(result: VariantResult, metrics_dir: Path, plots_dir: Path,
@@ -145,7 +196,7 @@ def write_outputs(result: VariantResult, metrics_dir: Path, plots_dir: Path,
     out = plots_dir / result.variant
     paths = write_plots(result.evaluation, out, result.variant)
     full = out / "evaluation.json"
-    _dump(full, {"variant": result.variant, **result.evaluation.summary})
+    _dump(full, evaluation_json(result.variant, result.evaluation))
     paths.append(full)
     if bootstrap_dir is not None and result.bootstrap is not None:
         boot = bootstrap_dir / f"{result.variant}.json"
