@@ -4,6 +4,9 @@ Markdown and CSV. A row whose variant has no metrics prints "--" (an empty cell 
 
 Rows come from the variant registry (params.yaml ``variants``): a layout naming a variant the registry lacks is an
 error, and a registered variant the paper's layout does not place gets a row of its own in a last section.
+The runtime table's rows are params.yaml ``runtime.models`` (``runtime_rows``), in their order, labelled as the
+paper does where it has the (variant, interpolation); a runtime JSON missing for a row, or one no row declares, is
+an error naming the file.
 
 Intervals: Markdown and CSV carry each value's 95 % flight-bootstrap interval (``results/metrics/*.json``
 ``<metric>_lo``/``_hi``); the LaTeX keeps the paper's exact layout, and ``to_latex(table, pm=True)`` writes the
@@ -91,6 +94,7 @@ class Row:
     source: str                    # where the numbers come from, e.g. results/metrics/sigmoid_sl1.json
     variant: str = ""
     subject: str = ""              # whose resamples (pipeline.claims): the variant, or <variant>@<interpolation>
+    two_d: bool = False            # table 02: the row's trained variant is 2D-only (the registry's rule)
 
 
 @dataclass(frozen=True)
@@ -250,11 +254,93 @@ def interpolation_table(metrics: dict[str, dict], variant: str = "cls_sa_sl1",
 
 # ---------------------------------------------------------------- table 02: runtime
 
-RUNTIME_LAYOUT = (
-    (("2D Only", "2d_only"),),
-    (("Sigmoid \\& Smooth L1", "sigmoid_sl1"), ("SA/SL1", "cls_sa_sl1"), ("SA/SL1 \\& SinFit", "cls_sa_sl1_sinfit"),
-     ("Ordinal Regression", "ordinal")),
-)
+# The paper's labels of table 02's rows by (trained variant, bin interpolation); a row params.yaml
+# ``runtime.models`` declares outside these is labelled by ``runtime_label``'s fallback.
+RUNTIME_LABELS = {
+    ("2d_only", "none"): "2D Only",
+    ("sigmoid_sl1", "none"): r"Sigmoid \& Smooth L1",
+    ("cls_sa_sl1", "none"): "SA/SL1",
+    ("cls_sa_sl1", "sinfit"): r"SA/SL1 \& SinFit",
+    ("ordinal", "none"): "Ordinal Regression",
+}
+RUNTIME_ROW_KEYS = ("variant", "interpolation")
+
+
+@dataclass(frozen=True)
+class RuntimeRow:
+    """One row of table 02: params.yaml ``runtime.models`` ``name: {variant, interpolation}``."""
+
+    name: str               # results/runtime/<name>.json
+    variant: str            # the trained variant timed
+    interpolation: str      # pipeline.interpolation name ("none": the bin centre)
+    two_d: bool             # the registry's 2D-only rule (pipeline.metrics.registry.is_2d_only)
+
+
+def runtime_label(variant: str, interpolation: str) -> str:
+    """The row's LaTeX label: the paper's where it has the (variant, interpolation), else the variant's name and
+    the interpolation's display name (e.g. ``direct\\_sl1 \\& SinFit``)."""
+    from pipeline.interpolation import DISPLAY_NAMES
+
+    known = RUNTIME_LABELS.get((variant, interpolation))
+    if known is not None:
+        return known
+    text = latex_escape(variant)
+    return text if interpolation == "none" else rf"{text} \& {DISPLAY_NAMES[interpolation]}"
+
+
+def runtime_rows(section: Any, variants: dict[str, Any], file: str = "params.yaml") -> tuple[RuntimeRow, ...]:
+    """Table 02's rows from the params ``runtime`` section (only its ``models`` is read here; the other keys belong
+    to the runtime stage), in their order, each checked: a mapping with exactly ``variant`` (registered) and
+    ``interpolation`` (a pipeline.interpolation name)."""
+    from pipeline.interpolation import INTERPOLATIONS
+    from pipeline.metrics.registry import is_2d_only
+    from pipeline.params import ParamsError
+
+    if section is not None and not isinstance(section, dict):
+        raise ParamsError(f"{file}: runtime: expected a mapping, got {section!r}")
+    models = (section or {}).get("models")
+    if not isinstance(models, dict) or not models:
+        raise ParamsError(f"{file}: runtime.models: expected a mapping of table 02's rows "
+                          f"(name: {{variant, interpolation}}), got {models!r}")
+    rows = []
+    for name, spec in models.items():
+        where = f"runtime.models.{name}"
+        if not isinstance(spec, dict):
+            raise ParamsError(f"{file}: {where}: expected {{variant, interpolation}}, got {spec!r}")
+        unknown = sorted(set(spec) - set(RUNTIME_ROW_KEYS))
+        missing = [k for k in RUNTIME_ROW_KEYS if k not in spec]
+        if unknown or missing:
+            raise ParamsError(f"{file}: {where}: unknown key(s) {unknown}, missing key(s) {missing} "
+                              f"(known: {list(RUNTIME_ROW_KEYS)})")
+        variant, interpolation = spec["variant"], spec["interpolation"]
+        if not isinstance(variant, str) or variant not in (variants or {}):
+            raise ParamsError(f"{file}: {where}.variant: {variant!r} is not a variant of params 'variants' "
+                              f"(registered: {', '.join(variants or {})})")
+        if interpolation not in INTERPOLATIONS:
+            raise ParamsError(f"{file}: {where}.interpolation: expected one of {list(INTERPOLATIONS)}, "
+                              f"got {interpolation!r}")
+        rows.append(RuntimeRow(str(name), variant, interpolation, is_2d_only(variants, variant, file=file)))
+    return tuple(rows)
+
+
+def check_runtime_files(rows: tuple[RuntimeRow, ...], runtime: dict[str, dict],
+                        runtime_dir: str = "results/runtime") -> None:
+    """Every declared row has its JSON and every JSON is a declared row (a renamed row must fail, not print --
+    or vanish); a JSON's own ``name``/``variant`` must be its row's."""
+    declared = {r.name: r for r in rows}
+    for name in declared:
+        if name not in runtime:
+            raise AOTFormatError(f"no runtime measurement for table 02's row {name!r} (params.yaml runtime.models; "
+                                 f"run runtime@{name})", file=f"{runtime_dir}/{name}.json")
+    for name, r in runtime.items():
+        if name not in declared:
+            raise AOTFormatError(f"not a row of table 02: params.yaml runtime.models declares "
+                                 f"{', '.join(declared)} (a renamed or removed row? delete the file)",
+                                 file=f"{runtime_dir}/{name}.json")
+        for key, want in (("name", name), ("variant", declared[name].variant)):
+            if r.get(key) is not None and r[key] != want:
+                raise AOTFormatError(f"{key} {r[key]!r}, but params.yaml runtime.models.{name} says {want!r} "
+                                     f"(stale measurement: rerun runtime@{name})", file=f"{runtime_dir}/{name}.json")
 
 
 def _describe_runtime(runtime: dict[str, dict]) -> str:
@@ -278,18 +364,26 @@ def _gflops_decimals(runtime: dict[str, dict]) -> int:
     return 1 if vals and min(vals) >= 10 else 2
 
 
-def runtime_table(runtime: dict[str, dict], runtime_dir: str = "results/runtime",
-                  layout=RUNTIME_LAYOUT) -> Table:
+def runtime_table(runtime: dict[str, dict], rows: tuple[RuntimeRow, ...],
+                  runtime_dir: str = "results/runtime") -> Table:
+    """``rows``: params.yaml ``runtime.models`` (``runtime_rows``), in their order; consecutive 2D-only rows and
+    consecutive depth rows form the sections (the paper: 2D Only, then the depth models)."""
+    if not rows:
+        raise AOTFormatError("table 02 has no rows: params.yaml runtime.models declares none", file="params.yaml")
     dec = _gflops_decimals(runtime)
-    sections = []
-    for section in layout:
-        rows = []
-        for label, stem in section:
-            r = runtime.get(stem, {})
-            cells = (Cell(r.get("parameters"), "int"), Cell(r.get("gflops"), "num", dec),
-                     Cell(r.get("inference_ms"), "ms"), Cell(r.get("postprocess_ms"), "ms"))
-            rows.append(Row((label,), (label.replace("\\&", "&"),), cells, f"{runtime_dir}/{stem}.json", stem))
-        sections.append((tuple(rows),))
+    sections: list[tuple[tuple[Row, ...], ...]] = []
+    current: list[Row] = []
+    for i, spec in enumerate(rows):
+        if current and spec.two_d != rows[i - 1].two_d:
+            sections.append((tuple(current),))
+            current = []
+        r = runtime.get(spec.name, {})
+        label = runtime_label(spec.variant, spec.interpolation)
+        cells = (Cell(r.get("parameters"), "int"), Cell(r.get("gflops"), "num", dec),
+                 Cell(r.get("inference_ms"), "ms"), Cell(r.get("postprocess_ms"), "ms"))
+        current.append(Row((label,), (_plain(label),), cells, f"{runtime_dir}/{spec.name}.json", spec.name,
+                           two_d=spec.two_d))
+    sections.append((tuple(current),))
     table = Table(
         name="02_performance",
         caption=("Inference benchmark results on representative models for regression, classification, "
@@ -301,9 +395,16 @@ def runtime_table(runtime: dict[str, dict], runtime_dir: str = "results/runtime"
         sections=tuple(sections),
         keys="parameters, gflops, inference_ms, postprocess_ms",
     )
-    depth_model = lambda row: row.variant != "2d_only"  # noqa: E731
+    depth_model = lambda row: not row.two_d  # noqa: E731  (the registry's rule, through the row's variant)
     table = _bold_best(table, 2, "min", depth_model)
     return _bold_best(table, 3, "min", depth_model)
+
+
+def _plain(latex: str) -> str:
+    """A label built by ``latex_escape`` (or the paper's, which escape only ``&``) as Markdown/CSV text."""
+    for ch, escaped in sorted(_LATEX_SPECIALS.items(), key=lambda kv: -len(kv[1])):
+        latex = latex.replace(escaped, ch)
+    return latex
 
 
 # ---------------------------------------------------------------- rendering
@@ -420,6 +521,7 @@ class TableInputs:
     sinfit_runtime: str = "cls_sa_sl1_sinfit"
     variants: dict[str, Any] | None = None        # the params.yaml registry (None: the layout is not checked)
     bootstrap: dict[str, dict] = field(default_factory=dict)   # results/bootstrap/<variant>.json
+    runtime_rows: tuple[RuntimeRow, ...] = ()     # table 02's rows: params.yaml runtime.models (runtime_rows)
 
 
 def distinguishable(bootstrap: dict[str, dict], metrics: dict[str, dict]):
@@ -437,15 +539,20 @@ def distinguishable(bootstrap: dict[str, dict], metrics: dict[str, dict]):
 
 
 def build_tables(inputs: TableInputs) -> list[Table]:
+    """Table 02's rows are ``inputs.runtime_rows``: a runtime JSON missing for one of them, or one that none of
+    them declares, is an error naming the file."""
     if inputs.variants is not None:
         check_layout([inputs.interpolation_variant], inputs.variants, "tables.interpolation_variant")
-    layout = (RUNTIME_LAYOUT[0], tuple((label, inputs.sinfit_runtime if stem == "cls_sa_sl1_sinfit" else stem)
-                                       for label, stem in RUNTIME_LAYOUT[1]))
+    sinfit = [r.name for r in inputs.runtime_rows if r.interpolation == "sinfit"]
+    if inputs.sinfit_runtime not in sinfit:   # the rows come from runtime.models; this name must agree with them
+        raise AOTFormatError(f"tables.sinfit_runtime {inputs.sinfit_runtime!r} is not a row of runtime.models with "
+                             f"interpolation sinfit ({', '.join(sinfit) or 'none'})", file="params.yaml")
+    check_runtime_files(inputs.runtime_rows, inputs.runtime, inputs.runtime_dir)
     distinct = distinguishable(inputs.bootstrap, inputs.metrics) if inputs.bootstrap else None
     return [
         results_table(inputs.metrics, inputs.metrics_dir, inputs.variants, distinct),
         interpolation_table(inputs.metrics, inputs.interpolation_variant, inputs.metrics_dir, distinct),
-        runtime_table(inputs.runtime, inputs.runtime_dir, layout),
+        runtime_table(inputs.runtime, inputs.runtime_rows, inputs.runtime_dir),
     ]
 
 

@@ -29,7 +29,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
     args = parser.parse_args(argv)
     from pipeline.metrics.config import evaluate_config
-    from pipeline.metrics.stage import evaluate_variant, is_2d_only, write_outputs
+    from pipeline.metrics.registry import is_2d_only
+    from pipeline.metrics.stage import evaluate_variant, write_outputs
 
     try:
         all_params = load_params(args.params)

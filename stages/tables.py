@@ -1,7 +1,7 @@
 """DVC stage ``tables``: the paper's three tables from results/metrics, results/bootstrap and results/runtime ->
 ``results/tables/{00_results,01_results_interpolation,02_performance}.{tex,md,csv}`` (with ``tables.latex_intervals``
 also ``*_pm.tex``), ``results/per_range/per_range.{csv,png}`` and ``results/REPORT.md`` (paired comparisons and the
-paper's claims of ``pipeline/claims.yaml`` checked)."""
+paper's claims of ``pipeline/claims.yaml`` checked). Table 02's rows are params.yaml ``runtime.models``."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from pipeline.errors import AOTFormatError
 from pipeline.params import ParamsError, load_params
 from pipeline.plots import write_per_range
 from pipeline.report import render_report
-from pipeline.tables import TableInputs, build_tables, load_json_dir, tables_config, write_table
+from pipeline.tables import TableInputs, build_tables, load_json_dir, runtime_rows, tables_config, write_table
 
 RESULTS = Path("results")
 
@@ -38,9 +38,10 @@ def main(argv: list[str] | None = None) -> int:
         metrics = {k: v for k, v in load_json_dir(RESULTS / "metrics").items() if k in variants}
         bootstrap = {k: v for k, v in load_json_dir(RESULTS / "bootstrap").items() if k in variants}
         check_paired(bootstrap, str(RESULTS / "bootstrap"))
+        rows = runtime_rows(params.get("runtime"), variants, file=args.params)   # table 02's rows
         inputs = TableInputs(metrics=metrics, runtime=load_json_dir(RESULTS / "runtime"),
                              interpolation_variant=cfg.interpolation_variant, sinfit_runtime=cfg.sinfit_runtime,
-                             variants=variants, bootstrap=bootstrap)
+                             variants=variants, bootstrap=bootstrap, runtime_rows=rows)
         tables = build_tables(inputs)
         claims = load_claims(variants=set(variants))
     except (AOTFormatError, ParamsError) as exc:

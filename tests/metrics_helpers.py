@@ -51,3 +51,17 @@ def random_case(rng: np.random.Generator, n_frames: int = 30, classes=("Airplane
             dets.append((f, str(rng.choice(classes)), *rng.uniform(0, 500, 2), *rng.uniform(4, 40, 2),
                          float(rng.uniform(0, 1)), float(rng.uniform(0, 800))))
     return make_gt(objects, n_frames), dets
+
+
+def project_runtime_rows():
+    """Table 02's rows as the project's params.yaml declares them (``runtime.models``)."""
+    from pipeline.params import project_section
+    from pipeline.tables import runtime_rows
+
+    return runtime_rows(project_section("runtime"), project_section("variants"))
+
+
+def runtime_jsons(rows, **common) -> dict[str, dict]:
+    """One results/runtime/<name>.json per row, as the runtime stage writes it (name, variant, timings)."""
+    return {r.name: {"name": r.name, "variant": r.variant, "parameters": 5_000_000, "gflops": 1.5,
+                     "inference_ms": 10.0 + i, "postprocess_ms": 1.0, **common} for i, r in enumerate(rows)}

@@ -14,6 +14,7 @@ from pipeline.errors import AOTFormatError
 from pipeline.metrics.config import evaluate_config
 from pipeline.params import ParamsError, project_section
 from pipeline.tables import TablesConfig, TableInputs, build_tables, tables_config, to_markdown
+from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 
 R = 200
 
@@ -127,6 +128,11 @@ def test_code_defaults_equal_params_yaml():
         evaluate_config({"matching": "giou"})
 
 
+def _tables(**kw):
+    rows = project_runtime_rows()
+    return build_tables(TableInputs(runtime=runtime_jsons(rows), runtime_rows=rows, **kw))
+
+
 def test_bold_only_where_distinguishable_and_unknown_layout_variants_fail():
     variants = project_section("variants")
     metrics = {"cls_sa_sl1": {"fitness": 0.536, "fitness_lo": 0.50, "fitness_hi": 0.57},
@@ -134,15 +140,15 @@ def test_bold_only_where_distinguishable_and_unknown_layout_variants_fail():
     close = {v: _boot({"fitness": np.full(R, m["fitness"]) + np.linspace(-0.05, 0.05, R)[::(1 if i else -1)]})
              for i, (v, m) in enumerate(metrics.items())}
     apart = {v: _boot({"fitness": np.full(R, m["fitness"])}) for v, m in metrics.items()}
-    table = build_tables(TableInputs(metrics=metrics, variants=variants, bootstrap=close))[0]
+    table = _tables(metrics=metrics, variants=variants, bootstrap=close)[0]
     md = to_markdown(table)
     assert "**53.6 %**" not in md and "53.6 % [50.0, 57.0]" in md
-    table = build_tables(TableInputs(metrics=metrics, variants=variants, bootstrap=apart))[0]
+    table = _tables(metrics=metrics, variants=variants, bootstrap=apart)[0]
     assert "**53.6 %** [50.0, 57.0]" in to_markdown(table)
     renamed = {k: v for k, v in variants.items() if k != "cls_ce"} | {"cls_cross_entropy": variants["cls_ce"]}
     with pytest.raises(AOTFormatError, match=r"names variant\(s\) \['cls_ce'\]"):
-        build_tables(TableInputs(metrics=metrics, variants=renamed))
-    extra = build_tables(TableInputs(metrics=metrics, variants={**variants, "new_one": {"depth": None}}))[0]
+        _tables(metrics=metrics, variants=renamed)
+    extra = _tables(metrics=metrics, variants={**variants, "new_one": {"depth": None}})[0]
     assert [r.variant for r in extra.rows][-1] == "new_one"
 
 
@@ -162,8 +168,8 @@ def test_tables_stage_main(tmp_path, monkeypatch, capsys):
         (results / "metrics" / f"{v}.json").write_text(json.dumps(m))
         vals = {"map": [0.3] * R} | ({} if fit is None else {"fitness": [fit] * R, "male": [30.0] * R})
         (results / "bootstrap" / f"{v}.json").write_text(json.dumps(_boot(vals)))
-    (results / "runtime" / "2d_only.json").write_text(json.dumps({"inference_ms": 10.0, "device": "cpu",
-                                                                   "machine": "x86_64 test-cpu", "threads": 2}))
+    for name, r in runtime_jsons(project_runtime_rows(), device="cpu", machine="x86_64 test-cpu", threads=2).items():
+        (results / "runtime" / f"{name}.json").write_text(json.dumps(r))
     params = tmp_path / "params.yaml"
     text = (ROOT_PARAMS.read_text().replace("latex_intervals: false", "latex_intervals: true"))
     params.write_text(text)
@@ -184,6 +190,17 @@ def test_tables_stage_main(tmp_path, monkeypatch, capsys):
     params.write_text(text.replace("latex_intervals: true", "latex_interval: true"))
     assert stage.main(["--params", str(params)]) == 2
     assert "tables: unknown key(s) ['latex_interval']" in capsys.readouterr().err
+    # table 02's rows are runtime.models: a JSON of an undeclared row, or a declared row without one, fails
+    params.write_text(text)
+    (results / "runtime" / "old_row.json").write_text(json.dumps({"inference_ms": 1.0}))
+    assert stage.main(["--params", str(params)]) == 2
+    err = capsys.readouterr().err
+    assert "runtime/old_row.json" in err and "not a row of table 02" in err
+    (results / "runtime" / "old_row.json").unlink()
+    (results / "runtime" / "ordinal.json").unlink()
+    assert stage.main(["--params", str(params)]) == 2
+    err = capsys.readouterr().err
+    assert "runtime/ordinal.json" in err and "no runtime measurement for table 02's row 'ordinal'" in err
 
 
 ROOT_PARAMS = __import__("pipeline.params", fromlist=["PROJECT_PARAMS"]).PROJECT_PARAMS

@@ -15,7 +15,8 @@ from pipeline.depthbins import NUM_CLASSES
 from pipeline.metrics.groundtruth import load_groundtruth
 from pipeline.errors import AOTFormatError
 from pipeline.metrics.config import BootstrapConfig, EvaluateConfig
-from pipeline.metrics.stage import evaluate_variant, is_2d_only, write_outputs
+from pipeline.metrics.registry import is_2d_only
+from pipeline.metrics.stage import evaluate_variant, write_outputs
 from pipeline.plots import PLOT_FILES
 from pipeline.predictions import read_predictions, to_table, write_predictions
 from pipeline.shards.manifest import build_manifest, write_manifest

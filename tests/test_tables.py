@@ -9,8 +9,12 @@ import re
 
 import pytest
 
+from pipeline.errors import AOTFormatError
+from pipeline.params import ParamsError, project_section
 from pipeline.report import render_report
-from pipeline.tables import TableInputs, build_tables, to_csv, to_latex, to_markdown
+from pipeline.tables import (TableInputs, build_tables, check_runtime_files, results_table, runtime_rows,
+                             runtime_table, to_csv, to_latex, to_markdown)
+from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 
 # The body rows of the paper's tables (tables/00_results.tex, 01_results_interpolation.tex, 02_performance.tex).
 PAPER_00 = r"""
@@ -69,7 +73,7 @@ def _paper_inputs() -> TableInputs:
     runtime = {k: {"parameters": p, "gflops": g, "inference_ms": i, "postprocess_ms": q, "input_size": 2464,
                    "device": "NVIDIA GeForce RTX 3090", "precision": "fp16",
                    "gflops_convention": "multiply-adds at 1232 x 1232"} for k, (p, g, i, q) in rt.items()}
-    return TableInputs(metrics=metrics, runtime=runtime)
+    return TableInputs(metrics=metrics, runtime=runtime, runtime_rows=project_runtime_rows())
 
 
 def _norm(text: str) -> list[str]:
@@ -136,7 +140,8 @@ def _numbers_from_latex(cell: str) -> str:
 @pytest.mark.parametrize("drop", [(), ("sigmoid_mse", "cls_ce", "2d_only")])
 def test_csv_and_markdown_agree_with_latex(drop):
     inputs = _paper_inputs()
-    inputs = TableInputs({k: v for k, v in inputs.metrics.items() if k not in drop}, inputs.runtime)
+    inputs = TableInputs({k: v for k, v in inputs.metrics.items() if k not in drop}, inputs.runtime,
+                         runtime_rows=inputs.runtime_rows)
     for table in build_tables(inputs):
         latex_rows = [_split_cells(r) for r in _body(to_latex(table)).splitlines()]
         csv_rows = list(csv.reader(io.StringIO(to_csv(table))))
@@ -161,7 +166,9 @@ def test_csv_and_markdown_agree_with_latex(drop):
 
 
 def test_ties_are_all_bold_and_missing_tables_print_dashes():
-    empty = build_tables(TableInputs())
+    rows = project_runtime_rows()
+    empty = build_tables(TableInputs(runtime=runtime_jsons(rows), runtime_rows=rows))[:2]
+    empty.append(runtime_table({}, rows))
     for table in empty:
         assert r"\textbf{\SI" not in to_latex(table) and "--" in to_markdown(table)
     interp = to_markdown(build_tables(_paper_inputs())[1])
@@ -204,7 +211,7 @@ def test_intervals_in_markdown_csv_and_the_optional_pm_latex():
         r"\SI{3.0}{\meter}"
     metrics = {"ordinal": {"split": "test", "fitness": 0.5, "fitness_lo": 0.45, "fitness_hi": 0.57, "map": 0.3,
                            "male": 40.0, "male_lo": 35.5, "male_hi": 44.0}}
-    table = build_tables(TableInputs(metrics=metrics))[0]
+    table = results_table(metrics)
     rows = list(csv.reader(io.StringIO(to_csv(table))))
     assert rows[0][3:6] == ["fitness_percent", "fitness_percent_lo", "fitness_percent_hi"]
     ordinal = next(r for r in rows if r[2] == "ordinal")
@@ -228,3 +235,65 @@ def test_provenance_from_the_keys_that_exist():
                               "old": {"device": "cuda"}})
     assert "| 2d_only | 2d_only | cpu | -- | -- | box | 2 | -- |" in lines[2]
     assert lines[3].startswith("| old | -- | cuda |")
+
+
+def _rows(models: dict) -> tuple:
+    return runtime_rows({"runs": 30, "models": models}, project_section("variants"))
+
+
+def test_runtime_rows_come_from_params_in_order_with_the_registrys_2d_only_rule():
+    # a row NAMED 2d_only that times a depth model, and a 2D-only row under another name
+    rows = _rows({"baseline": {"variant": "2d_only", "interpolation": "none"},
+                  "2d_only": {"variant": "sigmoid_sl1", "interpolation": "none"},
+                  "odd": {"variant": "direct_sl1", "interpolation": "sinfit"},
+                  "cls_sa_sl1_sinfit": {"variant": "cls_sa_sl1", "interpolation": "sinfit"}})
+    runtime = runtime_jsons(rows)
+    runtime["baseline"]["inference_ms"] = runtime["baseline"]["postprocess_ms"] = 0.5   # fastest, yet a reference
+    table = build_tables(TableInputs(runtime=runtime, runtime_rows=rows))[2]
+    assert [[r.variant for g in s for r in g] for s in table.sections] == [
+        ["baseline"], ["2d_only", "odd", "cls_sa_sl1_sinfit"]]
+    assert [r.labels[0] for r in table.rows] == ["2D Only", r"Sigmoid \& Smooth L1", r"direct\_sl1 \& SinFit",
+                                                 r"SA/SL1 \& SinFit"]
+    assert [r.plain[0] for r in table.rows] == ["2D Only", "Sigmoid & Smooth L1", "direct_sl1 & SinFit",
+                                                "SA/SL1 & SinFit"]
+    bold = [[c.bold for c in r.cells[2:]] for r in table.rows]
+    assert bold == [[False, False], [True, True], [False, True], [False, True]]   # post-processing ties: all bold
+    lines = to_csv(table).splitlines()
+    assert lines[1] == "2D Only,baseline,5000000,1.50,0.5,0.5" and lines[3].startswith('direct_sl1 & SinFit,odd,')
+
+
+def test_runtime_files_must_be_the_declared_rows():
+    rows = project_runtime_rows()
+    runtime = runtime_jsons(rows)
+    check_runtime_files(rows, runtime)
+    with pytest.raises(AOTFormatError, match=r"results/runtime/ordinal.json.*no runtime measurement"):
+        check_runtime_files(rows, {k: v for k, v in runtime.items() if k != "ordinal"})
+    with pytest.raises(AOTFormatError, match=r"results/runtime/renamed.json.*not a row of table 02"):
+        check_runtime_files(rows, {**runtime, "renamed": {}})
+    stale = {**runtime, "ordinal": {**runtime["ordinal"], "variant": "cls_ce"}}
+    with pytest.raises(AOTFormatError, match=r"ordinal.json.*variant 'cls_ce'.*says 'ordinal'"):
+        check_runtime_files(rows, stale)
+    with pytest.raises(AOTFormatError, match=r"tables.sinfit_runtime 'nope'.*cls_sa_sl1_sinfit"):
+        build_tables(TableInputs(runtime=runtime, runtime_rows=rows, sinfit_runtime="nope"))
+
+
+@pytest.mark.parametrize("models,message", [
+    ({}, r"runtime.models: expected a mapping"),
+    ({"a": {"variant": "ordinal"}}, r"runtime.models.a: unknown key\(s\) \[\], missing key\(s\) \['interpolation'\]"),
+    ({"a": {"variant": "ordinal", "interpolation": "none", "runs": 3}}, r"unknown key\(s\) \['runs'\]"),
+    ({"a": {"variant": "nope", "interpolation": "none"}}, r"runtime.models.a.variant: 'nope' is not a variant"),
+    ({"a": {"variant": "ordinal", "interpolation": "cubic"}}, r"runtime.models.a.interpolation: expected one of"),
+    ({"a": "ordinal"}, r"runtime.models.a: expected \{variant, interpolation\}"),
+])
+def test_runtime_rows_are_read_strictly(models, message):
+    with pytest.raises(ParamsError, match=message):
+        _rows(models)
+
+
+def test_the_project_runtime_rows_give_the_papers_labels():
+    rows = project_runtime_rows()
+    assert [r.name for r in rows] == list(project_section("runtime")["models"])
+    assert [r.two_d for r in rows] == [True, False, False, False, False]
+    table = runtime_table(runtime_jsons(rows), rows)
+    assert [r.labels[0] for r in table.rows] == ["2D Only", r"Sigmoid \& Smooth L1", "SA/SL1", r"SA/SL1 \& SinFit",
+                                                 "Ordinal Regression"]

@@ -45,14 +45,6 @@ class VariantResult:
     bootstrap: dict[str, Any] | None = None   # results/bootstrap/<variant>.json
 
 
-def is_2d_only(variants: dict[str, Any], name: str, *, file: str = "params.yaml") -> bool:
-    """The one rule: a variant is 2D-only when its ``depth`` in the params.yaml registry is null."""
-    if name not in (variants or {}):
-        raise AOTFormatError(f"unknown variant {name!r} (params 'variants': {', '.join(sorted(variants or {}))})",
-                             file=file)
-    return (variants[name] or {}).get("depth") is None
-
-
 def predicted_groundtruth(curated: Path, shards_dir: Path, split: str) -> tuple[GroundTruth, int]:
     """(ground truth of the predicted frames, number of quarantined frames left out)."""
     manifest = read_manifest(shards_dir / split)
