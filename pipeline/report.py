@@ -173,11 +173,17 @@ def _claims(verdicts: list[Verdict]) -> list[str]:
 
 
 def _bootstrap_line(metrics: dict[str, dict], bootstrap: dict[str, dict]) -> str:
-    draws = sorted({(b.get("samples"), len(b.get("flights") or []), b.get("seed")) for b in bootstrap.values()})
+    """The draws behind the intervals, named by the split they resample (params ``evaluate.split``)."""
+    def split_of(name: str, b: dict) -> str:
+        return str(b.get("split") or (metrics.get(name) or {}).get("split") or "evaluation")
+
+    draws = sorted({(b.get("samples"), len(b.get("flights") or []), split_of(n, b), b.get("seed"))
+                    for n, b in bootstrap.items()})
     if not draws:
         return "Intervals: none (no results/bootstrap/*.json)."
-    text = "; ".join(f"{n} resamples of {f} test flights (seed {s})" for n, f, s in draws)
-    return (f"Intervals in brackets: 95 % percentile intervals of a bootstrap over test flights, {text} "
+    splits = ", ".join(sorted({d[2] for d in draws}))
+    text = "; ".join(f"{n} resamples of {f} {split} flights (seed {s})" for n, f, split, s in draws)
+    return (f"Intervals in brackets: 95 % percentile intervals of a bootstrap over {splits} flights, {text} "
             "(`results/bootstrap/<variant>.json`, params `evaluate.bootstrap`).")
 
 

@@ -297,3 +297,15 @@ def test_the_project_runtime_rows_give_the_papers_labels():
     table = runtime_table(runtime_jsons(rows), rows)
     assert [r.labels[0] for r in table.rows] == ["2D Only", r"Sigmoid \& Smooth L1", "SA/SL1", r"SA/SL1 \& SinFit",
                                                  "Ordinal Regression"]
+
+
+@pytest.mark.parametrize("split", ["val", "test"])
+def test_report_names_the_split_the_bootstrap_resamples(split):
+    inputs = _paper_inputs()
+    metrics = {k: {**v, "split": split} for k, v in inputs.metrics.items()}
+    boot = {v: {"seed": 0, "samples": 5, "flights": ["a", "b"], "split": split, "values": {}}
+            for v in ("sigmoid_sl1", "ordinal")}
+    report = render_report(build_tables(inputs), metrics, inputs.runtime, {}, [], None, bootstrap=boot)
+    assert f"a bootstrap over {split} flights, 5 resamples of 2 {split} flights (seed 0)" in report
+    other = "test" if split == "val" else "val"
+    assert f"{other} flights" not in report
