@@ -1,5 +1,6 @@
-"""Per-variant plots for ``dvc plots show`` (CSV) and for people (PNG): the F1_comb heat map over (t_c, t_IoU),
-depth error against true range, and the depth-bin confusion (CSV for DVC's confusion template).
+"""Per-variant plots for ``dvc plots show`` (CSV) and for people (PNG): the F1_comb heat map over (t_c, t_IoU)
+(with centre matching over t_c alone, its axis labelled by the radius), depth error against true range, and the
+depth-bin confusion (CSV for DVC's confusion template).
 
 PNGs are drawn with matplotlib's Agg backend at a fixed size and without the Software tag, so the same inputs
 give the same bytes.
@@ -41,28 +42,46 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def write_f1_grid(ev: Evaluation, out: Path, title: str) -> None:
-    g = ev.grid
-    rows = [[_num(tc, 2), _num(ti, 2), _num(g.f1_comb[k, t]), _num(g.mf1_od[k, t]), _num(g.mf1_de[k, t])]
-            for t, ti in enumerate(g.t_iou) for k, tc in enumerate(g.t_c)]
-    _write_csv(out / F1_CSV, ["t_c", "t_iou", "f1_comb", "mf1_od", "mf1_de"], rows)
+def _matching_axis(ev: Evaluation) -> tuple[str, str]:
+    """(y-axis label, operating-point text) of the matching used: IoU's t_IoU axis, or centre matching's single
+    criterion (one row, no threshold)."""
+    if ev.centre_radius is None:
+        return "IoU threshold t_IoU", ""
+    px, factor = ev.centre_radius
+    return (f"centre match (radius max({px:g} px, {factor:g} x truth's larger side))", "centre match")
 
+
+def f1_figure(ev: Evaluation, title: str):
+    """The F1_comb heat map over (t_c, t_IoU), or over t_c alone with centre matching."""
+    g = ev.grid
     depth = not np.isnan(g.f1_comb).all()
     values, name = (g.f1_comb, "F1_comb") if depth else (g.mf1_od, "mF1_OD (no depth predicted)")
+    ylabel, centre_point = _matching_axis(ev)
     fig, ax = plt.subplots(figsize=(8, 3.6))
     im = ax.imshow(values.T, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
                    extent=(g.t_c[0] - 0.005, g.t_c[-1] + 0.005, g.t_iou[0] - 0.025, g.t_iou[-1] + 0.025))
     best = g.best
     if best is not None:
+        where = centre_point or f"t_IoU {g.t_iou[best[1]]:.2f}"
         ax.plot(g.t_c[best[0]], g.t_iou[best[1]], "r+", ms=12, mew=2,
-                label=f"Fitness {100 * g.fitness:.1f} % at t_c {g.t_c[best[0]]:.2f}, t_IoU {g.t_iou[best[1]]:.2f}")
+                label=f"Fitness {100 * g.fitness:.1f} % at t_c {g.t_c[best[0]]:.2f}, {where}")
         ax.legend(loc="upper right", fontsize=8)
     ax.set_xlabel("confidence threshold t_c")
-    ax.set_ylabel("IoU threshold t_IoU")
+    ax.set_ylabel(ylabel)
+    if centre_point:
+        ax.set_yticks([])          # one criterion, no threshold to read off
     ax.set_title(f"{title}: {name}")
     fig.colorbar(im, ax=ax)
     fig.tight_layout()
-    _save(fig, out / F1_PNG)
+    return fig
+
+
+def write_f1_grid(ev: Evaluation, out: Path, title: str) -> None:
+    g = ev.grid
+    rows = [[_num(tc, 2), _num(ti, 2), _num(g.f1_comb[k, t]), _num(g.mf1_od[k, t]), _num(g.mf1_de[k, t])]
+            for t, ti in enumerate(g.t_iou) for k, tc in enumerate(g.t_c)]
+    _write_csv(out / F1_CSV, ["t_c", "t_iou", "f1_comb", "mf1_od", "mf1_de"], rows)
+    _save(f1_figure(ev, title), out / F1_PNG)
 
 
 def write_depth_error(ev: Evaluation, out: Path, title: str) -> None:

@@ -325,3 +325,23 @@ def test_stage_main_writes_metrics_and_refuses_bad_params(tmp_path, monkeypatch,
     assert "evaluate.bootstrap: unknown key(s) ['sample']" in capsys.readouterr().err
     assert stage.main(["--variant", "nope", "--params", str(params)]) == 2
     assert "unknown variant 'nope'" in capsys.readouterr().err
+
+
+def test_f1_heat_map_is_labelled_by_the_matching(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from pipeline.metrics.evaluate import run_evaluation
+    from pipeline.plots import f1_figure
+
+    gt = load_groundtruth(_curated(tmp_path), "test")
+    table = read_predictions(_predictions(tmp_path / "p.parquet"))
+    iou = run_evaluation(table, gt, has_depth=True, with_map=False)
+    centre = run_evaluation(table, gt, has_depth=True, with_map=False, matching="centre", centre_radius=(8.0, 0.5))
+    assert iou.centre_radius is None and "centre_radius" not in centre.summary   # evaluation.json unchanged
+    ax = f1_figure(iou, "v").axes[0]
+    assert ax.get_ylabel() == "IoU threshold t_IoU" and "t_IoU 0.50" in ax.get_legend().get_texts()[0].get_text()
+    plt.close("all")
+    ax = f1_figure(centre, "v").axes[0]
+    assert ax.get_ylabel() == "centre match (radius max(8 px, 0.5 x truth's larger side))"
+    assert list(ax.get_yticks()) == [] and ax.get_legend().get_texts()[0].get_text().endswith(", centre match")
+    plt.close("all")

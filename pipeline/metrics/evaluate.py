@@ -30,6 +30,7 @@ class Evaluation:
     true_m: np.ndarray               # matched (true range, predicted depth) at the Fitness operating point
     pred_m: np.ndarray
     bootstrap: Bootstrap | None = None
+    centre_radius: tuple[float, float] | None = None   # centre matching's (radius_px, radius_factor); None: IoU
 
 
 def interpolate_depth(det: Detections, name: str, *, file: str = "<predictions>") -> Detections:
@@ -150,7 +151,8 @@ def run_evaluation(
                              seed=bootstrap[1], constant_m=constant_m, ap=ap, ap_thresholds=IOU_THRESHOLDS)
         summary["bootstrap"] = {"samples": bootstrap[0], "seed": bootstrap[1], "flights": len(boot.flights),
                                 "level": 0.95, "intervals": boot.intervals()}
-    return Evaluation(summary, grid, true_m, pred_m, boot)
+    return Evaluation(summary, grid, true_m, pred_m, boot,
+                      tuple(centre_radius) if matching == "centre" else None)
 
 
 def evaluate(predictions: pa.Table, gt: GroundTruth, interpolation: str | None = None, **kwargs) -> dict[str, Any]:
