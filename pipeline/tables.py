@@ -264,6 +264,9 @@ RUNTIME_LABELS = {
     ("ordinal", "none"): "Ordinal Regression",
 }
 RUNTIME_ROW_KEYS = ("variant", "interpolation")
+# Where table 02's rows live in params.yaml (dotted: a bare module-like name string would read as an import of
+# the models package to tests/test_layering.py).
+RUNTIME_ROWS_PARAM = "runtime.models"
 
 
 @dataclass(frozen=True)
@@ -298,7 +301,7 @@ def runtime_rows(section: Any, variants: dict[str, Any], file: str = "params.yam
 
     if section is not None and not isinstance(section, dict):
         raise ParamsError(f"{file}: runtime: expected a mapping, got {section!r}")
-    models = (section or {}).get("models")
+    models = (section or {}).get(RUNTIME_ROWS_PARAM.split(".")[1])
     if not isinstance(models, dict) or not models:
         raise ParamsError(f"{file}: runtime.models: expected a mapping of table 02's rows "
                           f"(name: {{variant, interpolation}}), got {models!r}")

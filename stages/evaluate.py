@@ -1,7 +1,8 @@
 """DVC stage ``evaluate@<variant>``: the variant's predictions on params ``evaluate.split`` against the curated
 labels of the frames that were predicted (the split's shard manifest: quarantined frames left out) ->
 ``results/metrics/<variant>.json`` (DVC metrics, with 95 % flight-bootstrap intervals), ``results/plots/<variant>/``
-(DVC plots and PNGs, plus ``evaluation.json``: everything ``aotdepth evaluate --json`` prints, and every interval),
+(DVC plots and PNGs, plus ``evaluation.json``: byte for byte what ``aotdepth evaluate --variant <variant> --json``
+prints, every interval included; both run ``pipeline.metrics.stage``),
 ``results/bootstrap/<variant>.json`` (every resample's values, for paired comparisons). Variants listed in
 ``evaluate.interpolate_variants`` get every function of ``evaluate.interpolations`` evaluated too.
 """

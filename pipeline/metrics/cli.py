@@ -18,8 +18,8 @@ from pathlib import Path
 from pipeline.depthbins import LABELS
 from pipeline.metrics.evaluate import MATCHINGS
 
-HELP = ("evaluate a variant's predictions as the evaluate@ stage does: the split's predicted frames (shard manifest, "
-        "quarantined frames left out), params 'evaluate' defaults; COCO mAP, Fitness, MALE, confusion, intervals")
+HELP = ("the evaluate@ stage's evaluation of a variant's predictions, printed: the split's predicted frames (shard "
+        "manifest), params 'evaluate' defaults; mAP, Fitness, MALE, confusion, 95 % intervals")
 
 PARAMS = "params.yaml"
 CURATED = Path("data/curated")
