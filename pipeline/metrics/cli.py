@@ -19,7 +19,7 @@ from pipeline.depthbins import LABELS
 from pipeline.metrics.evaluate import MATCHINGS
 
 HELP = ("the evaluate@ stage's evaluation of a variant's predictions, printed: the split's predicted frames (shard "
-        "manifest), params 'evaluate' defaults; mAP, Fitness, MALE, confusion, 95 % intervals")
+        "manifest), params 'evaluate' defaults; mAP, Fitness, MALE, confusion, bootstrap intervals")
 
 PARAMS = "params.yaml"
 CURATED = Path("data/curated")
