@@ -10,13 +10,13 @@ import json
 import sys
 
 from pipeline.params import section
-from pipeline.sources.dispatch import SourceLinkError, fetch
+from pipeline.sources.dispatch import SourceLinkError, fetch, source_options
 
 
 def run(params: dict) -> None:
-    source = params.get("source")
+    source, out, opts = source_options(params)   # strict: unknown keys and mistyped values are refused
     try:
-        counts = fetch(source, params.get("out", "data/raw"), params.get(source) or {})
+        counts = fetch(source, out, opts)
     except SourceLinkError as exc:  # the link failed, not the input: exit 1, a re-run resumes
         print(f"stages.download: error: {exc}", file=sys.stderr)
         raise SystemExit(1) from None
