@@ -365,6 +365,7 @@ stages:
       - variants                  # the rows, and which variants trained with the detector frozen
       - profile
       - train.trainable
+      - runtime.models              # table 02's rows (name -> variant, interpolation)
     outs:
       - results/tables:
           cache: false
