@@ -1,5 +1,6 @@
 # The embedded default profile: a synthetic AOT tree, sized so that the whole pipeline (every variant) runs on a
-# 2-core CPU machine in well under an hour. profiles/paper.yaml records the paper's protocol.
+# 2-core CPU machine in about an hour (on a machine whose bare YOLOX-Tiny train step does 11.8 images/s; about
+# twice that where it does 4.5, see README). profiles/paper.yaml records the paper's protocol.
 
 # The profile applied to this file (written by `python -m pipeline.profiles`, e.g. paper); null: the embedded
 # default. REPORT.md names it.
@@ -98,8 +99,9 @@ shard:
   strict: false                   # true: any quarantined frame (missing/corrupt image) fails the stage
   workers: 1                      # processes writing shards (one shard each at a time); the bytes do not depend on it
 
-# train@<variant> (models/train.py): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU default: 2d_only
-# ~10 min (frames 512 x 432 letterboxed to 320, ~7 train images/s), each depth variant ~1 min from the 2d_only
+# train@<variant> (models/train.py, models/engine/): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU
+# default: 2d_only 3,968 images (frames 512 x 432 letterboxed to 320; 18 min at 2.7-3.9 images/s on a 2-core
+# machine whose bare step does 4.5), each depth variant one epoch of head-only steps (~2 min) from the 2d_only
 # checkpoint. A variant's `train:` block overrides keys of this section.
 train:
   input_size: 320            # square letterbox side (multiple of 32); synthetic frames 512 x 432 -> 320 x 270
