@@ -24,9 +24,6 @@ stages:
       - pipeline/hashing.py
       - pipeline/sources
       - pipeline/aot
-      - pipeline/hashing.py
-      - pipeline/errors.py
-      - pipeline/params.py
     params:
       - download
     outs:
@@ -48,9 +45,6 @@ stages:
       - pipeline/curation/columnar.py
       - pipeline/curation/downloaded.py
       - pipeline/curation/tables.py
-      - pipeline/sources/manifest.py
-      - pipeline/errors.py
-      - pipeline/params.py
       - data/raw/manifest.parquet   # stands for the ground truth and valid-encounters files
     params:
       - ingest
@@ -70,7 +64,6 @@ stages:
       - pipeline/curation/__init__.py
       - pipeline/curation/rules.py
       - pipeline/curation/tables.py
-      - pipeline/params.py
       - data/interim/frames.parquet
       - data/interim/objects.parquet
     params:
@@ -90,7 +83,6 @@ stages:
       - pipeline/curation/__init__.py
       - pipeline/curation/subsample.py
       - pipeline/curation/tables.py
-      - pipeline/params.py
       - data/interim/frames.parquet
       - data/interim/objects_fixed.parquet
     params:
@@ -113,11 +105,8 @@ stages:
       - pipeline/aot
       - pipeline/curation/split.py
       - pipeline/curation/divergence.py
-      - pipeline/curation/tables.py
       - pipeline/depthbins.py
       - pipeline/aot/classes.py
-      - pipeline/errors.py
-      - pipeline/params.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
     params:
@@ -139,9 +128,6 @@ stages:
       - pipeline/hashing.py
       - pipeline/shards
       - pipeline/aot/layout.py
-      - pipeline/hashing.py
-      - pipeline/errors.py
-      - pipeline/params.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/splits.csv
@@ -170,11 +156,7 @@ stages:
       - pipeline/curation/__init__.py
       - pipeline/curation/divergence.py
       - pipeline/aot/classes.py
-      - pipeline/shards
       - pipeline/aot/layout.py
-      - pipeline/hashing.py
-      - pipeline/errors.py
-      - pipeline/params.py
       - data/curated/objects.parquet      # placeholder boxes per distance bin
       - data/shards/train/manifest.json   # the manifests change whenever a shard does
       - data/shards/val/manifest.json
@@ -228,7 +210,6 @@ stages:
         - pipeline/predictions.py
         - stages/__init__.py
         - pipeline/__init__.py
-        - pipeline/params.py
         - pipeline/errors.py
         - pipeline/shards          # reads the val/test shards
         - pipeline/aot
@@ -256,7 +237,6 @@ stages:
         - pipeline/interpolation.py
         - stages/__init__.py
         - pipeline/__init__.py
-        - pipeline/params.py
         - pipeline/errors.py
         - pipeline/shards          # reads the test frame it times
         - pipeline/aot
