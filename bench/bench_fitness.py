@@ -70,33 +70,32 @@ def main() -> None:
     print(f"Fitness {grid.fitness:.4f} at t_c {grid.t_c[k]:.2f}, t_IoU {grid.t_iou[t]:.2f}; MALE {err:.1f} m")
 
     # The whole evaluate path without COCO mAP: predictions table -> arrays -> grid -> summary dict.
-    import pyarrow as pa
-
     keys = tuple(f"part1_{'0' * 32}_{i:06d}" for i in range(args.frames))
-    order = np.argsort(gf, kind="stable")
-    gt = GroundTruth("test", keys, np.full(args.frames, 2448), np.full(args.frames, 2048), gf[order], gb[order],
-                     gl[order], gr[order])
-    table = pa.table({"key": [keys[i] for i in df], "x": db[:, 0], "y": db[:, 1], "w": db[:, 2], "h": db[:, 3],
-                      "score": ds, "class": [CLASSES[i] for i in dl], "depth_m": dd,
-                      "depth_probs": pa.nulls(len(ds), pa.list_(pa.float64()))}, schema=SCHEMA)
+    gt, table = _evaluation_inputs(keys, gf, gl, gb, gr, df, dl, db, ds, dd)
     t0 = time.perf_counter()
     res = run_evaluation(table, gt, with_map=False).summary
     print(f"evaluate() without mAP, table to summary: {time.perf_counter() - t0:.3f} s "
           f"(Fitness {res['fitness']:.4f}, MALE {res['male']:.1f} m)")
 
 
-def bench_bootstrap(args) -> None:
+def _evaluation_inputs(keys, gf, gl, gb, gr, df, dl, db, ds, dd):
+    """The synthetic arrays as the evaluate path takes them: a GroundTruth and a predictions table."""
     import pyarrow as pa
 
-    gf, gl, gb, gr, df, dl, db, ds, dd = synthetic(args.frames, args.detections)
-    # frames i belong to flight i * flights // frames (AOT's flights are runs of consecutive frames)
-    keys = tuple(f"part1_{i * args.flights // args.frames:032d}_{i:06d}" for i in range(args.frames))
     order = np.argsort(gf, kind="stable")
-    gt = GroundTruth("test", keys, np.full(args.frames, 2448), np.full(args.frames, 2048), gf[order], gb[order],
-                     gl[order], gr[order])
+    n = len(keys)
+    gt = GroundTruth("test", keys, np.full(n, 2448), np.full(n, 2048), gf[order], gb[order], gl[order], gr[order])
     table = pa.table({"key": [keys[i] for i in df], "x": db[:, 0], "y": db[:, 1], "w": db[:, 2], "h": db[:, 3],
                       "score": ds, "class": [CLASSES[i] for i in dl], "depth_m": dd,
                       "depth_probs": pa.nulls(len(ds), pa.list_(pa.float64()))}, schema=SCHEMA)
+    return gt, table
+
+
+def bench_bootstrap(args) -> None:
+    gf, gl, gb, gr, df, dl, db, ds, dd = synthetic(args.frames, args.detections)
+    # frames i belong to flight i * flights // frames (AOT's flights are runs of consecutive frames)
+    keys = tuple(f"part1_{i * args.flights // args.frames:032d}_{i:06d}" for i in range(args.frames))
+    gt, table = _evaluation_inputs(keys, gf, gl, gb, gr, df, dl, db, ds, dd)
     t0 = time.perf_counter()
     point = run_evaluation(table, gt, has_depth=True)
     t1 = time.perf_counter()
