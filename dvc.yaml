@@ -191,7 +191,24 @@ stages:
         - pipeline/depthbins.py    # bin targets and decoding
         - pipeline/hashing.py
         - pipeline/profiles.py     # merges a variant's train overrides
+        - pipeline/metrics/__init__.py      # validation after epochs (models/engine/validation.py): the
+        - pipeline/metrics/evaluate.py      # evaluation modules it imports, by file, so that a change of the
+        - pipeline/metrics/ap.py            # report-only modules (stage.py, the CLI) re-runs no training
+        - pipeline/metrics/bootstrap.py
+        - pipeline/metrics/coco.py
+        - pipeline/metrics/detections.py
+        - pipeline/metrics/fitness.py
+        - pipeline/metrics/groundtruth.py
+        - pipeline/metrics/predicted.py
+        - pipeline/metrics/male.py
+        - pipeline/metrics/matching.py
+        - pipeline/predictions.py
+        - pipeline/interpolation.py
         - data/shards/train/manifest.json   # stands for the train shards
+        - data/shards/val/manifest.json     # train.val_split's shards (the curves' val metrics)
+        - data/curated/frames.parquet       # ... and their labels
+        - data/curated/objects.parquet
+        - data/curated/splits.csv
         - ${item.train_dep}                 # the init checkpoint folder of depth variants (2d_only: the manifest)
       params:
         - train
@@ -199,6 +216,13 @@ stages:
       outs:
         - results/checkpoints/${key}:
             persist: true                   # an interrupted run resumes from last.pt
+      metrics:
+        - results/curves/${key}/metrics.json:   # dvclive: the last epoch's losses, lr, val metrics (dvc exp show)
+            cache: false
+      plots:
+        - results/curves/${key}/plots/metrics:  # dvclive: one TSV per curve, x = epoch
+            cache: false
+            x: step
   predict:
     foreach: ${variants}
     do:

@@ -132,6 +132,10 @@ train:
   launcher: python           # runs `<launcher> -m stages.train`: python (one process) or e.g. "torchrun --standalone
                              # --nproc_per_node 2" (DDP over 2 GPUs; batch stays the global batch)
   dist_timeout_s: 600        # a DDP collective waiting longer than this fails the run (a dead rank never hangs it)
+  val_split: val             # after epochs, rank 0 scores the EMA weights on this split (predict's defaults, IoU
+                             # matching, the paper's grid; models/engine/validation.py): the val mAP/Fitness/MALE of
+                             # results/curves/<variant> (dvclive). null: no validation. Weights do not depend on it
+  val_every: 1               # validate after every N-th epoch (and always after the last)
 
 # predict@<variant> (models/predict.py): score = objectness x class probability; class-aware NMS.
 predict:
@@ -139,7 +143,8 @@ predict:
   nms_iou: 0.65
   max_detections: 100        # per frame (COCO maxDets)
   batch: 8
-  splits: [val, test]
+  splits: [test]             # the splits written to results/predictions/<variant>/; the val scores of each variant
+                             # are in its training curves (train.val_split); add val here to evaluate on val
   device: auto               # auto | cpu | cuda | cuda:N (fp32 everywhere: evaluation does not depend on it)
 
 # runtime@<name> (models/runtime.py): batch 1, median after warm-up (CUDA events on a GPU).

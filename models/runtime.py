@@ -23,7 +23,7 @@ from models.decode import make_anchors
 from models.engine.device import DeviceError, Timer, resolve_device
 from models.info import CONVENTION, count_gflops
 from models.network.yolox import count_parameters
-from models.predict import PredictConfig, postprocess
+from models.predict import PredictConfig, memory_format_of, postprocess
 
 RUNTIME_PRECISIONS = ("auto", "fp32", "fp16")
 
@@ -108,7 +108,7 @@ def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, 
         model = model.half()
     frame = image if image is not None else np.full((cfg.input_size, cfg.input_size), 114, np.uint8)
     batch = collate([letterbox(frame, object_labels({}), cfg.input_size, resize=cfg.resize)], ["bench"])
-    x = batch.images.to(dev, torch.float16 if half else torch.float32)
+    x = batch.images.to(dev, torch.float16 if half else torch.float32, memory_format=memory_format_of(model))
     timer = Timer(dev)
     inference_ms = _median_ms(lambda: model(x), runs, warmup, timer)
     raw = model(x)

@@ -78,8 +78,13 @@ def input_fingerprint(variant, train_shards: str | Path, coco_weights: str | Non
 
 
 def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coco_weights: str | None = None,
-                  resume: bool = True, progress: bool = True, stop_after_epochs: int | None = None) -> dict[str, Any]:
+                  resume: bool = True, progress: bool = True, stop_after_epochs: int | None = None,
+                  curated: str | Path | None = None, curves_dir: str | Path | None = None) -> dict[str, Any]:
     """Train one registry variant on a split's shards into ``out_dir`` (last.pt + train_summary.json).
+
+    ``curated``: the curated labels folder; with ``train.val_split`` set, the EMA weights are scored on that
+    split's shards (beside ``train_shards``) after epochs (models.engine.validation). ``curves_dir``: the dvclive
+    training curves (models.engine.curves).
 
     Under torchrun (RANK / WORLD_SIZE set) this is one rank of a DistributedDataParallel job: the process group is
     made here and torn down at the end; only rank 0 writes.
@@ -102,10 +107,16 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
             # a fresh depth head starts at the codec's prior depth (350 m) instead of an encoding's zero
             with torch.no_grad():
                 model.head.depth_pred.bias.copy_(codec.initial_bias().expand_as(model.head.depth_pred.bias))
+        validate = None
+        if curated is not None and world.is_main:
+            from models.engine.validation import make_validator
+
+            validate = make_validator(cfg.val_split, Path(train_shards).parent, curated, input_size=cfg.input_size,
+                                      resize=cfg.resize, codec=codec)
         summary = fit(model, shard_source(str(train_shards), cfg.seed), cfg, out_dir, codec=codec,
                       w_de=variant.w_de, extra_fingerprint=input_fingerprint(variant, train_shards, coco_weights),
                       resume=resume, init_report=init_report, progress=progress, world=world,
-                      stop_after_epochs=stop_after_epochs)
+                      stop_after_epochs=stop_after_epochs, validate=validate, curves_dir=curves_dir)
         summary = {"variant": variant.name, "world_size": world.size, **summary}
         if world.is_main:
             Path(out_dir, "train_summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")

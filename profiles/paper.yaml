@@ -32,6 +32,8 @@ train:
   channels_last: true
   sync_bn: true              # 7 images per GPU: BatchNorm statistics over the global batch of 14
   launcher: torchrun --standalone --nproc_per_node 2
+  val_every: 5               # the val curve after epochs 5, 10 and 15 (rank 0 scores the whole val split ...)
+  dist_timeout_s: 3600       # ... while the other ranks wait at the epoch's barrier: allow for it
 predict:
   device: auto
 runtime:

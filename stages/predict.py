@@ -23,17 +23,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
     args = parser.parse_args(argv)
     from models.predict import PredictConfig, load_for_inference, predict_split
-    from models.train import set_threads
+    from models.engine.device import set_cpu_threads
     from models.variants import build_codec, get_variant
 
     try:
         variant = get_variant(args.variant, args.params)
         predict = load_params(args.params).get("predict") or {}
         cfg = PredictConfig.from_params(predict, variant.train, file=args.params)
-        splits = predict.get("splits", ["val", "test"])
+        splits = predict.get("splits", ["test"])
         if not isinstance(splits, list) or not all(isinstance(s, str) for s in splits):
             raise ValueError(f"{args.params}: predict.splits: expected a list of split names, got {splits!r}")
-        set_threads()
+        set_cpu_threads()
         checkpoint = CHECKPOINTS / variant.name / "last.pt"
         if not checkpoint.exists():
             raise ValueError(f"{checkpoint}: no checkpoint (run train@{variant.name} first)")

@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from models.predict import PredictConfig, load_for_inference
     from models.runtime import RuntimeConfig, benchmark, write_runtime
-    from models.train import set_threads
+    from models.engine.device import set_cpu_threads
     from models.variants import build_codec, get_variant
     from pipeline.shards.reader import iter_samples
 
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
         variant = get_variant(args.variant, args.params)
         runtime = RuntimeConfig.from_params(params.get("runtime"), file=args.params)
         cfg = PredictConfig.from_params(params.get("predict"), variant.train, file=args.params)
-        set_threads()
+        set_cpu_threads()
         checkpoint = CHECKPOINTS / variant.name / "last.pt"
         if not checkpoint.exists():
             raise ValueError(f"{checkpoint}: no checkpoint (run train@{variant.name} first)")

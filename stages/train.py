@@ -1,7 +1,9 @@
 """DVC stage ``train@<variant>``: train one variant of params.yaml ``variants`` on ``data/shards/train``.
 
-Writes ``results/checkpoints/<variant>/last.pt`` (after every epoch; an interrupted run resumes from it) and
-``train_summary.json`` (per-epoch mean losses, what the init loaded).
+Writes ``results/checkpoints/<variant>/last.pt`` (after every epoch; an interrupted run resumes from it),
+``train_summary.json`` (per-epoch mean losses, learning rate, val metrics, what the init loaded) and the dvclive
+training curves ``results/curves/<variant>/`` (per-epoch losses, learning rate, val mAP/Fitness/MALE of the EMA
+weights on params ``train.val_split``).
 
 One GPU (or the CPU): ``python -m stages.train --variant 2d_only``. N GPUs on one machine (DistributedDataParallel;
 ``train.batch`` is the global batch): ``torchrun --standalone --nproc_per_node N -m stages.train --variant
@@ -18,7 +20,9 @@ from pathlib import Path
 from pipeline.errors import AOTFormatError
 
 SHARDS = Path("data/shards")
+CURATED = Path("data/curated")
 CHECKPOINTS = Path("results/checkpoints")
+CURVES = Path("results/curves")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,7 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         variant = get_variant(args.variant, args.params)
         summary = train_variant(variant, SHARDS / "train", CHECKPOINTS / variant.name,
-                                coco_weights=args.coco_weights, resume=not args.no_resume)
+                                coco_weights=args.coco_weights, resume=not args.no_resume, curated=CURATED,
+                                curves_dir=CURVES / variant.name)
     except (AOTFormatError, ValueError) as exc:  # bad params, device or data: one clear line
         if not getattr(exc, "rank_reported", False):
             print(f"{where}: error: {exc}", file=sys.stderr)

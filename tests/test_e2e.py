@@ -139,6 +139,10 @@ def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo, params):
         epochs = (spec.get("train") or {}).get("epochs", params["train"]["epochs"])
         assert summary["epochs_done"] == epochs and len(summary["history"]) == epochs, name
         assert all(math.isfinite(epoch["total"]) for epoch in summary["history"]), f"{name}: a non-finite loss"
+        curve = _json(smoke_repo, f"results/curves/{name}/metrics.json")   # dvclive: the last epoch's values
+        assert curve["step"] == epochs and curve["train"]["loss"]["total"] == summary["history"][-1]["total"]
+        _fraction(curve["val"]["map"], "val/map", f"results/curves/{name}")
+        assert ("fitness" in curve["val"]) == (spec["depth"] is not None), name
         preds = pq.read_table(smoke_repo / "results/predictions" / name / "test.parquet")
         assert preds.column_names[:3] == ["key", "x", "y"]
         m = _json(smoke_repo, where)
@@ -162,6 +166,16 @@ def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo, params):
                 _fraction(r["fitness"], f"interpolation.{fn}.fitness", where)
         else:
             assert "interpolation" not in m, where
+
+
+def test_dvc_sees_the_training_curves_as_metrics_and_plots(smoke_repo, params):
+    metrics = json.loads(_dvc(smoke_repo, "metrics", "show", "--json").stdout)
+    files = {f for rev in metrics.values() for f in rev["data"]}
+    assert {f"results/curves/{name}/metrics.json" for name in params["variants"]} <= files
+    plots = json.loads(_dvc(smoke_repo, "plots", "show", "--json", "--split").stdout)
+    assert not plots.get("errors"), plots["errors"]
+    for name in params["variants"]:
+        assert f"results/curves/{name}/plots/metrics/val/map.tsv" in plots["data"], name
 
 
 def test_curation_outputs_account_for_every_record(smoke_repo):

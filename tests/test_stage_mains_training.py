@@ -36,19 +36,23 @@ def shards(tmp_path_factory):
     tree = make_tree(root)
     shard_dataset(tree["curated"], tree["raw"], root / "shards",
                   ShardOptions(samples_per_shard=4, bytes_per_shard=10**9, parquet_row_group_size=3))
-    return root / "shards"
+    return root / "shards", Path(tree["curated"])
 
 
 @pytest.fixture
 def project(tmp_path, shards, monkeypatch):
-    """A project folder: data/shards copied in, params.yaml tiny; the stages run in it (their paths are relative)."""
+    """A project folder: data/shards and data/curated copied in, params.yaml tiny; the stages run in it (their
+    paths are relative)."""
     params = _params(tmp_path)
-    shutil.copytree(shards, tmp_path / "data" / "shards")
+    shutil.copytree(shards[0], tmp_path / "data" / "shards")
+    shutil.copytree(shards[1], tmp_path / "data" / "curated")
     monkeypatch.chdir(tmp_path)
     # the stages take every core; tiny tensors on shared cores run far faster on one thread
+    import models.engine.device
     import models.train
 
     monkeypatch.setattr(models.train, "set_threads", lambda world=None: 1)
+    monkeypatch.setattr(models.engine.device, "set_cpu_threads", lambda local_world_size=1: 1)
     return params
 
 
@@ -60,6 +64,14 @@ def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
     summary = json.loads(Path("results/checkpoints/2d_only/train_summary.json").read_text())
     assert ckpt.exists() and summary["epochs_done"] == 2 and summary["iters_per_epoch"] == 4  # 15 frames / 4
     assert summary["world_size"] == 1 and len(summary["history"]) == 2
+    # the dvclive curves: one row per epoch of every loss term, the learning rate and the val metrics
+    curves = Path("results/curves/2d_only")
+    last = json.loads((curves / "metrics.json").read_text())
+    assert last["step"] == 2 and set(last["train"]["loss"]) == {"total", "iou", "obj", "cls", "l1", "de"}
+    assert last["val"]["map"] == summary["history"][-1]["val"]["map"] and "fitness" not in last["val"]
+    lr = (curves / "plots/metrics/train/lr.tsv").read_text().splitlines()
+    assert lr[0] == "step\tlr" and [r.split("\t")[0] for r in lr[1:]] == ["1", "2"]
+    assert (curves / "plots/metrics/val/map50.tsv").read_text().count("\n") == 3
 
     assert predict.main(["--variant", "2d_only"]) == 0
     from pipeline.predictions import read_predictions

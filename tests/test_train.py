@@ -4,6 +4,7 @@ initialisation from a 2D-only checkpoint."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -88,6 +89,54 @@ def test_checkpoint_resumes_to_identical_weights(tmp_path):
         for k in a[part]:
             assert torch.equal(a[part][k], b[part][k]), (part, k)
     assert a["history"] == b["history"]
+
+
+def _scored_by_inference(samples):
+    """A validator that runs real inference (eval mode, no grad) on ``samples`` and reports a number of it."""
+    from models.predict import PredictConfig, predict_samples
+
+    def validate(model):
+        rows = list(predict_samples(model, samples, PredictConfig(input_size=SIZE, batch=2), progress=False))
+        return {"map": float(len(rows)), "fitness": None}
+    return validate
+
+
+def test_validation_and_curves_change_no_weight_and_survive_a_resume(tmp_path):
+    samples = blob_samples(4, seed=2)
+    cfg = _cfg(val_every=1)
+    torch.manual_seed(0)
+    plain = build_yolox()
+    fit(plain, list_source(samples, cfg.seed), cfg, tmp_path / "plain", progress=False)
+
+    torch.manual_seed(0)
+    validated = build_yolox()
+    fit(validated, list_source(samples, cfg.seed), cfg, tmp_path / "a", progress=False,
+        validate=_scored_by_inference(samples), curves_dir=tmp_path / "curves_a")
+    torch.manual_seed(0)
+    fit(build_yolox(), list_source(samples, cfg.seed), cfg, tmp_path / "b", progress=False, stop_after_epochs=1,
+        validate=_scored_by_inference(samples), curves_dir=tmp_path / "curves_b")
+    fit(build_yolox(), list_source(samples, cfg.seed), cfg, tmp_path / "b", progress=False,
+        validate=_scored_by_inference(samples), curves_dir=tmp_path / "curves_b")
+
+    a, p = load_checkpoint(tmp_path / "a" / "last.pt"), load_checkpoint(tmp_path / "plain" / "last.pt")
+    for part in ("model", "ema"):
+        for k in a[part]:
+            assert torch.equal(a[part][k], p[part][k]), (part, k)
+    assert [h["val"] for h in a["history"]] and all("val" not in h for h in p["history"])
+    assert all(h["lr"] > 0 for h in a["history"])
+    files = sorted(f.relative_to(tmp_path / "curves_a") for f in (tmp_path / "curves_a").rglob("*") if f.is_file())
+    assert Path("plots/metrics/val/map.tsv") in files and Path("plots/metrics/val/fitness.tsv") not in files
+    for f in files:   # a resumed run's curves are byte for byte the uninterrupted run's
+        assert (tmp_path / "curves_a" / f).read_bytes() == (tmp_path / "curves_b" / f).read_bytes(), f
+
+
+def test_validation_runs_every_nth_epoch_and_after_the_last():
+    from models.engine.loop import _validates
+
+    cfg = _cfg(epochs=5, val_every=2)
+    assert [e for e in range(1, 6) if _validates(e, cfg)] == [2, 4, 5]
+    with pytest.raises(Exception, match="val_every"):
+        TrainConfig.from_params({"val_every": 0})
 
 
 def test_a_different_config_starts_over(tmp_path):

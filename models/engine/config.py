@@ -13,7 +13,8 @@ from pipeline.params import ParamsError, config_from_section
 
 # Settings that decide where and how fast a run goes, not what it computes: a checkpoint resumes across them
 # (another device, more workers, another launcher). Precision stays in the fingerprint: it changes the numbers.
-NOT_FINGERPRINTED = ("device", "workers", "launcher", "dist_timeout_s")
+# Validation only reads the weights: it changes no update (tested), so a checkpoint resumes across it too.
+NOT_FINGERPRINTED = ("device", "workers", "launcher", "dist_timeout_s", "val_split", "val_every")
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,8 @@ class TrainConfig:
     sync_bn: bool = False         # SyncBatchNorm across ranks (CUDA only)
     launcher: str = "python"      # dvc.yaml runs `<launcher> -m stages.train` (e.g. torchrun ...)
     dist_timeout_s: float = 600.0  # a collective waiting longer than this fails the run
+    val_split: str | None = "val"  # scored after epochs (models.engine.validation) for the curves; None: never
+    val_every: int = 1            # validate after every N-th epoch (and always after the last)
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any] | None, *, file: str = "params.yaml") -> "TrainConfig":
@@ -52,6 +55,7 @@ class TrainConfig:
             (0 <= cfg.no_aug_epochs <= cfg.epochs, "no_aug_epochs must be in [0, epochs]"),
             (cfg.warmup_epochs >= 0, "warmup_epochs must be >= 0"),
             (cfg.dist_timeout_s > 0, "dist_timeout_s must be > 0"),
+            (cfg.val_every >= 1, "val_every must be >= 1"),
             (cfg.trainable in TRAINABLE, f"trainable must be one of {TRAINABLE}"),
             (cfg.resize in RESIZE_MODES, f"resize must be one of {RESIZE_MODES}"),
             (cfg.precision in PRECISIONS, f"precision must be one of {PRECISIONS}"),

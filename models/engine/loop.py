@@ -13,7 +13,7 @@ import math
 import random
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -26,6 +26,7 @@ from models.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from models.data import SampleSource
 from models.decode import make_anchors
 from models.engine.config import TrainConfig, fingerprinted
+from models.engine.curves import write_curves
 from models.engine.device import Precision, images_to_device, resolve_device, to_device
 from models.engine.distributed import World, barrier, padded_epoch_length, same_on_all_ranks
 from models.engine.ema import ModelEMA, unwrap
@@ -75,9 +76,15 @@ def _wrap_ddp(model: nn.Module, cfg: TrainConfig, device: torch.device, world: W
 def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str | Path, *, codec: Any = None,
         w_de: float = 0.0, extra_fingerprint: Mapping[str, Any] | None = None, resume: bool = True,
         init_report: Mapping[str, Any] | None = None, progress: bool = True,
-        stop_after_epochs: int | None = None, world: World | None = None) -> dict[str, Any]:
+        stop_after_epochs: int | None = None, world: World | None = None,
+        validate: Callable[[nn.Module], dict[str, Any]] | None = None,
+        curves_dir: str | Path | None = None) -> dict[str, Any]:
     """Train ``model`` in place (it ends on the training device); rank 0 writes ``out_dir/last.pt`` after every
     epoch. Returns the summary.
+
+    ``validate``: scores the EMA weights (models.engine.validation) after every ``cfg.val_every``-th epoch and the
+    last, on rank 0; its values go into the epoch's history entry (``val``). ``curves_dir``: rank 0 rewrites the
+    dvclive training curves there from the history after every epoch (models.engine.curves).
 
     An unfinished checkpoint with the same fingerprint is resumed; a finished or different one is replaced (DVC
     only re-runs a stage when its inputs changed). ``stop_after_epochs`` simulates an interruption (tests).
@@ -166,9 +173,15 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
                     bar.set_postfix({k: f"{values[k]:.3f}" for k in LOSS_KEYS if k != "de" or codec is not None}
                                     | {"lr": f"{lr:.2e}"}, refresh=False)
                 bar.update(1)
-            # rank 0's mean losses (each rank sees its own share of the batch)
-            history.append({"epoch": epoch + 1, "iterations": n_iter,
-                            **{k: sums[k] / max(n_iter, 1) for k in LOSS_KEYS}})
+            # rank 0's mean losses (each rank sees its own share of the batch), the epoch's last learning rate
+            entry = {"epoch": epoch + 1, "iterations": n_iter, **{k: sums[k] / max(n_iter, 1) for k in LOSS_KEYS},
+                     "lr": lr if n_iter else None}
+            if validate is not None and world.is_main and _validates(epoch + 1, cfg):
+                entry["val"] = validate(ema.ema)
+                if progress:
+                    print(f"epoch {epoch + 1}/{cfg.epochs}: val " + ", ".join(
+                        f"{k} {'--' if v is None else format(v, '.4f')}" for k, v in entry["val"].items()))
+            history.append(entry)
             if world.is_main:
                 save_checkpoint(ckpt_path, {
                     "fingerprint": fp, "epoch": epoch + 1, "iteration": (epoch + 1) * iters_per_epoch,
@@ -176,6 +189,8 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
                     "optimizer": optimizer.state_dict(), "scaler": precision.state_dict(), "rng": _rng_state(),
                     "history": history, "network": asdict(unwrap(model).config), "init": dict(init_report or {}),
                 })
+                if curves_dir is not None:
+                    write_curves(curves_dir, history)
             barrier(world)
     except BaseException as exc:
         if world.distributed:
@@ -193,6 +208,11 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
         "images_per_epoch": source.num_samples, "input_size": cfg.input_size, "batch": cfg.batch,
         "history": history, "init": dict(init_report or {}),
     }
+
+
+def _validates(epoch: int, cfg: TrainConfig) -> bool:
+    """Validation after every ``val_every``-th epoch and always after the last one."""
+    return epoch == cfg.epochs or epoch % cfg.val_every == 0
 
 
 def _cpu(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:

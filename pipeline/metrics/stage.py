@@ -26,6 +26,7 @@ from pipeline.errors import AOTFormatError
 from pipeline.metrics.config import EvaluateConfig
 from pipeline.metrics.evaluate import MATCHINGS, Evaluation, run_evaluation
 from pipeline.metrics.groundtruth import GroundTruth, load_groundtruth
+from pipeline.metrics.predicted import predicted_groundtruth
 from pipeline.metrics.male import male
 from pipeline.plots import write_plots
 from pipeline.predictions import read_predictions
@@ -43,19 +44,6 @@ class VariantResult:
     metrics: dict[str, Any]
     evaluation: Evaluation
     bootstrap: dict[str, Any] | None = None   # results/bootstrap/<variant>.json
-
-
-def predicted_groundtruth(curated: Path, shards_dir: Path, split: str) -> tuple[GroundTruth, int]:
-    """(ground truth of the predicted frames, number of quarantined frames left out)."""
-    manifest = read_manifest(shards_dir / split)
-    quarantined = {q["key"] for q in manifest.get("quarantined") or []}
-    gt = load_groundtruth(curated, split, exclude=quarantined)
-    if len(gt.keys) != int(manifest["samples"]):
-        raise AOTFormatError(
-            f"split {split!r}: {len(gt.keys)} curated frames less {len(quarantined)} quarantined, but the shard "
-            f"manifest has {manifest['samples']} samples (shards and curated labels disagree: rerun the shard stage)",
-            file=str(shards_dir / split / "manifest.json"))
-    return gt, len(quarantined)
 
 
 @dataclass(frozen=True)
