@@ -6,6 +6,7 @@ bucket; ``local`` verifies a copy in place -- one dispatch, :func:`pipeline.sour
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
@@ -24,9 +25,12 @@ def run(params: dict) -> None:
         print(json.dumps(counts, sort_keys=True))
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.download", description=__doc__.splitlines()[0])
+    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
+    args = parser.parse_args(argv)
     try:
-        run(section("download"))
+        run(section("download", args.params))
     except (ValueError, FileExistsError) as exc:
         print(f"stages.download: error: {exc}", file=sys.stderr)
         return 2

@@ -2,21 +2,30 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from pipeline.curation.rules import apply_rules, counts_by_action, counts_by_rule, fix_labels_options
 from pipeline.curation.tables import CURATED_OBJECTS, FRAMES, LABEL_FIXES, OBJECTS, read_table, write_metrics, write_table
-from pipeline.params import section
+from pipeline.errors import AOTFormatError
+from pipeline.params import ParamsError, section
 
 FRAMES_IN, OBJECTS_IN = "data/interim/frames.parquet", "data/interim/objects.parquet"
 OBJECTS_OUT, FIXES_OUT = "data/interim/objects_fixed.parquet", "data/curated/label_fixes.parquet"
 METRICS = "data/curated/fix_labels_metrics.json"
 
 
-def main(params_path: str = "params.yaml") -> int:
-    opts = fix_labels_options(section("fix_labels", params_path), params_path)
-    objects = read_table(OBJECTS_IN, OBJECTS)
-    fixed, audit = apply_rules(objects, read_table(FRAMES_IN, FRAMES), opts)
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.fix_labels", description=__doc__.splitlines()[0])
+    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
+    args = parser.parse_args(argv)
+    try:
+        opts = fix_labels_options(section("fix_labels", args.params), args.params)
+        objects = read_table(OBJECTS_IN, OBJECTS)
+        fixed, audit = apply_rules(objects, read_table(FRAMES_IN, FRAMES), opts)
+    except (AOTFormatError, ParamsError) as exc:
+        print(f"fix_labels: error: {exc}", file=sys.stderr)
+        return 2
     write_table(OBJECTS_OUT, fixed, CURATED_OBJECTS)
     write_table(FIXES_OUT, audit, LABEL_FIXES)
     by_rule = counts_by_rule(audit)
@@ -25,7 +34,6 @@ def main(params_path: str = "params.yaml") -> int:
     write_metrics(METRICS, metrics)
     print(f"fix_labels: {metrics['fixed']} fixed, {metrics['flagged']} flagged of {fixed.num_rows} objects")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -7,13 +7,14 @@ ingested whole, with a note.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
 from pipeline.curation.ingest import ingest, ingest_options
 from pipeline.curation.tables import write_metrics
 from pipeline.errors import AOTFormatError
-from pipeline.params import section
+from pipeline.params import ParamsError, section
 from pipeline.sources.manifest import MANIFEST_NAME
 
 RAW, OUT = "data/raw", "data/interim"
@@ -30,13 +31,16 @@ def manifest_to_match(match_manifest: bool) -> str | None:
     return MANIFEST
 
 
-def main(params_path: str = "params.yaml") -> int:
-    p = ingest_options(section("ingest", params_path), params_path)
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m stages.ingest", description=__doc__.splitlines()[0])
+    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
+    args = parser.parse_args(argv)
     try:
+        p = ingest_options(section("ingest", args.params), args.params)
         metrics = ingest(RAW, OUT, partial=p.partial, strict=p.strict, box_tolerance_px=p.box_tolerance_px,
                          batch_bytes=int(p.batch_mib * 2**20), manifest=manifest_to_match(p.match_manifest),
                          workers=p.workers, progress=True)
-    except AOTFormatError as exc:
+    except (AOTFormatError, ParamsError) as exc:
         print(f"ingest: error: {exc}", file=sys.stderr)
         return 2
     write_metrics(METRICS, metrics)

@@ -61,7 +61,7 @@ def run_curation() -> None:
     from stages import fix_labels, ingest, split, subsample
 
     for stage in (ingest, fix_labels, subsample, split):
-        assert stage.main() == 0, stage.__name__
+        assert stage.main([]) == 0, stage.__name__
 
 
 def test_curation_mains_account_for_every_record(work: Path):
@@ -113,8 +113,25 @@ def test_a_typo_in_a_curation_section_is_refused(work: Path, capsys):
     params = yaml.safe_load((work / "params.yaml").read_text())
     params["fix_labels"]["glitch_rate_mp"] = 300
     (work / "params.yaml").write_text(yaml.safe_dump(params))
-    with pytest.raises(ParamsError, match="fix_labels.*glitch_rate_mp"):
-        fix_labels.main()
+    assert fix_labels.main([]) == 2   # one line naming the file, the section and the key; no traceback
+    err = capsys.readouterr().err
+    assert err.startswith("fix_labels: error: ") and "glitch_rate_mp" in err and err.count("\n") == 1
+
+
+STAGES = ("download", "ingest", "fix_labels", "subsample", "split", "shard", "histograms", "train", "predict",
+          "evaluate", "runtime", "tables")
+
+
+@pytest.mark.parametrize("name", STAGES)
+def test_every_stage_answers_help_without_running(name, tmp_path, monkeypatch, capsys):
+    import importlib
+
+    monkeypatch.chdir(tmp_path)   # an empty folder: a stage that ran would fail or write here
+    with pytest.raises(SystemExit) as done:
+        importlib.import_module(f"stages.{name}").main(["--help"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: python -m stages.{name}")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_subsample_and_split_options_are_strict_and_equal_params_yaml():
