@@ -187,6 +187,41 @@ def _bootstrap_line(metrics: dict[str, dict], bootstrap: dict[str, dict]) -> str
             "(`results/bootstrap/<variant>.json`, params `evaluate.bootstrap`).")
 
 
+def _value(curve: dict, name: str, epoch: int, kind: str) -> str:
+    v = dict(curve.get(name, [])).get(epoch)
+    if v is None:
+        return "--"
+    return {"pct": f"{100 * v:.1f} %", "m": f"{v:.1f} m", "lr": f"{v:.2e}"}.get(kind, f"{v:.3f}")
+
+
+def _training_curves(curves: dict[str, dict], variants: list[str]) -> list[str]:
+    """Per epoch for a variant trained several epochs (the detector's learning curve); the last epoch of each."""
+    if not curves:
+        return ["(no training curves found under results/curves)"]
+    out = []
+    for v in variants:
+        epochs = sorted({e for c in curves.get(v, {}).values() for e, _ in c})
+        if len(epochs) > 1:
+            c = curves[v]
+            out += [f"`{v}`, per epoch:", "", "| epoch | train loss | lr (end) | val mAP | val mAP@.5 | val Fitness "
+                    "| val MALE |", "|---:|---:|---:|---:|---:|---:|---:|"]
+            out += [f"| {e} | {_value(c, 'train/loss/total', e, '')} | {_value(c, 'train/lr', e, 'lr')} | "
+                    f"{_value(c, 'val/map', e, 'pct')} | {_value(c, 'val/map50', e, 'pct')} | "
+                    f"{_value(c, 'val/fitness', e, 'pct')} | {_value(c, 'val/male', e, 'm')} |" for e in epochs]
+            out.append("")
+    out += ["Last epoch of every variant:", "", "| variant | epochs | train loss | val mAP | val Fitness | val MALE |",
+            "|---|---:|---:|---:|---:|---:|"]
+    for v in variants:
+        c = curves.get(v)
+        if not c:
+            out.append(f"| {v} | -- | -- | -- | -- | -- |")
+            continue
+        e = max(e for curve in c.values() for e, _ in curve)
+        out.append(f"| {v} | {e} | {_value(c, 'train/loss/total', e, '')} | {_value(c, 'val/map', e, 'pct')} | "
+                   f"{_value(c, 'val/fitness', e, 'pct')} | {_value(c, 'val/male', e, 'm')} |")
+    return out
+
+
 def _demote(markdown: str) -> str:
     """Datasheet headings two levels down, so that its title nests under the report's "## Datasheet"."""
     return "\n".join("##" + ln if ln.startswith("#") else ln for ln in markdown.splitlines())
@@ -203,9 +238,10 @@ def render_report(
     bootstrap: dict[str, dict] | None = None,
     claims: list[Verdict] | None = None,
     per_range: str | None = None,
+    curves: dict[str, dict] | None = None,
 ) -> str:
     """``figures``: paths relative to results/ (e.g. ``figures/02_depth_histograms.png``); ``per_range``: the
-    per-range figure, relative to results/."""
+    per-range figure, relative to results/; ``curves``: pipeline.curves.read_curves of results/curves."""
     bootstrap = bootstrap or {}
     results, interp, perf = tables
     variants = [r.variant for r in results.rows]
@@ -296,6 +332,14 @@ def render_report(
         "(`results/per_range/per_range.csv`):",
         "",
         f"![per_range]({per_range})" if per_range else "(no per-range figure)",
+        "",
+        "## Training curves",
+        "",
+        "Logged by `train@<variant>` with dvclive (`results/curves/<variant>/`; `dvc plots show` draws them): the "
+        "mean training loss of each epoch, the learning rate at its end, and the EMA weights scored on params.yaml "
+        "`train.val_split` after it (the paper's post-processing, IoU matching).",
+        "",
+        *_training_curves(curves or {}, variants),
         "",
         "## Figures",
         "",

@@ -1,7 +1,8 @@
 """DVC stage ``tables``: the paper's three tables from results/metrics, results/bootstrap and results/runtime ->
 ``results/tables/{00_results,01_results_interpolation,02_performance}.{tex,md,csv}`` (with ``tables.latex_intervals``
-also ``*_pm.tex``), ``results/per_range/per_range.{csv,png}`` and ``results/REPORT.md`` (paired comparisons and the
-paper's claims of ``pipeline/claims.yaml`` checked). Table 02's rows are params.yaml ``runtime.models``."""
+also ``*_pm.tex``), ``results/per_range/per_range.{csv,png}`` and ``results/REPORT.md`` (paired comparisons, the
+paper's claims of ``pipeline/claims.yaml`` checked, the training curves of ``results/curves``). Table 02's rows are
+params.yaml ``runtime.models``."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 
 from pipeline.claims import RunResults, check_claims, load_claims
 from pipeline.comparisons import check_paired
+from pipeline.curves import read_curves
 from pipeline.errors import AOTFormatError
 from pipeline.params import ParamsError, load_params
 from pipeline.plots import write_per_range
@@ -44,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
                              variants=variants, bootstrap=bootstrap, runtime_rows=rows)
         tables = build_tables(inputs)
         claims = load_claims(variants=set(variants))
+        curves = read_curves(RESULTS / "curves", list(variants))
     except (AOTFormatError, ParamsError) as exc:
         print(f"tables: error: {exc}", file=sys.stderr)
         return 2
@@ -55,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     datasheet = RESULTS / "datasheet.md"
     report = render_report(tables, inputs.metrics, inputs.runtime, params, figures,
                            datasheet.read_text(encoding="utf-8") if datasheet.exists() else None,
-                           bootstrap=bootstrap, claims=verdicts, per_range=str(per_range[1].relative_to(RESULTS)))
+                           bootstrap=bootstrap, claims=verdicts, per_range=str(per_range[1].relative_to(RESULTS)),
+                           curves=curves)
     (RESULTS / "REPORT.md").write_text(report, encoding="utf-8")
     held = sum(v.verdict == "holds" for v in verdicts)
     print(f"tables: {', '.join(t.name for t in tables)} -> {RESULTS / 'tables'}; report -> {RESULTS / 'REPORT.md'} "

@@ -309,3 +309,32 @@ def test_report_names_the_split_the_bootstrap_resamples(split):
     assert f"a bootstrap over {split} flights, 5 resamples of 2 {split} flights (seed 0)" in report
     other = "test" if split == "val" else "val"
     assert f"{other} flights" not in report
+
+
+def test_report_shows_the_learning_curve_and_every_variants_last_epoch(tmp_path):
+    from models.engine.curves import write_curves
+    from pipeline.curves import read_curves
+
+    epoch = {"total": 3.0, "iou": 1.0, "obj": 1.0, "cls": 1.0, "l1": 0.0, "de": 0.0, "lr": 1e-3}
+    write_curves(tmp_path / "2d_only", [{**epoch, "epoch": e, "val": {"map": 0.01 * e, "map50": 0.02 * e,
+                                                                      "fitness": None, "male": None}}
+                                        for e in (1, 2)])
+    write_curves(tmp_path / "sigmoid_sl1", [{**epoch, "epoch": 1, "val": {"map": 0.05, "map50": 0.1,
+                                                                          "fitness": 0.25, "male": 80.0}}])
+    curves = read_curves(tmp_path, ["2d_only", "sigmoid_sl1", "cls_ce"])
+    assert set(curves) == {"2d_only", "sigmoid_sl1"} and curves["2d_only"]["val/map"] == [(1, 0.01), (2, 0.02)]
+    inputs = _paper_inputs()
+    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None, curves=curves)
+    assert "| 1 | 3.000 | 1.00e-03 | 1.0 % | 2.0 % | -- | -- |" in report    # 2d_only's learning curve
+    assert "| 2 | 3.000 | 1.00e-03 | 2.0 % | 4.0 % | -- | -- |" in report
+    assert "| sigmoid_sl1 | 1 | 3.000 | 5.0 % | 25.0 % | 80.0 m |" in report
+    assert "| cls_ce | -- | -- | -- | -- | -- |" in report
+
+
+def test_a_curve_file_that_is_not_dvclives_is_refused_naming_it(tmp_path):
+    from pipeline.curves import read_curve
+
+    bad = tmp_path / "map.tsv"
+    bad.write_text("epoch,map\n1,0.1\n")
+    with pytest.raises(AOTFormatError, match="map.tsv"):
+        read_curve(bad)

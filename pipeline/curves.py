@@ -1,0 +1,37 @@
+"""The training curves that ``train@<variant>`` logs with dvclive (models/engine/curves.py), read back for the report.
+
+Layout (dvclive's): ``results/curves/<variant>/plots/metrics/<name>.tsv``, a header ``step<TAB><leaf>`` and one row
+per epoch, where ``<name>`` is e.g. ``train/loss/total``, ``train/lr`` or ``val/map``.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from pipeline.errors import AOTFormatError
+
+Curve = list[tuple[int, float]]
+
+
+def read_curve(path: Path) -> Curve:
+    """(epoch, value) rows of one dvclive TSV."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh, delimiter="\t"))
+    if not rows or len(rows[0]) != 2 or rows[0][0] != "step":
+        raise AOTFormatError("not a dvclive metric history (header 'step<TAB>name' expected)", file=str(path))
+    try:
+        return [(int(step), float(value)) for step, value in rows[1:]]
+    except ValueError as exc:
+        raise AOTFormatError(f"bad row: {exc}", file=str(path)) from None
+
+
+def read_curves(curves_dir: str | Path, variants: list[str]) -> dict[str, dict[str, Curve]]:
+    """{variant: {metric name: curve}} for the variants that have curves (sorted names: stable output)."""
+    out = {}
+    for variant in variants:
+        root = Path(curves_dir) / variant / "plots" / "metrics"
+        if root.is_dir():
+            out[variant] = {p.relative_to(root).with_suffix("").as_posix(): read_curve(p)
+                            for p in sorted(root.rglob("*.tsv"))}
+    return out
