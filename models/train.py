@@ -26,8 +26,8 @@ from models.engine.ema import ModelEMA
 from models.engine.loop import LOSS_KEYS, fingerprint, fit
 from models.engine.schedule import TRAINABLE, freeze_for, learning_rate, param_groups, set_train_mode
 
-__all__ = ["LOSS_KEYS", "TRAINABLE", "ModelEMA", "TrainConfig", "fingerprint", "fit", "freeze_for", "initialise",
-           "learning_rate", "param_groups", "set_threads", "set_train_mode", "train_variant"]
+__all__ = ["LOSS_KEYS", "TRAINABLE", "ModelEMA", "TrainConfig", "fingerprint", "fit", "freeze_for", "init_depth_head",
+           "initialise", "learning_rate", "param_groups", "set_threads", "set_train_mode", "train_variant"]
 
 
 def initialise(model: nn.Module, init: str | None = None, coco_weights: str | None = None, *,
@@ -48,6 +48,16 @@ def initialise(model: nn.Module, init: str | None = None, coco_weights: str | No
 
 def _depth_head_loaded(report: Mapping[str, Any]) -> bool:
     return any("head.depth_pred.bias" not in r["left_at_init"] for r in report.values())
+
+
+@torch.no_grad()
+def init_depth_head(model: nn.Module, codec) -> None:
+    """A fresh depth head's last conv: bias = the codec's start (a regression head at the prior depth, 350 m,
+    instead of an encoding's zero), weights scaled by ``codec.initial_weight_gain()`` (0 for the bin heads, so
+    that their first softmax is exactly uniform whatever features the trained detector feeds them)."""
+    head = model.head.depth_pred
+    head.bias.copy_(codec.initial_bias().expand_as(head.bias))
+    head.weight.mul_(codec.initial_weight_gain())
 
 
 def set_threads(world: World | None = None) -> int:
@@ -104,9 +114,7 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
         model = build_model(variant, codec)
         init_report = initialise(model, variant.init, coco_weights, verbose=world.is_main)
         if codec is not None and not _depth_head_loaded(init_report):
-            # a fresh depth head starts at the codec's prior depth (350 m) instead of an encoding's zero
-            with torch.no_grad():
-                model.head.depth_pred.bias.copy_(codec.initial_bias().expand_as(model.head.depth_pred.bias))
+            init_depth_head(model, codec)
         validate = None
         if curated is not None and world.is_main:
             from models.engine.validation import make_validator

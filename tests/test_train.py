@@ -310,3 +310,26 @@ def test_fp16_needs_cuda_and_checkpoints_resume_across_device_settings(tmp_path,
     torch.manual_seed(0)
     summary = fit(build_yolox(), list_source(samples, 0), _cfg(device="auto"), tmp_path / "x", progress=False)
     assert [h["epoch"] for h in summary["history"]] == [1, 2]
+
+
+def test_a_fresh_bin_head_starts_exactly_uniform_and_a_regression_head_at_its_prior():
+    from models.depth.codec import build_codec
+    from models.train import init_depth_head
+
+    features = 5.0 * torch.randn(1, 3, SIZE, SIZE)   # large inputs: outliers must not make the start peaked
+    for spec in ({"head": "classification", "encoding": "bins", "loss": "sa_sl1"},
+                 {"head": "classification", "encoding": "bins", "loss": "ce"}):
+        codec = build_codec(spec)
+        torch.manual_seed(0)
+        model = build_yolox(depth_outputs=codec.num_outputs).eval()
+        init_depth_head(model, codec)
+        raw = model(features)[..., -codec.num_outputs:].reshape(-1, codec.num_outputs)
+        _, probs = codec.decode(raw)
+        assert torch.allclose(probs, torch.full_like(probs, 1 / codec.num_outputs)), spec
+    codec = build_codec({"head": "regression", "encoding": "direct", "loss": "sl1"})
+    torch.manual_seed(0)
+    model = build_yolox(depth_outputs=1)
+    before = model.head.depth_pred.weight.clone()
+    init_depth_head(model, codec)
+    assert torch.equal(model.head.depth_pred.weight, before)   # regression weights untouched (gain 1)
+    assert torch.equal(model.head.depth_pred.bias, codec.initial_bias().expand_as(model.head.depth_pred.bias))
