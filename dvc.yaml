@@ -61,6 +61,7 @@ stages:
       - stages/__init__.py
       - pipeline/__init__.py
       - pipeline/params.py
+      - pipeline/errors.py
       - pipeline/curation/__init__.py
       - pipeline/curation/rules.py
       - pipeline/curation/tables.py
@@ -80,6 +81,7 @@ stages:
       - stages/__init__.py
       - pipeline/__init__.py
       - pipeline/params.py
+      - pipeline/errors.py
       - pipeline/curation/__init__.py
       - pipeline/curation/subsample.py
       - pipeline/curation/tables.py
@@ -351,6 +353,7 @@ stages:
       - pipeline/claims.py
       - pipeline/claims.yaml
       - pipeline/comparisons.py
+      - pipeline/curves.py
       - pipeline/plots.py
       - pipeline/depthbins.py
       - pipeline/interpolation.py
@@ -361,6 +364,7 @@ stages:
       - results/metrics
       - results/bootstrap
       - results/runtime
+      - results/curves                  # the training curves' section of REPORT.md
       - results/figures
       - results/datasheet.md
     params:
