@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # DVC runs each stage's `python -m stages.X` through the shell: the venv's python must come first on PATH.
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: repro test smoke bench gpu-check venv lock clean-venv
+.PHONY: repro test smoke bench bench-env gpu-check venv lock clean-venv
 
 # The pinned environment (requirements.lock: every package, pip and setuptools included, torch's CPU build), then
 # the project itself without re-resolving dependencies. Regenerate the lock with `make lock` after a change.
@@ -34,7 +34,24 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.bench_download
 	$(BIN)/python -m bench.bench_fitness
 	$(BIN)/python -m bench.bench_train
+	$(BIN)/python -m bench.bench_reference
 	$(BIN)/python -m bench.bench_decode
+
+# The reference of bench_reference (Megvii's YOLOX 0.3.0), bench-only and never in $(VENV): its source package is
+# unpacked, not installed, because its setup.py always compiles a C++ COCO-eval op that training never uses (and
+# that needs a compiler); bench_reference puts the unpacked tree, the two small pure-Python packages it imports
+# (loguru, thop) and bench/reference_shims (a stand-in for torchvision, which cannot sit beside our torch) on
+# sys.path. --no-build-isolation: reading its metadata runs setup.py, which imports torch (the venv's).
+BENCH_ENV := .bench-env
+YOLOX     := yolox-0.3.0
+$(BENCH_ENV)/.ready: $(STAMP)
+	rm -rf $(BENCH_ENV)
+	$(BIN)/pip download --quiet --no-deps --no-build-isolation --no-binary yolox -d $(BENCH_ENV)/dist yolox==0.3.0
+	tar -xzf $(BENCH_ENV)/dist/$(YOLOX).tar.gz -C $(BENCH_ENV)
+	$(BIN)/pip install --quiet --no-deps --target $(BENCH_ENV)/site loguru==0.7.3 thop==0.1.1.post2209072238
+	touch $@
+
+bench-env: $(BENCH_ENV)/.ready
 
 gpu-check: $(STAMP)
 	$(BIN)/python -m bench.bench_gpu
