@@ -248,6 +248,10 @@ def parameters(model: torch.nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
 
+def progress(line: str) -> None:
+    print(f"  ... {line}", file=sys.stderr, flush=True)
+
+
 def measure(args: argparse.Namespace, env: Path) -> dict[str, Any]:
     from bench.bench_train import loop_speed
     from models.network.yolox import build_yolox
@@ -261,17 +265,23 @@ def measure(args: argparse.Namespace, env: Path) -> dict[str, Any]:
     images, labels = random_batch(args.batch, args.size)
     steps = {"reference": reference_step(ref, images, labels), "ours": our_step(ours, images, labels)}
     time_alternating(steps, 2)                                       # warm-up
-    first = args.steps // 2
-    spent = time_alternating(steps, first)
-    out: dict[str, Any] = {"parameters": counts}
+    halves = [args.steps // 2, args.steps - args.steps // 2]
+    spent = [time_alternating(steps, halves[0])]
+    speed = lambda sec, n: {k: n * args.batch / v for k, v in sec.items()}  # noqa: E731
+    progress(f"bare steps before the loop: { {k: round(v, 2) for k, v in speed(spent[0], halves[0]).items()} }")
+    out: dict[str, Any] = {"parameters": counts, "loop": {}}
     with tempfile.TemporaryDirectory() as tmp:
         samples = loop_samples(Path(tmp), max(args.loop_steps, args.profile_steps), args.batch)
         out["frames"] = len(samples)
-        out["loop"] = {w: loop_speed(samples, steps=args.loop_steps, batch=args.batch, size=args.size, workers=w,
-                                     out_dir=Path(tmp) / f"ckpt{w}") for w in args.workers}
-        later = time_alternating(steps, args.steps - first)
-        out["bare"] = {k: args.steps * args.batch / (spent[k] + later[k]) for k in steps}
+        for w in args.workers:
+            out["loop"][w] = loop_speed(samples, steps=args.loop_steps, batch=args.batch, size=args.size,
+                                        workers=w, out_dir=Path(tmp) / f"ckpt{w}")
+            progress(f"whole loop, workers {w}: {out['loop'][w]:.2f} images/s")
+        spent.append(time_alternating(steps, halves[1]))
+        out["bare_halves"] = [speed(sec, n) for sec, n in zip(spent, halves) if n]
+        out["bare"] = {k: args.steps * args.batch / (spent[0][k] + spent[1][k]) for k in steps}
         if args.profile_steps:
+            progress(f"profiling one loop run of {args.profile_steps} steps")
             stats = profiled_loop(samples, steps=args.profile_steps, batch=args.batch, size=args.size,
                                   out_dir=Path(tmp) / "ckpt_profile")
             out["profile"] = profile_breakdown(stats)
@@ -283,7 +293,9 @@ def report(r: dict[str, Any], args: argparse.Namespace) -> list[str]:
     ref, ours = r["bare"]["reference"], r["bare"]["ours"]
     lines = [f"  parameters: reference {r['parameters']['reference']:,}, ours {r['parameters']['ours']:,}",
              f"  reference bare train step (YOLOX {YOLOX_VERSION}): {ref:6.2f} images/s",
-             f"  our bare train step:                    {ours:6.2f} images/s  ({ours / ref:.2f}x the reference)"]
+             f"  our bare train step:                    {ours:6.2f} images/s  ({ours / ref:.2f}x the reference)",
+             "    (reference / ours by half: " + "; ".join(
+                 f"{h['reference']:.2f} / {h['ours']:.2f}" for h in r["bare_halves"]) + ", before / after the loop)"]
     for w, loop in r["loop"].items():
         verdict = "meets" if loop / ref >= TARGET else "misses"
         lines.append(f"  our whole train@2d_only loop, workers {w}: {loop:6.2f} images/s  ({loop / ref:.2f}x the "
@@ -307,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile-steps", type=int, default=6, help="steps of the profiled loop run (0: none)")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--size", type=int, default=320)
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch threads (default: all the cores, as training uses them)")
     parser.add_argument("--bench-env", type=Path, default=DEFAULT_ENV, help="the bench-only environment")
     args = parser.parse_args(argv)
     problem = missing_env(args.bench_env)
@@ -316,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     from models.engine.device import set_cpu_threads
 
     threads = set_cpu_threads()
+    if args.threads:
+        torch.set_num_threads(threads := args.threads)
     print(f"bench_reference: CPU, {threads} torch threads, torch {torch.__version__}: batch {args.batch} at "
           f"{args.size} px, {NUM_CLASSES} classes, one random batch for both bare steps")
     r = measure(args, args.bench_env)
