@@ -332,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     threads = set_cpu_threads()
     if args.threads:
         torch.set_num_threads(threads := args.threads)
-    print(f"bench_reference: CPU, {threads} torch threads, torch {torch.__version__}: batch {args.batch} at "
+    print(f"bench_reference: CPU, {threads} torch thread(s), torch {torch.__version__}: batch {args.batch} at "
           f"{args.size} px, {NUM_CLASSES} classes, one random batch for both bare steps")
     r = measure(args, args.bench_env)
     print("\n".join(report(r, args)))
