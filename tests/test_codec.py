@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from models.depth import build_codec
+from models.depth import bins, build_codec
 from pipeline.errors import AOTFormatError
 from pipeline.params import load_params
 
@@ -156,3 +156,38 @@ def test_bad_inputs():
         codec.loss(torch.zeros(2, 8), torch.tensor([1.0, float("nan")]))
     with pytest.raises(ValueError, match="target_m"):
         codec.loss(torch.zeros(2, 8), torch.zeros(3))
+
+
+def test_initial_weight_gain_zero_only_for_classification():
+    assert build_codec({"head": "classification", "loss": "ce"}).initial_weight_gain() == 0.0
+    assert build_codec({"head": "classification", "loss": "sa_sl1", "beta": 3}).initial_weight_gain() == 0.0
+    assert build_codec({"head": "ordinal"}).initial_weight_gain() == 1.0
+    assert build_codec({"head": "regression", "encoding": "sigmoid", "loss": "sl1"}).initial_weight_gain() == 1.0
+
+
+def test_soft_argmax_head_starts_uniform_and_learns_on_outlier_features():
+    # A trained detector's foreground features are outliers (rms ~3 here); with the default init of the last conv,
+    # softmax(3 * raw) is nearly one-hot and the Soft-Argmax gradient all but vanishes. The gain fixes the start.
+    codec = build_codec({"head": "classification", "loss": "sa_sl1", "beta": 3})
+    torch.manual_seed(0)
+    feats = 3.0 * torch.randn(64, 96)
+    target_m = torch.full((64,), 650.0)                     # bin 6, far from the uniform start's index 3.5
+
+    def start(gain: float) -> tuple[torch.Tensor, float]:
+        torch.manual_seed(1)
+        head = torch.nn.Linear(96, 8)
+        with torch.no_grad():
+            head.bias.copy_(codec.initial_bias())
+            head.weight.mul_(gain)
+        raw = head(feats)
+        p = torch.softmax(3.0 * raw.detach(), dim=1)
+        codec.loss(raw, target_m).backward()
+        return p, float(head.bias.grad.abs().sum())
+
+    p_default, grad_default = start(1.0)
+    p_fixed, grad_fixed = start(codec.initial_weight_gain())
+    entropy = lambda p: float(-(p * p.log()).sum(1).mean())  # noqa: E731
+    assert entropy(p_default) < 0.5 * math.log(8)            # the defect: peaked before the first step
+    assert entropy(p_fixed) == pytest.approx(math.log(8), rel=1e-6)
+    assert bins.soft_argmax(torch.zeros(1, 8)).item() == pytest.approx(3.5)
+    assert grad_fixed > 3.0 * grad_default

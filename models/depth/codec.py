@@ -6,6 +6,7 @@
     codec.loss(raw [N, C], target_m [N])        mean over the N rows (all with a known range); N == 0 -> 0.0
     codec.decode(raw [N, C])                    (depth_m [N], bin probabilities [N, 8] or None for regression)
     codec.initial_bias()                        optional start value for the head's last-conv bias (see below)
+    codec.initial_weight_gain()                 factor for a fresh head's last-conv weights (see below)
 
 Spec keys (unknown keys are an error, so a typo in params.yaml cannot silently fall back to a default):
     head: regression       encoding: direct | inverse | log | sigmoid | relu     loss: sl1 | mse | berhu
@@ -54,6 +55,7 @@ class DepthCodec:
     loss_fn: Callable[[Tensor, Tensor], Tensor] = field(repr=False)          # (raw [N, C], target_m [N])
     decode_fn: Callable[[Tensor], tuple[Tensor, Tensor | None]] = field(repr=False)
     bias: tuple[float, ...] = field(repr=False, default=())
+    weight_gain: float = field(repr=False, default=1.0)
 
     def loss(self, raw: Tensor, target_m: Tensor) -> Tensor:
         self._check(raw)
@@ -73,10 +75,23 @@ class DepthCodec:
         """Bias for the head's final 1x1 conv so that, with small weights, every anchor starts near PRIOR_DEPTH_M.
 
         Only matters for Direct (350), Inverse (1/350) and Log (log 350), whose targets are far from 0; it is 0 for
-        Sigmoid and ReLU-like (already centred on 350 m) and for the bin heads (uniform start). Optional: the
-        default w_de values in params.yaml are chosen for a zero-initialised bias.
+        Sigmoid and ReLU-like (already centred on 350 m) and for the bin heads. Optional: the default w_de values
+        in params.yaml are chosen for a zero-initialised bias.
         """
         return torch.tensor(self.bias, dtype=torch.float32)
+
+    def initial_weight_gain(self) -> float:
+        """Factor for a fresh head's final 1x1 conv weights (1: keep the default init; 0: start from the bias alone).
+
+        0 for the classification heads, so that they really start uniform. Why: the depth head reads the stem
+        features of a trained detector, whose foreground anchors are outliers of the feature map (measured on the
+        default's 2d_only checkpoint: raw outputs at the foreground anchors have std 1.8-2.5, max 8, with the
+        default init). softmax(beta * raw) with beta = 3 is then one-hot before the first step (entropy 0.23-0.34
+        nats of ln 8 = 2.08, p_max 0.87-0.91), and the Soft-Argmax gradient beta * p_j * (j - SA) vanishes on a
+        one-hot distribution, right or wrong: the head barely learns and its probabilities stay peaked. CE's
+        gradient p - onehot does not vanish on a confident mistake, but the uniform start is its prior too.
+        """
+        return self.weight_gain
 
     def _check(self, raw: Tensor) -> None:
         if raw.ndim != 2 or raw.shape[1] != self.num_outputs:
@@ -160,7 +175,8 @@ def _classification(spec: dict[str, Any], source: str | None) -> DepthCodec:
         return bins.decode(raw, beta)
 
     n = bins.NUM_CLASSES
-    return DepthCodec("classification", f"classification/{loss_name}", n, spec, loss_fn, decode_fn, (0.0,) * n)
+    return DepthCodec("classification", f"classification/{loss_name}", n, spec, loss_fn, decode_fn, (0.0,) * n,
+                      weight_gain=0.0)
 
 
 def _ordinal(spec: dict[str, Any], source: str | None) -> DepthCodec:
