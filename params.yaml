@@ -256,6 +256,10 @@ variants:
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
     train: *depth_finetune
+  # Soft-Argmax (softmax(beta * raw), beta = 3, as the paper writes it): its gradient vanishes on a one-hot
+  # distribution, and the default init of the head's last conv gives one at the trained detector's foreground
+  # anchors (entropy 0.23-0.34 of ln 8 = 2.08 nats before the first step). codec.initial_weight_gain() = 0 starts the
+  # bin heads uniform (the trainer must apply it). w_de below were tuned on val with the saturated start.
   cls_sa_sl1:
     depth: {head: classification, encoding: bins, loss: sa_sl1, beta: 3.0}
     w_de: 5.0                # chosen on val: 1 -> val Fitness 13.5 %, 5 -> 14.8 % (and MALE 118 m vs 163 m constant)
