@@ -192,6 +192,17 @@ def _demote(markdown: str) -> str:
     return "\n".join("##" + ln if ln.startswith("#") else ln for ln in markdown.splitlines())
 
 
+def _entropy(interp: Table) -> list[str]:
+    """The bin models' mean entropy beside table 01: interpolation can only move a depth the probabilities
+    leave room for (one-hot: nothing)."""
+    c = interp.companion
+    if c is None:
+        return []
+    return ["Mean entropy of the bin probabilities (`depth_probs`) on the detections MALE is computed on (matched, "
+            "with a range, at the Fitness operating point); ln K = ln 8 = 2.079 nats is uniform, 0 one-hot "
+            f"(`results/tables/{c.name}.csv`):", "", to_markdown(c), _sources(c), ""]
+
+
 def render_report(
     tables: list[Table],
     metrics: dict[str, dict],
@@ -281,6 +292,7 @@ def render_report(
         "",
         _bootstrap_line(metrics, bootstrap),
         "",
+        *_entropy(interp),
         "## Table 3: runtime (paper table 02_performance)",
         "",
         to_markdown(perf),

@@ -108,6 +108,7 @@ class Table:
     sections: tuple[tuple[tuple[Row, ...], ...], ...]   # sections (\midrule) of groups ([4px]) of rows
     keys: str = ""                                    # which JSON keys the cells read (for REPORT.md)
     intervals: bool = False                           # CSV: a _lo and _hi column after each value column
+    companion: Table | None = None                    # written beside it as <companion.name>.md/.csv, no LaTeX
 
     @property
     def csv_columns(self) -> list[str]:
@@ -249,7 +250,32 @@ def interpolation_table(metrics: dict[str, dict], variant: str = "cls_sa_sl1",
         intervals=True,
     )
     decide = None if distinct is None else (lambda a, b: distinct("male", a.subject, b.subject))
-    return _bold_best(table, 0, "min", distinct=decide)
+    return replace(_bold_best(table, 0, "min", distinct=decide), companion=bin_entropy_table(metrics, metrics_dir))
+
+
+# The bin models whose probabilities the entropy table reads: the classification rows of table 00, and ordinal.
+BIN_MODEL_ROWS = (("CE", "cls_ce"), ("SA/SL1", "cls_sa_sl1"), ("SA/MSE", "cls_sa_mse"), ("Ordinal", "ordinal"))
+
+
+def bin_entropy_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics") -> Table:
+    """Mean entropy of each bin model's depth_probs (metrics ``bin_entropy``, ``bin_entropy_fraction``: on the
+    detections MALE is computed on, at the Fitness operating point). Not one of the paper's tables: Markdown and
+    CSV only, beside table 01, since a peaked distribution is what leaves interpolation nothing to move."""
+    rows = []
+    for label, variant in BIN_MODEL_ROWS:
+        m = metrics.get(variant, {})
+        cells = (Cell(m.get("bin_entropy"), "num", decimals=3), Cell(m.get("bin_entropy_fraction"), "percent"))
+        rows.append(Row((label,), (label,), cells, f"{metrics_dir}/{variant}.json", variant, variant))
+    return Table(
+        name="01_bin_entropy",
+        caption="Mean entropy of the bin probabilities (nats; and as a share of ln K, K = 8: 100 % is uniform).",
+        label="tab:bin_entropy",
+        header=("Model", "Mean entropy [nats]", "Share of ln K"),
+        csv_header=("model", "variant", "entropy_nats", "entropy_share_of_ln_k_percent"),
+        align="l c c",
+        sections=((tuple(rows),),),
+        keys="bin_entropy, bin_entropy_fraction",
+    )
 
 
 # ---------------------------------------------------------------- table 02: runtime
@@ -489,13 +515,17 @@ def to_csv(table: Table) -> str:
 
 
 def write_table(table: Table, out_dir: str | Path, latex_intervals: bool = False) -> list[Path]:
-    """``<name>.tex`` (the paper's layout), ``.md``, ``.csv``; with ``latex_intervals`` also ``<name>_pm.tex``."""
+    """``<name>.tex`` (the paper's layout), ``.md``, ``.csv``; with ``latex_intervals`` also ``<name>_pm.tex``;
+    a companion table as ``<companion>.md`` and ``.csv``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = [(f"{table.name}.tex", to_latex(table)), (f"{table.name}.md", to_markdown(table)),
              (f"{table.name}.csv", to_csv(table))]
     if latex_intervals and table.intervals:
         files.append((f"{table.name}_pm.tex", to_latex(table, pm=True)))
+    if table.companion is not None:       # not a paper table: no LaTeX
+        c = table.companion
+        files += [(f"{c.name}.md", to_markdown(c)), (f"{c.name}.csv", to_csv(c))]
     paths = []
     for name, text in files:
         p = out / name

@@ -17,7 +17,9 @@ from pipeline.metrics.coco import coco_map
 from pipeline.metrics.detections import Detections, detections_from_table
 from pipeline.metrics.fitness import TC_GRID, FitnessGrid, fitness_grid
 from pipeline.metrics.groundtruth import GroundTruth
-from pipeline.metrics.male import confusion_matrix, depth_pairs, male, male_per_bin, recall_per_bin
+from pipeline.metrics.entropy import mean_entropy
+from pipeline.metrics.male import (confusion_matrix, depth_pairs, male, male_per_bin, matched_with_range,
+                                  recall_per_bin)
 from pipeline.metrics.matching import CENTRE_THRESHOLDS, IOU_THRESHOLDS, centre_similarity, match
 
 MATCHINGS = ("iou", "centre")
@@ -111,9 +113,14 @@ def run_evaluation(
         summary["ap_centre"] = _round(mean_ap(centre_ap, np.array([0.5]))["map"])
     best = grid.best
     true_m = pred_m = np.zeros(0)
+    entropy = mean_entropy(np.zeros((0, 0)))
     if best is not None:
         k, t = best
         true_m, pred_m = depth_pairs(gt.range_m, det.depth_m, det.scores, matches[:, t], grid.t_c[k])
+        if det.depth_probs is not None:
+            # the bin models' peakedness on MALE's detections (matched, with a range, at the operating point)
+            rows = matched_with_range(gt.range_m, det.depth_m, det.scores, matches[:, t], grid.t_c[k])
+            entropy = mean_entropy(det.depth_probs[rows])
     # recall per true-range bin at the operating point (a 2D-only model: the best mF1_OD's)
     k, t = best if best is not None else np.unravel_index(int(np.argmax(grid.mf1_od)), grid.mf1_od.shape)
     recall = recall_per_bin(gt.range_m, det.scores, matches[:, t], grid.t_c[k])
@@ -126,6 +133,8 @@ def run_evaluation(
         "mf1_de": None if best is None else _round(grid.mf1_de[best]),
         "male": _round(male(true_m, pred_m)) if best is not None else None,
         "male_pairs": int(len(true_m)),
+        "bin_entropy": _round(entropy["nats"]),
+        "bin_entropy_fraction": _round(entropy["fraction"]),
         "male_per_bin": {label: {"male": _round(v["male"]), "n": v["n"]}
                          for label, v in male_per_bin(true_m, pred_m).items()} if best is not None else None,
         "confusion": {"labels": list(LABELS), "rows": "true bin", "columns": "predicted bin",
@@ -157,6 +166,7 @@ def run_evaluation(
 
 def evaluate(predictions: pa.Table, gt: GroundTruth, interpolation: str | None = None, **kwargs) -> dict[str, Any]:
     """mAP, mAP@.5, Fitness with its operating point (t_c, t_IoU, mF1_OD, mF1_DE) and grid, MALE (overall and
-    per 100 m bin), depth-bin confusion. Fractions in [0, 1], distances in metres; None where undefined
+    per 100 m bin), depth-bin confusion, the bin models' mean entropy of depth_probs (nats and / ln K, on MALE's
+    detections; None for regression). Fractions in [0, 1], distances in metres; None where undefined
     (a 2D-only model has no Fitness and no MALE)."""
     return run_evaluation(predictions, gt, interpolation, **kwargs).summary

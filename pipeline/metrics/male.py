@@ -7,15 +7,25 @@ import numpy as np
 from pipeline.depthbins import LABELS, NUM_CLASSES, bin_index
 
 
+def matched_with_range(gt_range: np.ndarray, det_depth: np.ndarray, det_scores: np.ndarray,
+                       det_match_t: np.ndarray, t_c: float) -> np.ndarray:
+    """Indices (in detection order) of the kept, matched detections whose ground truth has a range and that
+    predict a depth: the detections MALE (and the bin-probability entropy) is computed on."""
+    match = np.asarray(det_match_t)
+    sel = (np.asarray(det_scores) >= t_c) & (match >= 0)
+    true = np.full(len(match), np.nan)
+    true[sel] = np.asarray(gt_range, np.float64)[match[sel]]
+    ok = sel & np.isfinite(true) & np.isfinite(np.asarray(det_depth, np.float64))
+    return np.flatnonzero(ok)
+
+
 def depth_pairs(gt_range: np.ndarray, det_depth: np.ndarray, det_scores: np.ndarray, det_match_t: np.ndarray,
                 t_c: float) -> tuple[np.ndarray, np.ndarray]:
     """(true range, predicted depth) of the kept, matched detections whose ground truth has a range and that
     predict a depth, in detection order."""
-    sel = (np.asarray(det_scores) >= t_c) & (det_match_t >= 0)
-    true = np.asarray(gt_range, np.float64)[det_match_t[sel]]
-    pred = np.asarray(det_depth, np.float64)[sel]
-    ok = np.isfinite(true) & np.isfinite(pred)
-    return true[ok], pred[ok]
+    idx = matched_with_range(gt_range, det_depth, det_scores, det_match_t, t_c)
+    true = np.asarray(gt_range, np.float64)[np.asarray(det_match_t)[idx]]
+    return true, np.asarray(det_depth, np.float64)[idx]
 
 
 def male(true_m: np.ndarray, pred_m: np.ndarray) -> float | None:

@@ -31,7 +31,9 @@ from pipeline.plots import write_plots
 from pipeline.predictions import read_predictions
 from pipeline.shards.manifest import read_manifest
 
-SCALARS = ("map", "map50", "fitness", "t_c", "t_iou", "mf1_od", "mf1_de", "male", "male_pairs")
+# bin_entropy(_fraction): mean entropy of depth_probs in nats (and / ln K) on MALE's detections, null without them
+SCALARS = ("map", "map50", "fitness", "t_c", "t_iou", "mf1_od", "mf1_de", "male", "male_pairs", "bin_entropy",
+           "bin_entropy_fraction")
 INTERVAL_SCALARS = ("fitness", "map", "male")          # metrics JSON: <name>_lo, <name>_hi
 INTERPOLATION_SCALARS = ("fitness", "male")   # the bins barely move: mAP unchanged, Fitness nearly so
 OTHER_MATCHING_SCALARS = ("fitness", "male", "male_pairs", "ap_centre", "map")
