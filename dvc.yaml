@@ -199,6 +199,7 @@ stages:
         - pipeline/metrics/bootstrap.py
         - pipeline/metrics/coco.py
         - pipeline/metrics/detections.py
+        - pipeline/metrics/entropy.py
         - pipeline/metrics/fitness.py
         - pipeline/metrics/groundtruth.py
         - pipeline/metrics/predicted.py
