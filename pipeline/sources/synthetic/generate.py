@@ -21,15 +21,15 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from pipeline.aot.encounters import derive_encounters, rows_from_entities, write_encounters
-from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta, write_groundtruth
+from pipeline.aot.encounters import MAX_RANGE_M, derive_encounters, rows_from_entities, write_encounters
+from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta
 from pipeline.aot.layout import GROUNDTRUTH_JSON, PART_RE, VALID_ENCOUNTERS_JSON, image_key, imagesets_key, validate_part
 from pipeline.hashing import md5_file
 from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
 from pipeline.sources.synthetic.backdrop import make_backdrop
 from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_HFOV_DEG, DEFAULT_VFOV_DEG, DEFAULT_WIDTH, Camera
 from pipeline.sources.synthetic.frames import iter_frames
-from pipeline.sources.synthetic.labels import frame_entities
+from pipeline.sources.synthetic.labels import flight_entities, frame_entities
 from pipeline.sources.synthetic.render import encode_png, render_frame
 from pipeline.sources.synthetic.scene import CAMERA1_YAW_DEG, camera1_view, flight_id_for, flight_seed, plan_flight
 
@@ -56,7 +56,8 @@ class FlightTask:
 class FlightResult:
     part: str
     meta: FlightMeta
-    entities: list[dict]
+    entities_json: str     # the flight's entity list as groundtruth.json writes it
+    encounter_rows: list   # its labels that can enter an encounter (range <= the rule's maximum)
     files: list[dict]      # manifest rows of the frames written
 
 
@@ -75,17 +76,21 @@ def build_flight(task: FlightTask) -> FlightResult:
         backdrop = make_backdrop(plan, rng)
         folder = Path(task.out) / task.part / "Images" / task.flight_id
         folder.mkdir(parents=True, exist_ok=True)
-    for state in iter_frames(plan):
-        entities.extend(frame_entities(plan, state))
-        if task.images:
+        for state in iter_frames(plan):
+            entities.extend(frame_entities(plan, state))
             data = encode_png(render_frame(plan, backdrop, state, rng))
             key = image_key(task.part, task.flight_id, state.time_ns)
             (Path(task.out) / key).write_bytes(data)
             files.append({"key": key, "size": len(data), "etag": None, "md5": hashlib.md5(data).hexdigest(),
                           "path": key, "verified": True})
+    else:
+        entities = flight_entities(plan)   # batched boxes, the same labels (boxes.py)
     meta = FlightMeta(task.flight_id, number_of_frames=len(plan.frames), width=task.camera.width,
                       height=task.camera.height)
-    return FlightResult(task.part, meta, entities, files)
+    # Encoded here, in the worker: json.dumps of the list is write_groundtruth's "e1, e2, ..." inside brackets,
+    # and only rows within the rule's range can enter an encounter (derive_encounters drops the rest first).
+    rows = [row for row in rows_from_entities(entities) if row.range_m is not None and row.range_m <= MAX_RANGE_M]
+    return FlightResult(task.part, meta, json.dumps(entities), rows, files)
 
 
 CAMERA1_PART = "part3"   # AOT's part3 is camera 1; the other parts are camera 0
@@ -126,6 +131,23 @@ def plan_tasks(out: Path, *, seed: int, parts: Sequence[str], flights: int, seco
                                         str(out)))
     order = {p: i for i, p in enumerate(parts)}
     return sorted(tasks, key=lambda t: (order[t.part], t.index))
+
+
+def write_encoded_groundtruth(fh, flights: Iterable[tuple[FlightMeta, str]], metadata: dict) -> None:
+    """groundtruth.write_groundtruth's bytes from each flight's already encoded entity list (tested equal)."""
+    fh.write('{"metadata": ')
+    fh.write(json.dumps(metadata))
+    fh.write(', "samples": {')
+    for i, (meta, entities_json) in enumerate(flights):
+        if i:
+            fh.write(", ")
+        fh.write(json.dumps(meta.flight_id))
+        fh.write(': {"metadata": ')
+        fh.write(json.dumps(meta.to_json()))
+        fh.write(', "entities": ')
+        fh.write(entities_json)
+        fh.write("}")
+    fh.write("}}\n")
 
 
 def _init_worker() -> None:
@@ -213,15 +235,14 @@ def generate(
 
             def flights_of(results=results, planned_rows=planned_rows):
                 for r in results:
-                    # Only labels with a range can enter an encounter; keeping just those bounds memory.
-                    planned_rows.extend(row for row in rows_from_entities(r.entities) if row.range_m is not None)
+                    planned_rows.extend(r.encounter_rows)
                     manifest_rows.extend(r.files)
                     bar.update(1)
-                    yield r.meta, r.entities
+                    yield r.meta, r.entities_json
 
             gt_key = imagesets_key(part, GROUNDTRUTH_JSON)
             with open(out / gt_key, "w", encoding="utf-8", newline="\n") as fh:
-                write_groundtruth(fh, flights_of(), metadata)
+                write_encoded_groundtruth(fh, flights_of(), metadata)
             enc_key = imagesets_key(part, VALID_ENCOUNTERS_JSON)
             write_encounters(str(out / enc_key), derive_encounters(planned_rows))
             for key in (gt_key, enc_key):

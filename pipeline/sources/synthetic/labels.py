@@ -15,15 +15,18 @@
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable
+
+import numpy as np
 
 from pipeline.aot.groundtruth import entity
 from pipeline.aot.layout import image_name
+from pipeline.sources.synthetic.boxes import TINY_BOX_PX, Box, Item, flight_items
 from pipeline.sources.synthetic.frames import Drawn, FrameState
 from pipeline.sources.synthetic.raster import centroid, tight_box
-from pipeline.sources.synthetic.scene import FlightPlan
+from pipeline.sources.synthetic.scene import FPS, FlightPlan, ObjectPlan
 from pipeline.sources.synthetic.trajectory import Horizon
 
-TINY_BOX_PX = 6.0
 PLACEHOLDER_SMALL_PX, PLACEHOLDER_LARGE_PX = 6.0, 16.0
 # Only boxes up to this size are replaced: at the default's pitch an 11 m aircraft is 32 px at about 700 m, so
 # the encounters' own boxes (the detector's training targets) mostly stay true while far ones are placeholders.
@@ -41,13 +44,12 @@ def _uniform(flight_id: str, object_id: str, frame: int) -> float:
     return zlib.crc32(f"{flight_id}/{object_id}/{frame}".encode()) / 2**32
 
 
-def placeholder(box: tuple[float, float, float, float], drawn: Drawn, flight_id: str, frame: int, width: int,
-                height: int) -> tuple[float, float, float, float]:
+def placeholder(box: tuple[float, float, float, float], object_id: str, range_m: float, flight_id: str, frame: int,
+                width: int, height: int) -> tuple[float, float, float, float]:
     """``box`` or, drawn by chance, the fixed placeholder box of its size class (kept inside the frame)."""
     left, top, w, h = box
     side = max(w, h)
-    if side > PLACEHOLDER_MAX_SIDE_PX or _uniform(flight_id, drawn.obj.object_id, frame) >= placeholder_chance(
-            drawn.range_m):
+    if side > PLACEHOLDER_MAX_SIDE_PX or _uniform(flight_id, object_id, frame) >= placeholder_chance(range_m):
         return box
     size = PLACEHOLDER_SMALL_PX if side <= 8.0 else PLACEHOLDER_LARGE_PX
     if size > width or size > height:
@@ -63,9 +65,14 @@ def placeholder(box: tuple[float, float, float, float], drawn: Drawn, flight_id:
 
 
 def label_box(drawn: Drawn, width: int, height: int) -> tuple[float, float, float, float]:
-    left, top, w, h = tight_box(drawn.patch, width, height)
+    return finish_box(tight_box(drawn.patch, width, height), lambda: centroid(drawn.patch), width, height)
+
+
+def finish_box(tight: Box, centre: Callable[[], tuple[float, float]], width: int, height: int) -> Box:
+    """The label box from the tight box of the drawing (``centre``: its centroid, read for tiny boxes only)."""
+    left, top, w, h = tight
     if w < TINY_BOX_PX and h < TINY_BOX_PX:
-        cx, cy = centroid(drawn.patch)
+        cx, cy = centre()
         left = min(max(cx - TINY_BOX_PX / 2, 0.0), width - TINY_BOX_PX)
         top = min(max(cy - TINY_BOX_PX / 2, 0.0), height - TINY_BOX_PX)
         w = h = TINY_BOX_PX
@@ -93,22 +100,42 @@ def horizon_flag(box: tuple[float, float, float, float], horizon: Horizon | None
     return 0
 
 
-def range_label(drawn: Drawn, frame: int) -> float | None:
-    obj = drawn.obj
+def range_label(obj: ObjectPlan, range_m: float, frame: int) -> float | None:
     if not obj.planned:
         return None
-    return obj.bogus.get(frame, round(drawn.range_m, 1))
+    return obj.bogus.get(frame, round(range_m, 1))
 
 
 def frame_entities(plan: FlightPlan, state: FrameState) -> list[dict]:
+    """The entities of one frame of the image run (from its drawn patches)."""
+    items = [(d.obj, d.range_m, tight_box(d.patch, plan.camera.width, plan.camera.height), _centre(d))
+             for d in state.drawn]
+    return entities_of(plan, state.frame, state.time_ns, state.t, items)
+
+
+def _centre(d: Drawn) -> Callable[[], tuple[float, float]]:
+    return lambda: centroid(d.patch)
+
+
+def flight_entities(plan: FlightPlan) -> list[dict]:
+    """Every entity of a flight without images (boxes.flight_items): the same entities as frame_entities."""
+    t = (np.asarray(plan.frames, dtype=np.float64) - plan.first_frame) / FPS
+    out: list[dict] = []
+    for k, items in enumerate(flight_items(plan)):
+        out += entities_of(plan, plan.frames[k], plan.times_ns[k], float(t[k]), items)
+    return out
+
+
+def entities_of(plan: FlightPlan, frame: int, time_ns: int, t: float, items: list[Item]) -> list[dict]:
     cam = plan.camera
-    name = image_name(state.time_ns, plan.flight_id)
-    common = {"time_ns": state.time_ns, "frame": state.frame, "flight_id": plan.flight_id, "img_name": name}
-    if not state.drawn:
+    common = {"time_ns": time_ns, "frame": frame, "flight_id": plan.flight_id,
+              "img_name": image_name(time_ns, plan.flight_id)}
+    if not items:
         return [entity(**common)]
     out = []
-    for d in state.drawn:
-        box = placeholder(label_box(d, cam.width, cam.height), d, plan.flight_id, state.frame, cam.width, cam.height)
-        out.append(entity(**common, object_id=d.obj.object_id, bb=box, range_m=range_label(d, state.frame),
-                          range_key=d.obj.range_key, is_above_horizon=horizon_flag(box, plan.horizon, state.t)))
+    for obj, range_m, tight, centre in items:
+        box = placeholder(finish_box(tight, centre, cam.width, cam.height), obj.object_id, range_m, plan.flight_id,
+                          frame, cam.width, cam.height)
+        out.append(entity(**common, object_id=obj.object_id, bb=box, range_m=range_label(obj, range_m, frame),
+                          range_key=obj.range_key, is_above_horizon=horizon_flag(box, plan.horizon, t)))
     return out

@@ -99,14 +99,18 @@ def _downsample(mask: np.ndarray, width: int, height: int) -> np.ndarray:
 
 def tight_box(patch: Patch, width: int, height: int) -> tuple[float, float, float, float]:
     """[left, top, width, height] of the drawn silhouette, edges refined by the border pixels' coverage."""
-    cols = patch.alpha.max(axis=0)
-    rows = patch.alpha.max(axis=1)
+    return box_from_profiles(patch.x0, patch.y0, patch.alpha.max(axis=0), patch.alpha.max(axis=1), width, height)
+
+
+def box_from_profiles(x0: int, y0: int, cols: np.ndarray, rows: np.ndarray, width: int,
+                      height: int) -> tuple[float, float, float, float]:
+    """The tight box from the per-column and per-row maxima of a patch's alpha (all that the box reads)."""
     ci = np.flatnonzero(cols >= ALPHA_VISIBLE)
     ri = np.flatnonzero(rows >= ALPHA_VISIBLE)
-    left = patch.x0 + ci[0] + 1.0 - min(1.0, float(cols[ci[0]]))
-    right = patch.x0 + ci[-1] + min(1.0, float(cols[ci[-1]]))
-    top = patch.y0 + ri[0] + 1.0 - min(1.0, float(rows[ri[0]]))
-    bottom = patch.y0 + ri[-1] + min(1.0, float(rows[ri[-1]]))
+    left = x0 + ci[0] + 1.0 - min(1.0, float(cols[ci[0]]))
+    right = x0 + ci[-1] + min(1.0, float(cols[ci[-1]]))
+    top = y0 + ri[0] + 1.0 - min(1.0, float(rows[ri[0]]))
+    bottom = y0 + ri[-1] + min(1.0, float(rows[ri[-1]]))
     left, top = max(0.0, float(left)), max(0.0, float(top))
     right, bottom = min(float(width), float(right)), min(float(height), float(bottom))
     return left, top, right - left, bottom - top
