@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from pipeline.curation.tables import CURATED_OBJECTS, LABEL_FIXES, conform
 from pipeline.params import ParamsError, config_from_section
@@ -112,14 +113,40 @@ def fmt_box(x: float, y: float, w: float, h: float) -> str:
     return ",".join(fmt(v) for v in (x, y, w, h))
 
 
-def _audit(df: pl.DataFrame, rule: Rule, before: list[str], after: list[str]) -> pl.DataFrame:
-    return pl.DataFrame({
-        "part": df["part"], "flight_id": df["flight_id"], "frame": df["frame"], "object_id": df["object_id"],
-        "class": df["class"], "rule": [rule.name] * df.height, "action": [rule.action] * df.height,
-        "field": [rule.field] * df.height, "before": before, "after": after,
-    }, schema={"part": pl.String, "flight_id": pl.String, "frame": pl.Int64, "object_id": pl.String,
-               "class": pl.String, "rule": pl.String, "action": pl.String, "field": pl.String,
-               "before": pl.String, "after": pl.String})
+def fmt_column(values: pl.Series) -> pl.Series:
+    """:func:`fmt` of every value, as a column: ``repr`` runs once per distinct value (labels repeat a few
+    thousand values over millions of rows), so the result is fmt's exactly without a Python string per row."""
+    values = values.cast(pl.Float64)
+    distinct = values.drop_nulls().unique().sort()
+    if distinct.is_nan().any():  # NaN never joins equal; such data take the plain path
+        return pl.Series(values.name, [fmt(v) for v in values.to_list()], dtype=pl.String)
+    table = pl.DataFrame({"v": distinct, "s": [fmt(v) for v in distinct.to_list()]},
+                         schema={"v": pl.Float64, "s": pl.String})
+    out = pl.DataFrame({"v": values}).join(table, on="v", how="left", maintain_order="left")["s"]
+    return out.fill_null(NULL).alias(values.name)
+
+
+def fmt_box_column(df: pl.DataFrame) -> pl.Series:
+    """:func:`fmt_box` of every row's ``x, y, w, h``."""
+    parts = pl.DataFrame([fmt_column(df[c]).alias(c) for c in ("x", "y", "w", "h")])
+    return parts.select(pl.concat_str("x", "y", "w", "h", separator=",").alias("box"))["box"]
+
+
+def _text(values: list[str] | pl.Series, n: int) -> pl.Series:
+    if isinstance(values, pl.Series):
+        return values
+    return pl.Series(values, dtype=pl.String) if len(values) == n else pl.Series([NULL] * n, dtype=pl.String)
+
+
+def _audit(df: pl.DataFrame, rule: Rule, before: list[str] | pl.Series, after: list[str] | pl.Series) -> pl.DataFrame:
+    """Audit rows for the rows of ``df``; the key columns are taken, the constant ones broadcast."""
+    return df.select(
+        pl.col("part").cast(pl.String), pl.col("flight_id").cast(pl.String), pl.col("frame").cast(pl.Int64),
+        pl.col("object_id").cast(pl.String), pl.col("class").cast(pl.String),
+        pl.lit(rule.name, pl.String).alias("rule"), pl.lit(rule.action, pl.String).alias("action"),
+        pl.lit(rule.field, pl.String).alias("field"),
+        _text(before, df.height).alias("before"), _text(after, df.height).alias("after"),
+    )
 
 
 def strip_short_ranges(objects: pl.DataFrame, min_range_m: float) -> tuple[pl.DataFrame, pl.DataFrame]:
@@ -128,45 +155,50 @@ def strip_short_ranges(objects: pl.DataFrame, min_range_m: float) -> tuple[pl.Da
     fixed = objects.with_columns(pl.when(short).then(None).otherwise(pl.col("range_m")).alias("range_m"))
     hits = objects.filter(short)
     rule = RULE_BY_NAME["range_below_min"]
-    return fixed, _audit(hits, rule, [fmt(v) for v in hits["range_m_raw"].to_list()], [NULL] * hits.height)
+    return fixed, _audit(hits, rule, fmt_column(hits["range_m_raw"]), pl.repeat(NULL, hits.height, dtype=pl.String,
+                                                                                  eager=True))
 
 
 def flag_range_jumps(objects: pl.DataFrame, max_range_rate_mps: float, range_noise_m: float) -> pl.DataFrame:
     obj = ["part", "flight_id", "object_id"]
-    known = (objects.filter(pl.col("range_m_raw").is_not_null())
+    known = (objects.lazy().filter(pl.col("range_m_raw").is_not_null())
+             .select(*obj, "frame", "class", "time_ns", "range_m_raw")   # only what it reads: the sort copies
              .sort([*obj, "frame"])
              .with_columns(pl.col("range_m_raw").shift(1).over(obj).alias("prev_range"),
                            pl.col("time_ns").shift(1).over(obj).alias("prev_time")))
     dt = (pl.col("time_ns") - pl.col("prev_time")).cast(pl.Float64) / 1e9
     hits = known.filter(pl.col("prev_range").is_not_null()
                         & ((pl.col("range_m_raw") - pl.col("prev_range")).abs()
-                           > max_range_rate_mps * dt + range_noise_m))
+                           > max_range_rate_mps * dt + range_noise_m)).collect()
     rule = RULE_BY_NAME["range_jump"]
-    return _audit(hits, rule, [fmt(v) for v in hits["prev_range"].to_list()],
-                  [fmt(v) for v in hits["range_m_raw"].to_list()])
+    return _audit(hits, rule, fmt_column(hits["prev_range"]), fmt_column(hits["range_m_raw"]))
 
 
 def flag_clipped_boxes(objects: pl.DataFrame, frames: pl.DataFrame, clip_margin_px: float) -> pl.DataFrame:
-    sizes = frames.select("part", "flight_id", "frame", "width", "height")
+    sizes = frames.lazy().select("part", "flight_id", "frame", "width", "height")
     m = clip_margin_px
-    hits = objects.join(sizes, on=["part", "flight_id", "frame"], how="left").filter(
+    # Only the columns the rule and its audit read go through the join (a join materialises what it carries).
+    hits = (objects.lazy().select("part", "flight_id", "frame", "object_id", "class", "x", "y", "w", "h")
+            .join(sizes, on=["part", "flight_id", "frame"], how="left", maintain_order="left").filter(
         (pl.col("x") <= m) | (pl.col("y") <= m)
         | (pl.col("x") + pl.col("w") >= pl.col("width") - m) | (pl.col("y") + pl.col("h") >= pl.col("height") - m))
-    boxes = [fmt_box(*b) for b in hits.select("x", "y", "w", "h").iter_rows()]
+            .collect())
+    boxes = fmt_box_column(hits)
     return _audit(hits, RULE_BY_NAME["box_clipped"], boxes, boxes)
 
 
 def glitch_runs(objects: pl.DataFrame, rate_mps: float, min_steps: int, max_gap_s: float) -> pl.DataFrame:
     """One row per glitch run: the object's key, the run's first and last time (ns) and its fast steps."""
     obj = ["part", "flight_id", "object_id"]
-    steps = (objects.filter(pl.col("range_m_raw").is_not_null())
+    steps = (objects.lazy().filter(pl.col("range_m_raw").is_not_null())
+             .select(*obj, "frame", "time_ns", "range_m_raw")   # only what it reads: the sort copies
              .sort([*obj, "frame"])
              .with_columns(pl.col("range_m_raw").shift(1).over(obj).alias("prev_range"),
                            pl.col("time_ns").shift(1).over(obj).alias("prev_time")))
     dt = (pl.col("time_ns") - pl.col("prev_time")).cast(pl.Float64) / 1e9
     fast = (steps.filter(pl.col("prev_range").is_not_null() & (dt > 0)
                          & ((pl.col("range_m_raw") - pl.col("prev_range")).abs() > rate_mps * dt))
-            .select(*obj, "time_ns", "prev_time"))
+            .select(*obj, "time_ns", "prev_time").collect())
     gap = (pl.col("time_ns") - pl.col("time_ns").shift(1).over(obj)).cast(pl.Float64) / 1e9
     chained = fast.with_columns((gap.is_null() | (gap > max_gap_s)).cum_sum().over(obj).alias("run"))
     return (chained.group_by(*obj, "run")
@@ -181,10 +213,12 @@ def glitch_rows(objects: pl.DataFrame, runs: pl.DataFrame) -> pl.Series:
     obj = ["part", "flight_id", "object_id"]
     if not runs.height:
         return pl.Series("glitch", [False] * objects.height, dtype=pl.Boolean)
-    inside = (objects.with_row_index("_row").select("_row", *obj, "time_ns")
-              .join(runs.select(*obj, "t_start", "t_end"), on=obj, how="inner")
+    # Runs sit in few flights: narrow to those on one column before the join on the three string keys.
+    inside = (objects.lazy().with_row_index("_row").select("_row", *obj, "time_ns")
+              .filter(pl.col("flight_id").is_in(runs["flight_id"].unique().implode()))
+              .join(runs.lazy().select(*obj, "t_start", "t_end"), on=obj, how="inner")
               .filter((pl.col("time_ns") >= pl.col("t_start")) & (pl.col("time_ns") <= pl.col("t_end")))
-              ["_row"])
+              .collect()["_row"])
     mask = np.zeros(objects.height, dtype=bool)
     mask[inside.to_numpy()] = True
     return pl.Series("glitch", mask)
@@ -195,11 +229,12 @@ def mark_glitch_runs(objects: pl.DataFrame, opts: FixLabelsOptions) -> tuple[pl.
     runs = glitch_runs(objects, opts.glitch_rate_mps, opts.glitch_min_steps, opts.glitch_max_gap_s)
     mask = glitch_rows(objects, runs)
     hits = objects.filter(mask)
-    raw = [fmt(v) for v in hits["range_m_raw"].to_list()]
+    raw = fmt_column(hits["range_m_raw"])
     rule = RULE_BY_NAME["glitch_run"]
     if opts.glitch_runs == "drop_range":
         objects = objects.with_columns(pl.when(mask).then(None).otherwise(pl.col("range_m")).alias("range_m"))
-        return objects, _audit(hits, Rule(rule.name, "fixed", rule.field, rule.description), raw, [NULL] * hits.height)
+        return objects, _audit(hits, Rule(rule.name, "fixed", rule.field, rule.description), raw,
+                               pl.repeat(NULL, hits.height, dtype=pl.String, eager=True))
     return objects, _audit(hits, rule, raw, raw)
 
 
@@ -210,8 +245,9 @@ def mark_placeholder_boxes(objects: pl.DataFrame, sizes: tuple[tuple[float, floa
     for w, h in sizes:
         placeholder = placeholder | ((pl.col("w") == w) & (pl.col("h") == h))
     objects = objects.with_columns(placeholder.alias("placeholder_box"))
-    hits = objects.filter(pl.col("placeholder_box"))
-    boxes = [fmt_box(*b) for b in hits.select("x", "y", "w", "h").iter_rows()]
+    hits = objects.filter(pl.col("placeholder_box")).select("part", "flight_id", "frame", "object_id", "class",
+                                                            "x", "y", "w", "h")
+    boxes = fmt_box_column(hits)
     return objects, _audit(hits, RULE_BY_NAME["placeholder_box"], boxes, boxes)
 
 
@@ -224,7 +260,7 @@ def apply_rules(objects: pa.Table, frames: pa.Table, opts: FixLabelsOptions | No
     """
     opts = FixLabelsOptions(**{**(vars(opts) if opts else {}), **overrides})
     df = pl.from_arrow(objects).with_columns(pl.col("range_m").alias("range_m_raw"))
-    fr = pl.from_arrow(frames)
+    fr = pl.from_arrow(frames.select(["part", "flight_id", "frame", "width", "height"]))  # img_name is not read
     fixed, fixes = strip_short_ranges(df, opts.min_range_m)
     fixed, glitches = mark_glitch_runs(fixed, opts)
     fixed, placeholders = mark_placeholder_boxes(fixed, opts.placeholder_sizes_px)
@@ -235,16 +271,28 @@ def apply_rules(objects: pa.Table, frames: pa.Table, opts: FixLabelsOptions | No
         flag_clipped_boxes(df, fr, opts.clip_margin_px),
         placeholders,
     ]).sort(["part", "flight_id", "frame", "object_id", "rule"])
-    return conform(fixed.to_arrow(), CURATED_OBJECTS), conform(audit.to_arrow(), LABEL_FIXES)
+    # Only range_m changes and two columns are added: the other columns are the input's own Arrow buffers
+    # (no copy of the whole table back out of polars -- at full size that copy was the stage's peak).
+    curated = (objects.set_column(objects.schema.get_field_index("range_m"), "range_m",
+                                  fixed["range_m"].to_arrow().cast(pa.float64()))
+               .append_column("range_m_raw", objects.column("range_m"))
+               .append_column("placeholder_box", fixed["placeholder_box"].to_arrow().cast(pa.bool_())))
+    return conform(curated, CURATED_OBJECTS), conform(audit.to_arrow(), LABEL_FIXES)
 
 
 def counts_by_rule(audit: pa.Table) -> dict[str, int]:
     """``{rule: rows}`` for every rule (zeros included), for the stage metrics."""
-    names = audit.column("rule").to_pylist()
-    return {r.name: names.count(r.name) for r in RULES}
+    counts = _value_counts(audit.column("rule"))
+    return {r.name: counts.get(r.name, 0) for r in RULES}
 
 
 def counts_by_action(audit: pa.Table) -> dict[str, int]:
     """``{"fixed": rows, "flagged": rows}`` (glitch_run is either, by ``glitch_runs``)."""
-    actions = audit.column("action").to_pylist()
-    return {a: actions.count(a) for a in ("fixed", "flagged")}
+    counts = _value_counts(audit.column("action"))
+    return {a: counts.get(a, 0) for a in ("fixed", "flagged")}
+
+
+def _value_counts(column: pa.ChunkedArray) -> dict[str, int]:
+    """``{value: rows}`` without a Python string per row (the audit can hold millions)."""
+    counts = pc.value_counts(column)
+    return dict(zip(counts.field("values").to_pylist(), counts.field("counts").to_pylist()))
