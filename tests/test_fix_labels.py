@@ -187,3 +187,18 @@ def test_options_are_strict_and_defaults_equal_params_yaml():
         fix_labels_options({"glitch_runs": "delete"})
     with pytest.raises(ParamsError, match="placeholder_sizes_px"):
         fix_labels_options({"placeholder_sizes_px": [[6, 6, 6]]})
+
+
+def test_fmt_column_is_fmt_of_every_value():
+    """The audit's text columns are formatted per distinct value: the same strings as fmt row by row."""
+    import polars as pl
+
+    from pipeline.curation.rules import fmt_box_column, fmt_column
+
+    rng = np.random.default_rng(4)
+    values = [None, 0.0, -0.0, 1e-7, 1e16, 6.0, 16.0, 1199.9, *np.round(rng.uniform(0, 3000, 200), 1).tolist(),
+              *rng.uniform(-1, 1, 50).tolist(), None, 6.0]
+    assert fmt_column(pl.Series("v", values)).to_list() == [fmt(v) for v in values]
+    assert fmt_column(pl.Series("v", [1.5, math.nan, None])).to_list() == ["1.5", "nan", "null"]
+    df = pl.DataFrame({"x": [1.0, 0.5], "y": [2.25, 0.0], "w": [6.0, 16.0], "h": [6.0, 1e-3]})
+    assert fmt_box_column(df).to_list() == ["1.0,2.25,6.0,6.0", "0.5,0.0,16.0,0.001"]

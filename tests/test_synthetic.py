@@ -522,3 +522,52 @@ def test_placeholder_boxes_grow_with_range(camera_tree):
                 elif r >= 700:
                     far, far_ph = far + 1, far_ph + ph
     assert near and far and near_ph / near < far_ph / far
+
+
+# --- the labels-only fast path (boxes.py) ---------------------------------------------------------------------
+def _slow_items(plan):
+    """Per frame, what the image run's labels read: object, true range, tight box, centroid of tiny boxes."""
+    from pipeline.sources.synthetic.frames import iter_frames
+    from pipeline.sources.synthetic.raster import centroid, tight_box
+
+    out = []
+    for state in iter_frames(plan):
+        row = []
+        for d in state.drawn:
+            box = tight_box(d.patch, plan.camera.width, plan.camera.height)
+            row.append((d.obj.object_id, d.range_m, box, centroid(d.patch) if max(box[2:]) < 6 else None))
+        out.append(row)
+    return out
+
+
+def _fast_items(plan):
+    from pipeline.sources.synthetic.boxes import flight_items
+
+    return [[(obj.object_id, r, box, centre() if max(box[2:]) < 6 else None) for obj, r, box, centre in row]
+            for row in flight_items(plan)]
+
+
+@pytest.mark.parametrize("width, height, index", [(512, 432, 0), (512, 432, 3), (64, 48, 1), (1024, 864, 2)])
+def test_labels_only_boxes_equal_the_image_runs_bit_for_bit(width, height, index):
+    """Batched tiles, edge strips (clipped and big patches) and dots: every float equal, frame by frame."""
+    hfov, vfov = aot_pitch_fov(width, height)
+    cam = Camera(width=width, height=height, hfov_deg=hfov, vfov_deg=vfov)
+    for part in ("part1", "part2"):
+        plan = plan_flight(3, part, index, 30.0, cam, f"{index:032x}")
+        assert _fast_items(plan) == _slow_items(plan)
+
+
+def test_encoded_groundtruth_writer_matches_the_reference_writer():
+    import io
+
+    from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta, entity, write_groundtruth
+    from pipeline.sources.synthetic.generate import write_encoded_groundtruth
+
+    flights = [(FlightMeta("a" * 32, 2, 64, 48), [entity(time_ns=1, frame=1, flight_id="a" * 32, img_name="x.png"),
+                                                  entity(time_ns=2, frame=2, flight_id="a" * 32, img_name="y.png",
+                                                         object_id="Bird1", bb=(1.0, 2.0, 3.0, 4.0), range_m=None)]),
+               (FlightMeta("b" * 32, 0, 64, 48), [])]
+    want, got = io.StringIO(), io.StringIO()
+    write_groundtruth(want, flights, FILE_METADATA)
+    write_encoded_groundtruth(got, [(m, json.dumps(e)) for m, e in flights], FILE_METADATA)
+    assert got.getvalue() == want.getvalue()

@@ -118,7 +118,8 @@ def fmt_column(values: pl.Series) -> pl.Series:
     thousand values over millions of rows), so the result is fmt's exactly without a Python string per row."""
     values = values.cast(pl.Float64)
     distinct = values.drop_nulls().unique().sort()
-    if distinct.is_nan().any():  # NaN never joins equal; such data take the plain path
+    zeros = values.filter(values == 0.0).to_numpy()
+    if distinct.is_nan().any() or np.signbit(zeros).any():  # NaN never joins equal, -0.0 joins 0.0: plain path
         return pl.Series(values.name, [fmt(v) for v in values.to_list()], dtype=pl.String)
     table = pl.DataFrame({"v": distinct, "s": [fmt(v) for v in distinct.to_list()]},
                          schema={"v": pl.Float64, "s": pl.String})
