@@ -333,3 +333,18 @@ def test_a_fresh_bin_head_starts_exactly_uniform_and_a_regression_head_at_its_pr
     init_depth_head(model, codec)
     assert torch.equal(model.head.depth_pred.weight, before)   # regression weights untouched (gain 1)
     assert torch.equal(model.head.depth_pred.bias, codec.initial_bias().expand_as(model.head.depth_pred.bias))
+
+
+def test_curves_are_written_in_a_git_repository_without_commits(tmp_path, monkeypatch):
+    import json
+    import subprocess
+
+    from models.engine.curves import write_curves
+
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)   # a fresh `git init`: no commit yet
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("DVC_ROOT", str(tmp_path))   # as inside `dvc repro`
+    write_curves("curves", [{"epoch": 1, "total": 2.0, "lr": 0.1, "val": {"map": 0.5}}])
+    assert json.loads(Path("curves/metrics.json").read_text()) == {
+        "train": {"loss": {"total": 2.0}, "lr": 0.1}, "val": {"map": 0.5}, "step": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".git", "curves"]   # nothing else written

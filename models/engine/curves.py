@@ -29,12 +29,23 @@ def curve_values(entry: Mapping[str, Any]) -> dict[str, float]:
     return {k: float(v) for k, v in out.items()}
 
 
-def write_curves(out_dir: str | Path, history: Iterable[Mapping[str, Any]]) -> None:
-    """Rewrite ``out_dir`` from ``history`` (entries with ``epoch``; dvclive's step is the epoch number)."""
+def _file_logger(out_dir: str | Path):
+    """dvclive's ``Live`` without its git/DVC integration. dvc.yaml declares these files as the stage's outputs, so
+    no experiment is saved and no dvc.yaml written, and no repository needs opening; dvclive 3.49 opening one fails
+    on a git repository without commits (and costs a second per epoch)."""
     from dvclive import Live
 
-    logging.getLogger("dvclive").setLevel(logging.WARNING)  # its "Logging to experiment" lines are noise here
-    with Live(dir=str(out_dir), resume=False, report=None, save_dvc_exp=False, dvcyaml=None) as live:
+    class FileLive(Live):
+        def _init_dvc(self) -> None:
+            self._dvc_file = "dvc.yaml"   # what Live sets with dvcyaml=None; never written
+
+    return FileLive(dir=str(out_dir), resume=False, report=None, save_dvc_exp=False, dvcyaml=None)
+
+
+def write_curves(out_dir: str | Path, history: Iterable[Mapping[str, Any]]) -> None:
+    """Rewrite ``out_dir`` from ``history`` (entries with ``epoch``; dvclive's step is the epoch number)."""
+    logging.getLogger("dvclive").setLevel(logging.WARNING)
+    with _file_logger(out_dir) as live:
         for entry in history:
             live.step = int(entry["epoch"])
             for name, value in curve_values(entry).items():
