@@ -54,8 +54,9 @@ def describe_runtime(runtime: dict[str, dict]) -> list[str]:
     return lines
 
 
-def _sources(table: Table) -> str:
-    """The files the printed numbers were read from; rows without a file print -- and are named as such."""
+def _sources(table: Table, latex: bool = True) -> str:
+    """The files the printed numbers were read from; rows without a file print -- and are named as such.
+    ``latex``: whether the table is also written as LaTeX (the paper's tables are; their companions are not)."""
     files, missing = [], []
     for row in table.rows:
         has_value = any(c.value is not None for c in row.cells)
@@ -65,7 +66,8 @@ def _sources(table: Table) -> str:
     text = f"Numbers read from ({table.keys}): " + (", ".join(f"`{f}`" for f in files) or "no file") + "."
     if missing:
         text += " Not found (rows print --): " + ", ".join(f"`{f}`" for f in missing) + "."
-    return text + f" The CSV's `variant` column names each row's file. LaTeX: `results/tables/{table.name}.tex`."
+    text += " The CSV's `variant` column names each row's file."
+    return text + (f" LaTeX: `results/tables/{table.name}.tex`." if latex else "")
 
 
 def _operating_points(metrics: dict[str, dict], variants: list[str]) -> list[str]:
@@ -235,7 +237,7 @@ def _entropy(interp: Table) -> list[str]:
         return []
     return ["Mean entropy of the bin probabilities (`depth_probs`) on the detections MALE is computed on (matched, "
             "with a range, at the Fitness operating point); ln K = ln 8 = 2.079 nats is uniform, 0 one-hot "
-            f"(`results/tables/{c.name}.csv`):", "", to_markdown(c), _sources(c), ""]
+            f"(`results/tables/{c.name}.csv`):", "", to_markdown(c), _sources(c, latex=False), ""]
 
 
 def render_report(

@@ -71,3 +71,11 @@ def test_entropy_table_beside_table_01(tmp_path):
     assert "entropy" not in (tmp_path / "01_results_interpolation.tex").read_text()
     report = render_report(tables, metrics, _inputs(metrics).runtime, {}, [], None)
     assert md in report and report.index("Table 2: bin interpolation") < report.index("Mean entropy of the bin")
+
+
+def test_the_report_names_no_latex_file_for_the_entropy_table():
+    from pipeline.report import _sources
+    from pipeline.tables import bin_entropy_table
+
+    table = bin_entropy_table({"cls_ce": {"bin_entropy": 1.0, "bin_entropy_fraction": 0.48}})
+    assert ".tex" not in _sources(table, latex=False) and "01_bin_entropy.tex" in _sources(table)
