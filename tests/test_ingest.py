@@ -344,13 +344,13 @@ def test_stage_matches_the_manifest_and_writes_the_counts(tree: Path, tmp_path: 
                          "match_manifest": True, "workers": 2}}
     (work / "params.yaml").write_text(yaml.safe_dump(params))
     monkeypatch.chdir(work)
-    assert stage.main() == 0
+    assert stage.main([]) == 0
     m = json.loads((work / stage.METRICS).read_text())
     assert m["manifest"] and m["flights_not_downloaded"] == 1 and m["not_downloaded"] > 0
     assert_accounting(m)
     params["ingest"]["match_manifest"] = False
     (work / "params.yaml").write_text(yaml.safe_dump(params))
-    assert stage.main() == 0
+    assert stage.main([]) == 0
     m = json.loads((work / stage.METRICS).read_text())
     assert not m["manifest"] and m["not_downloaded"] == 0
 
