@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import queue
 import threading
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Protocol
 
 import cv2
@@ -215,30 +216,36 @@ def prefetch(iterator: Iterator[Batch], depth: int) -> Iterator[Batch]:
         yield item
 
 
-# A source of training samples: epoch -> samples in that epoch's order, and how many there are.
+# A source of training samples: each epoch's order as cheap references, and how to read the sample behind one, so
+# that a data-loader worker reads only the samples it prepares (models.engine.loader).
 @dataclass
 class SampleSource:
-    samples_for_epoch: Callable[[int], Iterable[SampleLike]]
+    order: Callable[[int], Sequence[Any]]     # epoch -> the epoch's sample references, in order
+    load: Callable[[Any], SampleLike]         # reference -> sample (PNG bytes not yet decoded)
     num_samples: int
-    name: str = ""             # where the samples come from (named in errors)
+    name: str = ""                            # where the samples come from (named in errors)
+
+    def samples_for_epoch(self, epoch: int) -> Iterator[SampleLike]:
+        """Every sample of one epoch, in order (one reader)."""
+        return (self.load(ref) for ref in self.order(epoch))
 
 
 def shard_source(shard_dir: str, shuffle_seed: int | None) -> SampleSource:
-    """The samples of one split's WebDataset shards (shuffled per epoch when a seed is given), PNG bytes not yet
-    decoded: a data-loader worker decodes only the samples that are its own."""
-    from pipeline.shards.manifest import read_manifest
-    from pipeline.shards.reader import iter_samples
+    """The samples of one split's WebDataset shards, in the order the streaming reader gives them (shuffled per
+    epoch when a seed is given); the index comes from the tar headers, once."""
+    from pipeline.shards.reader import epoch_refs, index_split, read_ref
 
-    n = int(read_manifest(shard_dir)["samples"])
-    return SampleSource(lambda epoch: iter_samples(shard_dir, shuffle_seed=shuffle_seed, epoch=epoch, decode=False),
-                        n, str(shard_dir))
+    index = index_split(shard_dir)
+    n = sum(len(refs) for refs in index.values())
+    return SampleSource(partial(epoch_refs, index, shuffle_seed=shuffle_seed), read_ref, n, str(shard_dir))
+
+
+def _list_order(n: int, shuffle_seed: int | None, epoch: int) -> list[int]:
+    if shuffle_seed is None:
+        return list(range(n))
+    return [int(i) for i in np.random.default_rng([int(shuffle_seed), int(epoch)]).permutation(n)]
 
 
 def list_source(samples: list[SampleLike], shuffle_seed: int | None) -> SampleSource:
     """In-memory samples (tests, the built-in learning check), shuffled per epoch when a seed is given."""
-    def for_epoch(epoch: int):
-        if shuffle_seed is None:
-            return list(samples)
-        order = np.random.default_rng([int(shuffle_seed), int(epoch)]).permutation(len(samples))
-        return [samples[i] for i in order]
-    return SampleSource(for_epoch, len(samples))
+    return SampleSource(partial(_list_order, len(samples), shuffle_seed), samples.__getitem__, len(samples))

@@ -55,6 +55,37 @@ def test_rank_shares_are_disjoint_and_their_union_is_the_epoch(n, batch, world, 
     assert all(torch.equal(a.images, b.images) for a, b in zip(single, again))
 
 
+@pytest.mark.parametrize("n,batch,world,workers", [(9, 4, 2, 2), (12, 3, 1, 3), (7, 3, 2, 1)])
+def test_each_worker_and_rank_reads_only_the_samples_it_prepares(monkeypatch, n, batch, world, workers):
+    """No sample is read twice across the workers and ranks of an epoch (apart from the documented pad): each reads
+    its own batches at its own positions; together they read the epoch."""
+    import types
+
+    import models.engine.loader as loader
+    from models.data import SampleSource
+
+    samples = blob_samples(n, seed=4)
+    base = list_source(samples, 2)
+    plan = EpochPlan(epoch=1, batch=batch, size=64, aug=AUG, seed=3)
+    reads: dict[tuple[int, int], list[int]] = {}
+    for rank in range(world):
+        for worker in range(workers):
+            mine = reads.setdefault((rank, worker), [])
+
+            def load(i, mine=mine):
+                mine.append(i)
+                return base.load(i)
+            monkeypatch.setattr(loader, "get_worker_info", lambda w=worker: types.SimpleNamespace(num_workers=workers,
+                                                                                                 id=w))
+            batches = list(loader.EpochBatches(SampleSource(base.order, load, n), plan, World(rank, world, rank, world)))
+            assert [k for b in batches for k in b.keys] == [samples[i].key for i in mine]
+    every = [i for r in reads.values() for i in r]
+    pad = padded_epoch_length(n, batch, world) - n
+    order = base.order(1)
+    assert sorted(every) == sorted(order + order[:pad])   # the pad repeats the epoch's first samples
+    assert len(set(every)) == n
+
+
 class FrozenBN(nn.BatchNorm2d):
     """BatchNorm that always normalises with its running statistics: the batch split cannot change it."""
 

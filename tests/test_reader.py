@@ -8,7 +8,8 @@ import pytest
 
 from pipeline.errors import AOTFormatError
 from pipeline.shards.manifest import read_manifest
-from pipeline.shards.reader import Sample, iter_samples, read_split_index, read_split_objects
+from pipeline.shards.reader import (Sample, epoch_refs, index_split, iter_samples, read_ref, read_split_index,
+                                    read_split_objects)
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import H, W, make_tree
 
@@ -69,6 +70,33 @@ def test_workers_split_the_shards(shards):
     assert sorted(parts[0] + parts[1]) == sorted(every)
     with pytest.raises(ValueError):
         next(iter_samples(shards["train"], worker_index=2, num_workers=2))
+
+
+@pytest.mark.parametrize("seed,epoch,buffer", [(None, 0, 256), (0, 0, 256), (3, 1, 4), (4, 2, 1), (5, 0, 7)])
+def test_references_give_the_streaming_order_and_bytes(shards, seed, epoch, buffer):
+    """Random access (the training loader) reproduces the streaming reader sample for sample: same order for every
+    (seed, epoch, buffer), same JSON and PNG bytes."""
+    index = index_split(shards["train"])
+    assert [len(v) for v in index.values()] == [3] * 5
+    refs = epoch_refs(index, epoch, shuffle_seed=seed, buffer_size=buffer)
+    streamed = list(iter_samples(shards["train"], shuffle_seed=seed, epoch=epoch, buffer_size=buffer, decode=False))
+    assert [r.key for r in refs] == keys(streamed)
+    assert [read_ref(r) for r in refs] == streamed
+    decoded = read_ref(refs[0], decode=True)
+    assert decoded.image.shape == (H, W) and decoded.meta == streamed[0].meta
+
+
+def test_a_tar_changed_after_indexing_is_a_clear_error(shards, tmp_path):
+    import shutil
+
+    shard = tmp_path / "shard.tar"
+    first_tar, refs = next(iter(index_split(shards["val"]).items()))
+    shutil.copy(first_tar, shard)
+    ref = refs[-1]._replace(path=shard)
+    shard.write_bytes(shard.read_bytes()[: ref.png_span[0] + 10])
+    with pytest.raises(AOTFormatError, match="shorter than its index") as err:
+        read_ref(ref)
+    assert str(shard) in str(err.value) and ref.key in str(err.value)
 
 
 def test_decode_false_yields_png_bytes(shards):

@@ -2,8 +2,9 @@
 
 Global batch ``b`` of the epoch is prepared by worker ``b % workers``, and a rank keeps its positions of each
 global batch (``distributed.batch_positions``); DataLoader hands the workers' batches back round-robin, i.e. in
-batch order. A worker reads the sample stream (cheap: PNG bytes) and decodes, resizes and augments only its own
-samples, each with the RNG of (seed, epoch, sample index): the batches, and so the weights, are the same for any
+batch order. The epoch's order is a list of references (models.data.SampleSource: for shards, where each sample
+lies in its tar); a worker reads, decodes, resizes and augments only the samples of its own batches at its rank's
+positions, each with the RNG of (seed, epoch, sample index): the batches, and so the weights, are the same for any
 number of workers. The last global batch is padded to one sample per rank if it is shorter (the epoch's first
 samples again, see ``distributed.padded_epoch_length``).
 """
@@ -46,29 +47,23 @@ class EpochBatches(IterableDataset):
         if info is not None:
             cv2.setNumThreads(0)   # one thread per worker process: the workers are the parallelism
         plan, world = self.plan, self.world
-        first: list = []           # the epoch's first samples: the pad of a short last batch
-        pending: list = []         # (index, sample) of the current global batch
-        n_batches = 0
-        for i, s in enumerate(self.source.samples_for_epoch(plan.epoch)):
-            if len(first) < world.size:
-                first.append((i, s))
-            pending.append((i, s))
-            if len(pending) == plan.batch:
-                if self._own(n_batches, workers, worker):
-                    yield self._batch(pending)
-                pending, n_batches = [], n_batches + 1
-        if pending:
-            if len(pending) < world.size:
-                pending = pending + first[: world.size - len(pending)]
-            if self._own(n_batches, workers, worker):
-                yield self._batch(pending)
+        refs = self.source.order(plan.epoch)
+        n = len(refs)
+        for b, start in enumerate(range(0, n, plan.batch)):
+            if not self._own(b, workers, worker):
+                continue
+            positions = list(range(start, min(start + plan.batch, n)))
+            if len(positions) < world.size:   # pad a short last batch with the epoch's first samples
+                positions += list(range(min(n, world.size - len(positions))))
+            yield self._batch(positions, refs)
 
-    def _batch(self, pending: list) -> Batch:
-        plan = self.plan
-        mine = [pending[j] for j in batch_positions(len(pending), self.world)]
+    def _batch(self, positions: list[int], refs) -> Batch:
+        plan, source = self.plan, self.source
+        mine = [positions[j] for j in batch_positions(len(positions), self.world)]
+        samples = [source.load(refs[i]) for i in mine]
         items = [prepare(s, i, plan.size, aug=plan.aug, seed=plan.seed, epoch=plan.epoch, resize=plan.resize,
-                         file=self.source.name) for i, s in mine]
-        return collate(items, [s.key for _, s in mine], grey=True)
+                         file=source.name) for i, s in zip(mine, samples)]
+        return collate(items, [s.key for s in samples], grey=True)
 
 
 def _keep(batch: Batch) -> Batch:

@@ -5,15 +5,19 @@ shuffled at read time, WebDataset style, and reproducibly: the shard order is pe
 through a bounded shuffle buffer, both driven by one RNG seeded by ``(shuffle_seed, epoch)`` -- a new epoch gives
 a new order, the same (seed, epoch) always the same order. The buffer holds the PNG bytes; images are decoded
 only when yielded.
+
+:func:`index_split` and :func:`epoch_refs` give the same order as references (where each sample's bytes lie in its
+tar, read from the tar headers alone) and :func:`read_ref` reads one sample: a training data-loader worker then
+reads only the samples it prepares instead of streaming the whole split.
 """
 
 from __future__ import annotations
 
 import json
 import tarfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import cv2
 import numpy as np
@@ -24,12 +28,21 @@ from pipeline.shards.manifest import read_manifest
 from pipeline.shards.parquet import SCHEMA
 
 DEFAULT_BUFFER = 256
+T = TypeVar("T")
 
 
 class Sample(NamedTuple):
     key: str
     image: np.ndarray | bytes  # (H, W) uint8; the PNG bytes when decode=False
     meta: dict[str, Any]
+
+
+class SampleRef(NamedTuple):
+    """Where one sample lies in its tar: (offset, size) of its JSON and its PNG member's bytes."""
+    key: str
+    path: Path
+    meta_span: tuple[int, int]
+    png_span: tuple[int, int]
 
 
 def shard_paths(shard_dir: str | Path) -> list[Path]:
@@ -72,6 +85,33 @@ def decode_png(data: bytes, meta: dict[str, Any], *, file: str = "") -> np.ndarr
     return image
 
 
+def _epoch_shards(paths: list[Path], rng: np.random.Generator | None, worker_index: int,
+                  num_workers: int) -> list[Path]:
+    if not 0 <= worker_index < num_workers:
+        raise ValueError(f"worker_index {worker_index} not in [0, {num_workers})")
+    if rng is not None:
+        paths = [paths[i] for i in rng.permutation(len(paths))]
+    return paths[worker_index::num_workers]
+
+
+def _buffer_shuffle(items: Iterable[T], rng: np.random.Generator, buffer_size: int) -> Iterator[T]:
+    """WebDataset's shuffle: fill a buffer, then each new item swaps out a random one; the rest in random order."""
+    buffer: list[T] = []
+    for item in items:
+        if len(buffer) < buffer_size:
+            buffer.append(item)
+            continue
+        j = int(rng.integers(len(buffer)))
+        buffer[j], item = item, buffer[j]
+        yield item
+    for j in rng.permutation(len(buffer)):
+        yield buffer[j]
+
+
+def _epoch_rng(shuffle_seed: int | None, epoch: int) -> np.random.Generator | None:
+    return None if shuffle_seed is None else np.random.default_rng([int(shuffle_seed), int(epoch)])
+
+
 def iter_samples(
     shard_dir: str | Path,
     *,
@@ -84,33 +124,69 @@ def iter_samples(
 ) -> Iterator[Sample]:
     """Samples of one split. Without ``shuffle_seed``: manifest order (sorted by key). With several data-loader
     workers, each takes every ``num_workers``-th shard of the (shuffled) shard order."""
-    if not 0 <= worker_index < num_workers:
-        raise ValueError(f"worker_index {worker_index} not in [0, {num_workers})")
-    paths = shard_paths(shard_dir)
-    rng = None if shuffle_seed is None else np.random.default_rng([int(shuffle_seed), int(epoch)])
-    if rng is not None:
-        paths = [paths[i] for i in rng.permutation(len(paths))]
-    paths = paths[worker_index::num_workers]
-
-    def stream() -> Iterator[tuple[str, dict[str, Any], bytes, Path]]:
-        for path in paths:
-            for key, meta, png in _iter_tar(path):
-                yield key, meta, png, path
-
-    def shuffled() -> Iterator[tuple[str, dict[str, Any], bytes, Path]]:
-        buffer: list = []
-        for item in stream():
-            if len(buffer) < buffer_size:
-                buffer.append(item)
-                continue
-            j = int(rng.integers(len(buffer)))
-            buffer[j], item = item, buffer[j]
-            yield item
-        for j in rng.permutation(len(buffer)):
-            yield buffer[j]
-
-    for key, meta, png, path in (stream() if rng is None else shuffled()):
+    rng = _epoch_rng(shuffle_seed, epoch)
+    paths = _epoch_shards(shard_paths(shard_dir), rng, worker_index, num_workers)
+    stream = ((key, meta, png, path) for path in paths for key, meta, png in _iter_tar(path))
+    for key, meta, png, path in (stream if rng is None else _buffer_shuffle(stream, rng, buffer_size)):
         yield Sample(key, decode_png(png, meta, file=str(path)) if decode else png, meta)
+
+
+def _tar_refs(path: Path) -> list[SampleRef]:
+    """Every sample of one tar as a reference, from its headers (tarfile seeks over the member data)."""
+    refs: list[SampleRef] = []
+    key, spans = None, {}
+
+    def finish():
+        if "json" not in spans or "png" not in spans:
+            raise AOTFormatError(f"sample lacks {'json' if 'json' not in spans else 'png'}", file=str(path),
+                                 record=key)
+        refs.append(SampleRef(key, path, spans["json"], spans["png"]))
+
+    with tarfile.open(path, mode="r:") as tar:
+        for member in tar:
+            if not member.isfile():
+                continue
+            k, _, ext = member.name.partition(".")
+            if k != key:
+                if key is not None:
+                    finish()
+                key, spans = k, {}
+            spans[ext] = (member.offset_data, member.size)
+    if key is not None:
+        finish()
+    return refs
+
+
+def index_split(shard_dir: str | Path) -> dict[Path, list[SampleRef]]:
+    """Each tar shard of a split (manifest order) -> its samples as references, in tar order."""
+    return {path: _tar_refs(path) for path in shard_paths(shard_dir)}
+
+
+def epoch_refs(index: Mapping[Path, list[SampleRef]], epoch: int = 0, *, shuffle_seed: int | None = None,
+               buffer_size: int = DEFAULT_BUFFER) -> list[SampleRef]:
+    """The samples of one epoch in exactly the order :func:`iter_samples` yields them (the same RNG draws over the
+    same stream), as references: nothing but the index is read."""
+    rng = _epoch_rng(shuffle_seed, epoch)
+    paths = _epoch_shards(list(index), rng, 0, 1)
+    stream = (ref for path in paths for ref in index[path])
+    return list(stream if rng is None else _buffer_shuffle(stream, rng, buffer_size))
+
+
+def read_ref(ref: SampleRef, *, decode: bool = False) -> Sample:
+    """One sample read from its tar by reference (two seeks), its PNG decoded or not."""
+    with open(ref.path, "rb") as f:
+        f.seek(ref.meta_span[0])
+        raw = f.read(ref.meta_span[1])
+        f.seek(ref.png_span[0])
+        png = f.read(ref.png_span[1])
+    if len(raw) != ref.meta_span[1] or len(png) != ref.png_span[1]:
+        raise AOTFormatError("tar is shorter than its index says (changed since it was indexed?)", file=str(ref.path),
+                             record=ref.key)
+    try:
+        meta = json.loads(raw)
+    except ValueError as exc:
+        raise AOTFormatError(f"sample JSON does not parse: {exc}", file=str(ref.path), record=ref.key) from None
+    return Sample(ref.key, decode_png(png, meta, file=str(ref.path)) if decode else png, meta)
 
 
 def read_split_index(shard_dir: str | Path) -> pl.DataFrame:
