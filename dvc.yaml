@@ -24,6 +24,11 @@ stages:
       - pipeline/hashing.py
       - pipeline/sources
       - pipeline/aot
+      - pipeline/curation/__init__.py
+      - pipeline/curation/columnar.py   # the selection reads the ground truth's batches as columns, as ingest does
+      - pipeline/curation/downloaded.py
+      - pipeline/curation/tables.py
+      - pipeline/curation/validate.py
     params:
       - download
     outs:

@@ -53,6 +53,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--workers", type=int, default=2, help="synthesis processes (default: %(default)s)")
     ap.add_argument("--workdir", type=Path, help="keep the tree and outputs here (default: a temporary folder)")
+    ap.add_argument("--reuse-tree", action="store_true",
+                    help="with --workdir: reuse the tree an earlier run made there with the same settings")
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args()
     if not 0 < args.fraction <= 1:
@@ -63,10 +65,16 @@ def main() -> int:
         tree = work / "tree"
         from pipeline.sources.synthetic import generate
 
-        start = time.perf_counter()
-        generate(tree, seed=args.seed, parts=list(REAL_FLIGHTS), flights=flights, seconds=args.seconds,
-                 images=False, workers=args.workers, progress=True)
-        synth_s = time.perf_counter() - start
+        settings = {"seed": args.seed, "flights": flights, "seconds": args.seconds}
+        stamp = work / "tree.json"   # what the tree in the work folder was made with
+        synth_s = None
+        if not (args.reuse_tree and stamp.is_file() and json.loads(stamp.read_text()) == settings):
+            stamp.unlink(missing_ok=True)
+            start = time.perf_counter()
+            generate(tree, seed=args.seed, parts=list(REAL_FLIGHTS), flights=flights, seconds=args.seconds,
+                     images=False, workers=args.workers, progress=True)
+            synth_s = round(time.perf_counter() - start, 1)
+            stamp.write_text(json.dumps(settings) + "\n")
         gt_mib = {p: round((tree / p / "ImageSets/groundtruth.json").stat().st_size / 2**20, 1) for p in REAL_FLIGHTS}
         params = yaml.safe_load((REPO / "params.yaml").read_text())
         params["download"].update(source="local", out="data/raw")
@@ -77,12 +85,12 @@ def main() -> int:
         split = json.loads((work / "data/curated/split_metrics.json").read_text())
     total_s = sum(r["seconds"] for r in rows)
     result = {"fraction": args.fraction, "flights": flights, "seconds_per_flight": args.seconds,
-              "groundtruth_mib": gt_mib, "synth_seconds": round(synth_s, 1), "stages": rows,
+              "groundtruth_mib": gt_mib, "synth_seconds": synth_s, "stages": rows,
               "curation_seconds": round(total_s, 2), "peak_rss_mib": max(r["peak_rss_mib"] for r in rows),
               "split_flights": split["flights"], "cross_part_flights": split["cross_part_flights"],
               "load_avg_1min": round(os.getloadavg()[0], 2)}
     print(f"{flights} flights x {args.seconds:g} s (fraction {args.fraction:g}); ground truth MiB {gt_mib}; "
-          f"synth {synth_s:.1f} s")
+          f"synth {'reused' if synth_s is None else f'{synth_s:.1f} s'}")
     print(f"{'stage':12s} {'wall s':>8s} {'peak MiB':>9s}")
     for r in rows:
         print(f"{r['stage']:12s} {r['seconds']:8.2f} {r['peak_rss_mib']:9.1f}")

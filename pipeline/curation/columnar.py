@@ -87,6 +87,33 @@ def parse_batch(text: bytes | bytearray) -> pa.StructArray | None:
     return table.column("e").chunk(0).flatten() if table.num_rows == 1 else None
 
 
+_FRAME_NAME = pa.schema([("e", pa.list_(pa.struct([("blob", pa.struct([("frame", pa.int64())])),
+                                                     ("img_name", pa.string())])))])
+_PARSE_FRAME_NAME = pj.ParseOptions(explicit_schema=_FRAME_NAME, unexpected_field_behavior="ignore",
+                                    newlines_in_values=True)
+
+
+def frames_and_names(fd: int, ref: EntityBatch) -> tuple[np.ndarray, np.ndarray, pa.Array] | None:
+    """``blob.frame`` (values, valid mask) and ``img_name`` of every entity of one batch -- the partial-set
+    selection's only fields -- or None where the batch needs Python's reader (anything Arrow refuses)."""
+    text = None if ref.n_in_strings else batch_text(fd, ref)
+    if text is None:
+        return None
+    try:
+        table = pj.read_json(pa.BufferReader(pa.py_buffer(text)),
+                             read_options=pj.ReadOptions(block_size=len(text) + 1, use_threads=False),
+                             parse_options=_PARSE_FRAME_NAME)
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        return None
+    if table.num_rows != 1:
+        return None
+    e = table.column("e").chunk(0).flatten()
+    blob = e.field("blob")
+    frame = pc.struct_field(blob, [0]) if len(e) else pa.array([], pa.int64())
+    valid = _valid(frame)
+    return np.where(valid, frame.fill_null(0).to_numpy(zero_copy_only=False), 0), valid, e.field("img_name")
+
+
 _VIEWS = {pa.int64(): np.int64, pa.float64(): np.float64, pa.int32(): np.int32}
 
 

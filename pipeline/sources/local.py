@@ -69,6 +69,15 @@ def complete(path: Path) -> bool:
     return size > 0
 
 
+def _files_in(folder: Path) -> set[str]:
+    """Names of the regular files (or links to them) in ``folder``; empty when there is no such folder."""
+    try:
+        with os.scandir(folder) as entries:
+            return {e.name for e in entries if e.is_file()}
+    except (FileNotFoundError, NotADirectoryError):
+        return set()
+
+
 def plan_local(root: Path, part: str, *, partial: bool, flights: int | None) -> tuple[list[str], list[str]]:
     """Keys of one part in the copy (ImageSets first) and the wanted image keys the copy lacks."""
     base = root / part
@@ -80,12 +89,14 @@ def plan_local(root: Path, part: str, *, partial: bool, flights: int | None) -> 
     keys = [f"{part}/{n}" for n in REQUIRED_IMAGESETS + OPTIONAL_IMAGESETS if (base / n).is_file()]
     missing: list[str] = []
     if partial:
+        # The names are checked (<time><flight id>.png of their flight, validated ids): the keys are well formed.
+        # One directory listing per flight instead of a stat per image (a labels-only tree has no folders at all).
         wanted = partial_image_names(base / GROUNDTRUTH_JSON, base / VALID_ENCOUNTERS_JSON, flights=flights)
         for flight_id, names in wanted.items():
+            present = _files_in(base / "Images" / flight_id)
+            prefix = f"{part}/Images/{flight_id}/"
             for name in names:
-                key = f"{part}/Images/{flight_id}/{name}"
-                parse_image_key(key)
-                (keys if (root / key).is_file() else missing).append(key)
+                (keys if name in present else missing).append(prefix + name)
         return keys, missing
     images = base / "Images"
     folders = sorted(d.name for d in images.iterdir()) if images.is_dir() else []

@@ -9,14 +9,19 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.aot.encounters import PartialSelection, read_encounters
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from pipeline.aot.encounters import PartialSelection, in_spans_mask, read_encounters
 from pipeline.aot.layout import (
     GROUNDTRUTH_CSV,
     GROUNDTRUTH_JSON,
+    IMAGE_NAME_RE,
     IMAGESETS_FILES,
     VALID_ENCOUNTERS_CSV,
     VALID_ENCOUNTERS_JSON,
@@ -25,7 +30,8 @@ from pipeline.aot.layout import (
     validate_flight_id,
     validate_part,
 )
-from pipeline.aot.stream import index_groundtruth, iter_batches
+from pipeline.aot.stream import FlightEntry, index_groundtruth, read_batch
+from pipeline.curation.columnar import frames_and_names
 from pipeline.errors import AOTFormatError
 
 DEFAULT_PARTS = ("part1",)
@@ -82,34 +88,64 @@ def select_flights(flight_ids: Iterable[str], n: int | None) -> list[str]:
 
 
 def partial_image_names(
-    groundtruth_path: str | Path, encounters_path: str | Path, *, flights: int | None = None
+    groundtruth_path: str | Path, encounters_path: str | Path, *, flights: int | None = None, workers: int = 2
 ) -> dict[str, list[str]]:
     """Flight id -> sorted image names of the frames the partial set keeps (the first ``flights`` flights).
 
     The frame -> image name mapping comes from the ground truth's entities (one per frame and object; empty
-    frames have one too), read with the streaming reader :mod:`pipeline.aot.stream` (bounded memory: the real
-    file is 434 MiB). Entities that are not JSON objects are left to ingest, which reports them.
+    frames have one too), read with the streaming index :mod:`pipeline.aot.stream` (bounded memory: the real
+    file is 434 MiB). Each batch is parsed as columns by Arrow (``frames_and_names``); a batch Arrow refuses goes
+    through Python's reader, record by record, with the same rule. Entities that are not JSON objects are left to
+    ingest, which reports them. Every kept name must be ``<time><flight id>.png`` of its own flight. Flights are
+    read by ``workers`` threads (Arrow releases the GIL); the first bad name in file order is the one reported.
     """
     selection = PartialSelection(read_encounters(str(encounters_path)))
     for flight_id in selection.flights:
         validate_flight_id(flight_id, file=str(encounters_path))
     wanted = set(select_flights(selection.flights, flights))
-    names: dict[str, set[str]] = {f: set() for f in wanted}
     index = index_groundtruth(groundtruth_path)
-    with open(groundtruth_path, "rb") as fh:
-        for entry in index.flights:
-            if entry.flight_id not in wanted:
+    names: dict[str, list[str]] = {f: [] for f in wanted}
+    with open(groundtruth_path, "rb") as fh, ThreadPoolExecutor(max(1, workers)) as pool:
+        todo = [e for e in index.flights if e.flight_id in wanted]
+        found = pool.map(lambda e: _flight_names(fh.fileno(), e, selection, str(groundtruth_path)), todo)
+        for entry, kept in zip(todo, found):
+            names[entry.flight_id] = sorted(set(names[entry.flight_id]) | set(kept))
+    return dict(sorted(names.items()))
+
+
+_NAME_PATTERN = f"^{IMAGE_NAME_RE.pattern}$"
+
+
+def _flight_names(fd: int, entry: FlightEntry, selection: PartialSelection, path: str) -> list[str]:
+    """The image names of one flight's kept frames, in the order of the file, each checked."""
+    fid, spans = entry.flight_id, selection.spans[entry.flight_id]
+    kept: dict[Any, None] = {}
+    arrow_names, by_python = [], False
+    for ref in entry.batches:
+        cols = frames_and_names(fd, ref)
+        if cols is not None:
+            frame, valid, img_name = cols
+            mask = valid & in_spans_mask(frame, spans)
+            if not mask.any():
                 continue
-            record = f"samples[{entry.flight_id}]"
-            for batch in iter_batches(fh.fileno(), entry):
-                for ent in batch.entities:
-                    frame = ent.get("blob", {}).get("frame") if isinstance(ent, dict) else None
-                    if not isinstance(frame, int) or not selection.keeps(entry.flight_id, frame):
-                        continue
-                    name = ent.get("img_name")
-                    _, name_flight = parse_image_name(name, file=str(groundtruth_path), record=record)
-                    if name_flight != entry.flight_id:
-                        raise AOTFormatError(f"image {name!r} belongs to flight {name_flight}",
-                                             file=str(groundtruth_path), record=record)
-                    names[entry.flight_id].add(name)
-    return {f: sorted(n) for f, n in sorted(names.items())}
+            chosen = img_name.filter(pa.array(mask))
+            if not chosen.null_count:
+                kept.update(dict.fromkeys(chosen.to_pylist()))
+                arrow_names.append(chosen)
+                continue
+        by_python = True
+        for ent in read_batch(fd, ref).entities:   # refused by Arrow, or a kept record without a name
+            blob = ent.get("blob") if isinstance(ent, dict) else None
+            frame = blob.get("frame") if isinstance(blob, dict) else None
+            if isinstance(frame, int) and selection.keeps(fid, frame):
+                kept[ent.get("img_name")] = None
+    arrow_ok = all(pc.all(pc.match_substring_regex(a, _NAME_PATTERN)).as_py() is not False
+                   and pc.all(pc.equal(pc.utf8_slice_codeunits(a, 19, 51), fid)).as_py() is not False
+                   for a in arrow_names)
+    if by_python or not arrow_ok:
+        for name in kept:   # names from Python's reader, or a bad one: find it and say which
+            _, name_flight = parse_image_name(name, file=path, record=f"samples[{fid}]")
+            if name_flight != fid:
+                raise AOTFormatError(f"image {name!r} belongs to flight {name_flight}", file=path,
+                                     record=f"samples[{fid}]")
+    return list(kept)
