@@ -7,11 +7,14 @@
 Targets (issue 4): within 1.5x of cp, and not slower than ShardWriter. "ours" is the whole job of the shard
 stage for one split: PNG header checks, planning, tar shards with their sha256, Parquet shards, manifest.
 Each method runs --repeats times; the best time counts (the least disturbed by other load on the machine).
+"sha256 alone" hashes the same image bytes and writes nothing: the floor of any writer whose manifest carries the
+shards' sha256 (on a CPU without SHA instructions, sha256 runs at about 150 MB/s against cp's 700).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import shutil
@@ -101,6 +104,15 @@ def run_cp(records: list[SampleRecord], out: Path) -> None:
         subprocess.run(["cp", *paths[i:i + 500], str(out)], check=True)
 
 
+def run_sha256(records: list[SampleRecord], out: Path) -> None:
+    """Only the sha256 of the same image bytes (read from the page cache): the floor of any writer that publishes
+    the shards' sha256 (the manifest does), whatever it does besides."""
+    out.mkdir()
+    digest = hashlib.sha256()
+    for r in records:
+        digest.update(r.image_path.read_bytes())
+
+
 def run_ours(records: list[SampleRecord], out: Path, opts: ShardOptions) -> None:
     write_split(records, out, "bench", opts)
 
@@ -160,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         out_root.mkdir(exist_ok=True)
         methods = {
             "cp": lambda out: run_cp(records, out),
+            "sha256 alone": lambda out: run_sha256(records, out),
             "ours": lambda out: run_ours(records, out, opts),
             "wds.ShardWriter": lambda out: run_shardwriter(records, out, opts),
         }
@@ -176,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
             "images": args.images, "samples": len(records), "image_bytes": total,
             "mean_image_bytes": total // max(1, len(records)), "repeats": args.repeats,
             "best_s": best, "median_s": {k: statistics.median(v) for k, v in results.items()},
-            "ours_vs_cp": best["ours"] / best["cp"], "ours_vs_shardwriter": best["ours"] / best["wds.ShardWriter"],
+            "ours_vs_cp": best["ours"] / best["cp"], "sha256_alone_vs_cp": best["sha256 alone"] / best["cp"], "ours_vs_shardwriter": best["ours"] / best["wds.ShardWriter"],
             "speedup_by_workers": {w: best["ours"] / best[f"ours, {w} workers"] for w in worker_counts if w != 1},
             "workers_vs_cp": {w: best[f"ours, {w} workers"] / best["cp"] for w in worker_counts if w != 1},
         }
@@ -186,7 +199,8 @@ def main(argv: list[str] | None = None) -> int:
         for k in methods:
             print(f"| {k} | {best[k]:.3f} | {report['median_s'][k]:.3f} | {total / 1e6 / best[k]:.0f} |")
         print(f"ours / cp = {report['ours_vs_cp']:.2f} (target <= 1.5); "
-              f"ours / ShardWriter = {report['ours_vs_shardwriter']:.2f} (target <= 1.0)")
+              f"ours / ShardWriter = {report['ours_vs_shardwriter']:.2f} (target <= 1.0); "
+              f"the sha256 alone / cp = {report['sha256_alone_vs_cp']:.2f} (the floor of any writer that hashes)")
         for w, x in report["speedup_by_workers"].items():
             print(f"{w} workers: {x:.2f}x the 1-worker speed, {report['workers_vs_cp'][w]:.2f}x cp")
         if args.json:
