@@ -76,12 +76,13 @@ def batch_text(fd: int, ref: EntityBatch) -> bytes | bytearray | None:
     return buf
 
 
-def parse_batch(text: bytes | bytearray) -> pa.StructArray | None:
-    """The entities of one wrapped batch as a struct array, or None where Arrow's strict reader refuses them."""
+def parse_batch(text: bytes | bytearray, options: pj.ParseOptions = _PARSE) -> pa.StructArray | None:
+    """The entities of one wrapped batch as a struct array (every ``ENTITY`` field, or those of ``options``'
+    schema), or None where Arrow's strict reader refuses them."""
     try:
         table = pj.read_json(pa.BufferReader(pa.py_buffer(text)),
                              read_options=pj.ReadOptions(block_size=len(text) + 1, use_threads=False),
-                             parse_options=_PARSE)
+                             parse_options=options)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         return None
     return table.column("e").chunk(0).flatten() if table.num_rows == 1 else None
@@ -97,17 +98,9 @@ def frames_and_names(fd: int, ref: EntityBatch) -> tuple[np.ndarray, np.ndarray,
     """``blob.frame`` (values, valid mask) and ``img_name`` of every entity of one batch -- the partial-set
     selection's only fields -- or None where the batch needs Python's reader (anything Arrow refuses)."""
     text = None if ref.n_in_strings else batch_text(fd, ref)
-    if text is None:
+    e = None if text is None else parse_batch(text, _PARSE_FRAME_NAME)
+    if e is None:
         return None
-    try:
-        table = pj.read_json(pa.BufferReader(pa.py_buffer(text)),
-                             read_options=pj.ReadOptions(block_size=len(text) + 1, use_threads=False),
-                             parse_options=_PARSE_FRAME_NAME)
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-        return None
-    if table.num_rows != 1:
-        return None
-    e = table.column("e").chunk(0).flatten()
     blob = e.field("blob")
     frame = pc.struct_field(blob, [0]) if len(e) else pa.array([], pa.int64())
     valid = _valid(frame)

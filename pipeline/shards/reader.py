@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import tarfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, NamedTuple, TypeVar
 
@@ -51,28 +51,35 @@ def shard_paths(shard_dir: str | Path) -> list[Path]:
     return [shard_dir / s["tar"]["name"] for s in read_manifest(shard_dir)["shards"]]
 
 
-def _iter_tar(path: Path) -> Iterator[tuple[str, dict[str, Any], bytes]]:
-    """``(key, meta, png bytes)`` per sample; members of a sample are consecutive (the WebDataset rule)."""
-    key, parts = None, {}
-
-    def finish():
+def _grouped(path: Path, mode: str, value: Callable[[tarfile.TarFile, tarfile.TarInfo], Any],
+             ) -> Iterator[tuple[str, dict[str, Any]]]:
+    """``(key, {extension: value(tar, member)})`` per sample; members of a sample are consecutive (the WebDataset
+    rule), and every sample has a ``json`` and a ``png`` member."""
+    def finish(key: str, parts: dict[str, Any]) -> tuple[str, dict[str, Any]]:
         if "json" not in parts or "png" not in parts:
             raise AOTFormatError(f"sample lacks {'json' if 'json' not in parts else 'png'}", file=str(path),
                                  record=key)
-        return key, json.loads(parts["json"]), parts["png"]
+        return key, parts
 
-    with tarfile.open(path, mode="r|") as tar:
+    key, parts = None, {}
+    with tarfile.open(path, mode=mode) as tar:
         for member in tar:
             if not member.isfile():
                 continue
             k, _, ext = member.name.partition(".")
             if k != key:
                 if key is not None:
-                    yield finish()
+                    yield finish(key, parts)
                 key, parts = k, {}
-            parts[ext] = tar.extractfile(member).read()
+            parts[ext] = value(tar, member)
     if key is not None:
-        yield finish()
+        yield finish(key, parts)
+
+
+def _iter_tar(path: Path) -> Iterator[tuple[str, dict[str, Any], bytes]]:
+    """``(key, meta, png bytes)`` per sample, streaming the tar."""
+    for key, parts in _grouped(path, "r|", lambda tar, member: tar.extractfile(member).read()):
+        yield key, json.loads(parts["json"]), parts["png"]
 
 
 def decode_png(data: bytes, meta: dict[str, Any], *, file: str = "") -> np.ndarray:
@@ -133,28 +140,8 @@ def iter_samples(
 
 def _tar_refs(path: Path) -> list[SampleRef]:
     """Every sample of one tar as a reference, from its headers (tarfile seeks over the member data)."""
-    refs: list[SampleRef] = []
-    key, spans = None, {}
-
-    def finish():
-        if "json" not in spans or "png" not in spans:
-            raise AOTFormatError(f"sample lacks {'json' if 'json' not in spans else 'png'}", file=str(path),
-                                 record=key)
-        refs.append(SampleRef(key, path, spans["json"], spans["png"]))
-
-    with tarfile.open(path, mode="r:") as tar:
-        for member in tar:
-            if not member.isfile():
-                continue
-            k, _, ext = member.name.partition(".")
-            if k != key:
-                if key is not None:
-                    finish()
-                key, spans = k, {}
-            spans[ext] = (member.offset_data, member.size)
-    if key is not None:
-        finish()
-    return refs
+    return [SampleRef(key, path, parts["json"], parts["png"])
+            for key, parts in _grouped(path, "r:", lambda tar, member: (member.offset_data, member.size))]
 
 
 def index_split(shard_dir: str | Path) -> dict[Path, list[SampleRef]]:
