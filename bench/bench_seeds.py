@@ -1,0 +1,155 @@
+"""Benchmark: seed variance of the default's results -- the same data and settings trained with other
+``train.seed`` values, each seed's variants predicted and evaluated on the test split as ``dvc repro`` does.
+
+    dvc repro shard                                          # once: the default's shards (data/)
+    python -m bench.bench_seeds --seeds 0 1 2                # 2d_only over three seeds
+    python -m bench.bench_seeds --seeds 0 1 2 --variants 2d_only direct_sl1 cls_ce ordinal
+
+Each seed runs in ``<workdir>/seed-<s>/`` (``data/`` linked to the project's, ``params.yaml`` the project's with
+``train.seed: s``), stage by stage in fresh processes: ``stages.train``, ``stages.predict``, ``stages.evaluate``.
+A depth variant fine-tunes from ITS seed's 2d_only checkpoint, so 2d_only runs first. A seed whose metrics exist
+in its folder is not run again (interrupt and rerun freely). The seed of params.yaml (0) is the committed
+``dvc repro`` run: its metrics are taken from ``results/metrics/`` unless ``--rerun-committed`` (training is
+bit-identical on one machine, so the numbers are the same; ``tests/test_train.py`` proves it over a few hundred
+steps).
+
+The record (``--out``, default ``bench/records/seeds.json``; git tracks it) holds every seed's mAP, mAP@.5,
+Fitness and MALE per variant, their mean and sample standard deviation, and the machine it ran on; README quotes
+it. Minutes per seed and variant: about 20 for 2d_only and 4 for a depth fine-tune on a 2-core CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+KEYS = ("map", "map50", "fitness", "male")
+
+
+def machine() -> str:
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import torch
+
+    return f"{model}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads"
+
+
+def prepare_seed(work: Path, seed: int) -> Path:
+    folder = work / f"seed-{seed}"
+    folder.mkdir(parents=True, exist_ok=True)
+    data = folder / "data"
+    if not data.exists():
+        os.symlink(REPO / "data", data, target_is_directory=True)
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["train"]["seed"] = seed
+    (folder / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    return folder
+
+
+def run_stage(folder: Path, stage: str, variant: str) -> float:
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", f"stages.{stage}", "--variant", variant], cwd=folder, env=env,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"bench_seeds: {stage} --variant {variant} failed in {folder} (exit {done.returncode}):\n"
+                         f"{done.stdout.strip()[-2000:]}")
+    return time.perf_counter() - start
+
+
+def seed_metrics(folder: Path, variant: str, *, log) -> dict:
+    path = folder / "results" / "metrics" / f"{variant}.json"
+    if not path.is_file():
+        seconds = {s: round(run_stage(folder, s, variant), 1) for s in ("train", "predict", "evaluate")}
+        log(f"  {folder.name} {variant}: " + ", ".join(f"{k} {v:.0f} s" for k, v in seconds.items()))
+    return json.loads(path.read_text())
+
+
+def summarise(values: list[float | None]) -> dict:
+    known = [v for v in values if v is not None]
+    return {"mean": statistics.fmean(known) if known else None,
+            "sd": statistics.stdev(known) if len(known) > 1 else None, "n": len(known)}
+
+
+def markdown(record: dict) -> str:
+    seeds = record["seeds"]
+    head = "| variant | " + " | ".join(f"{k} (seeds {', '.join(map(str, seeds))})" for k in ("mAP", "Fitness", "MALE"))
+    lines = [head + " |", "|---|---:|---:|---:|"]
+    for variant, row in record["variants"].items():
+        cells = []
+        for key, scale, unit in (("map", 100, " %"), ("fitness", 100, " %"), ("male", 1, " m")):
+            s = row["summary"][key]
+            if s["mean"] is None:
+                cells.append("--")
+                continue
+            per = ", ".join("--" if v is None else f"{v * scale:.1f}" for v in row["per_seed"][key])
+            sd = "" if s["sd"] is None else f" +- {s['sd'] * scale:.1f}"
+            cells.append(f"{s['mean'] * scale:.1f}{sd}{unit} ({per})")
+        lines.append(f"| {variant} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.bench_seeds", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="train.seed values (default: 0 1 2)")
+    ap.add_argument("--variants", nargs="+", default=["2d_only"], help="variants of params.yaml (default: 2d_only)")
+    ap.add_argument("--workdir", type=Path, default=REPO / ".seeds", help="scratch folder (default: .seeds/)")
+    ap.add_argument("--out", type=Path, default=REPO / "bench" / "records" / "seeds.json", help="the record")
+    ap.add_argument("--rerun-committed", action="store_true",
+                    help="train the seed of params.yaml too instead of taking results/metrics/")
+    args = ap.parse_args(argv)
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    unknown = [v for v in args.variants if v not in params["variants"]]
+    if unknown:
+        ap.error(f"unknown variant(s) {unknown}; params.yaml has {sorted(params['variants'])}")
+    if not (REPO / "data" / "shards" / "train" / "manifest.json").is_file():
+        ap.error("no data/shards/train: run `dvc repro shard` first")
+    variants = sorted(set(args.variants), key=lambda v: (v != "2d_only", args.variants.index(v)))
+    if any(params["variants"][v].get("init") for v in variants) and "2d_only" not in variants:
+        variants.insert(0, "2d_only")   # the depth variants fine-tune from their seed's 2d_only
+    committed_seed = int(params["train"]["seed"])
+
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+
+    per_seed: dict[str, dict[str, list]] = {v: {k: [] for k in KEYS} for v in variants}
+    for seed in args.seeds:
+        reuse = seed == committed_seed and not args.rerun_committed
+        folder = REPO if reuse else prepare_seed(args.workdir, seed)
+        for variant in variants:
+            m = json.loads((REPO / "results/metrics" / f"{variant}.json").read_text()) if reuse else \
+                seed_metrics(folder, variant, log=log)
+            for k in KEYS:
+                per_seed[variant][k].append(m.get(k))
+            log(f"seed {seed} {variant}: " + ", ".join(f"{k} {m.get(k)}" for k in KEYS))
+    record = {"machine": machine(), "profile": params.get("profile"), "seeds": args.seeds,
+              "committed_seed": committed_seed, "split": "test",
+              "variants": {v: {"per_seed": per_seed[v], "summary": {k: summarise(per_seed[v][k]) for k in KEYS}}
+                           for v in variants}}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(record, indent=2) + "\n")
+    args.out.with_suffix(".md").write_text(markdown(record) + "\n")
+    print(markdown(record))
+    print(f"record: {args.out} (and {args.out.with_suffix('.md').name}); machine: {record['machine']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

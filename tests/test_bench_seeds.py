@@ -1,0 +1,33 @@
+"""The seed-variance bench's bookkeeping: each seed's folder and params, and the mean +- sd it records."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from bench import bench_seeds
+
+
+def test_a_seed_folder_links_the_data_and_changes_only_the_seed(tmp_path):
+    folder = bench_seeds.prepare_seed(tmp_path, 5)
+    assert (folder / "data").is_symlink() and (folder / "data").resolve() == (bench_seeds.REPO / "data").resolve()
+    mine = yaml.safe_load((folder / "params.yaml").read_text())
+    project = yaml.safe_load((bench_seeds.REPO / "params.yaml").read_text())
+    assert mine["train"]["seed"] == 5
+    mine["train"]["seed"] = project["train"]["seed"]
+    assert mine == project
+
+
+def test_summary_is_the_mean_and_sample_sd_of_the_known_values():
+    s = bench_seeds.summarise([0.10, 0.14, None, 0.12])
+    assert s["n"] == 3 and s["mean"] == pytest.approx(0.12) and s["sd"] == pytest.approx(0.02)
+    assert bench_seeds.summarise([0.3]) == {"mean": 0.3, "sd": None, "n": 1}
+    assert bench_seeds.summarise([None]) == {"mean": None, "sd": None, "n": 0}
+
+
+def test_markdown_shows_each_seed_beside_the_mean():
+    per_seed = {"map": [0.05, 0.07, 0.06], "map50": [0.1, 0.1, 0.1], "fitness": [None] * 3, "male": [None] * 3}
+    record = {"seeds": [0, 1, 2], "variants": {"2d_only": {
+        "per_seed": per_seed, "summary": {k: bench_seeds.summarise(v) for k, v in per_seed.items()}}}}
+    table = bench_seeds.markdown(record)
+    assert "| 2d_only | 6.0 +- 1.0 % (5.0, 7.0, 6.0) | -- | -- |" in table
