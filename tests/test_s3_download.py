@@ -224,8 +224,9 @@ def test_multipart_etag_is_verified(server, source, tmp_path):
     row = next(r for r in result.rows if r["key"] == csv_key)
     assert row["verified"] and row["etag"] == etag and row["md5"] == hashlib.md5(big).hexdigest()
     assert (tmp_path / "out" / csv_key).read_bytes() == big
-    # A flipped byte no longer reproduces the multipart ETag.
-    (tmp_path / "bad.csv").write_bytes(b"x" + big[1:])
+    # A flipped byte no longer reproduces the multipart ETag (flipped, not replaced: random data starts with the
+    # replacement byte once in 256 runs, which made this test fail by chance).
+    (tmp_path / "bad.csv").write_bytes(bytes([big[0] ^ 0xFF]) + big[1:])
     obj = RemoteObject(csv_key, len(big), etag)
     assert multipart_etag(tmp_path / "big.csv", 5 * 2**20) == etag
     assert not etag_matches(tmp_path / "bad.csv", md5_file(tmp_path / "bad.csv"), obj)
