@@ -371,6 +371,7 @@ stages:
       - results/bootstrap
       - results/runtime
       - results/curves                  # the training curves' section of REPORT.md
+      - bench/records/seeds.json        # tables.seeds_record: REPORT.md's seed variance
       - results/figures
       - results/datasheet.md
     params:

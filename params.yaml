@@ -308,3 +308,5 @@ tables:
   interpolation_variant: cls_sa_sl1      # the model of table 01 (the paper's SA/SL1)
   sinfit_runtime: cls_sa_sl1_sinfit      # results/runtime/<name>.json of table 02's "SA/SL1 & SinFit" row
   latex_intervals: false   # true: also results/tables/<table>_pm.tex with the 95 % half-widths as \pm
+  seeds_record: bench/records/seeds.json  # the committed seed-variance record (python -m bench.bench_seeds), shown
+                           # beside this run in REPORT.md; null: none

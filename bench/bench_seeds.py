@@ -33,7 +33,8 @@ from pathlib import Path
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-KEYS = ("map", "map50", "fitness", "male")
+KEYS = ("map", "map50", "fitness", "male", "male_constant")   # male_constant: the constant predictor's MALE
+                                                               # on the same objects (a variant must beat it)
 
 
 def machine() -> str:
@@ -88,21 +89,10 @@ def summarise(values: list[float | None]) -> dict:
 
 
 def markdown(record: dict) -> str:
-    seeds = record["seeds"]
-    head = "| variant | " + " | ".join(f"{k} (seeds {', '.join(map(str, seeds))})" for k in ("mAP", "Fitness", "MALE"))
-    lines = [head + " |", "|---|---:|---:|---:|"]
-    for variant, row in record["variants"].items():
-        cells = []
-        for key, scale, unit in (("map", 100, " %"), ("fitness", 100, " %"), ("male", 1, " m")):
-            s = row["summary"][key]
-            if s["mean"] is None:
-                cells.append("--")
-                continue
-            per = ", ".join("--" if v is None else f"{v * scale:.1f}" for v in row["per_seed"][key])
-            sd = "" if s["sd"] is None else f" +- {s['sd'] * scale:.1f}"
-            cells.append(f"{s['mean'] * scale:.1f}{sd}{unit} ({per})")
-        lines.append(f"| {variant} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    """The record as REPORT.md's seed table (pipeline.report.seed_table), without a single run's columns."""
+    from pipeline.report import seed_table
+
+    return "\n".join(seed_table(record))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -596,6 +596,7 @@ class TablesConfig:
     interpolation_variant: str = "cls_sa_sl1"
     sinfit_runtime: str = "cls_sa_sl1_sinfit"
     latex_intervals: bool = False
+    seeds_record: str | None = "bench/records/seeds.json"
 
 
 def tables_config(section: Any, file: str = "params.yaml") -> TablesConfig:

@@ -7,6 +7,7 @@ params.yaml ``runtime.models``."""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -29,6 +30,21 @@ def frozen_variants(params: dict) -> frozenset[str]:
                      if ((v or {}).get("train") or {}).get("trainable", default) == "depth_head")
 
 
+def load_seed_record(path: str | None) -> dict | None:
+    """The seed record named by ``tables.seeds_record`` (None: none named); unreadable: an error naming it."""
+    if path is None:
+        return None
+    try:
+        record = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise AOTFormatError(f"{path}: cannot read the seed record named by params.yaml tables.seeds_record "
+                             f"({exc}); run `python -m bench.bench_seeds` or set it to null") from None
+    if not isinstance(record, dict) or not isinstance(record.get("variants"), dict) or \
+            not isinstance(record.get("seeds"), list):
+        raise AOTFormatError(f"{path}: not a seed record of bench.bench_seeds (needs 'seeds' and 'variants')")
+    return record
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stages.tables", description=__doc__.splitlines()[0])
     parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
@@ -47,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         tables = build_tables(inputs)
         claims = load_claims(variants=set(variants))
         curves = read_curves(RESULTS / "curves", list(variants))
+        seeds = load_seed_record(cfg.seeds_record)
     except (AOTFormatError, ParamsError) as exc:
         print(f"tables: error: {exc}", file=sys.stderr)
         return 2
@@ -59,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     report = render_report(tables, inputs.metrics, inputs.runtime, params, figures,
                            datasheet.read_text(encoding="utf-8") if datasheet.exists() else None,
                            bootstrap=bootstrap, claims=verdicts, per_range=str(per_range[1].relative_to(RESULTS)),
-                           curves=curves)
+                           curves=curves, seeds=seeds, seeds_source=cfg.seeds_record)
     (RESULTS / "REPORT.md").write_text(report, encoding="utf-8")
     held = sum(v.verdict == "holds" for v in verdicts)
     print(f"tables: {', '.join(t.name for t in tables)} -> {RESULTS / 'tables'}; report -> {RESULTS / 'REPORT.md'} "

@@ -30,4 +30,6 @@ def test_markdown_shows_each_seed_beside_the_mean():
     record = {"seeds": [0, 1, 2], "variants": {"2d_only": {
         "per_seed": per_seed, "summary": {k: bench_seeds.summarise(v) for k, v in per_seed.items()}}}}
     table = bench_seeds.markdown(record)
-    assert "| 2d_only | 6.0 +- 1.0 % (5.0, 7.0, 6.0) | -- | -- |" in table
+    assert "| 2d_only | 6.0 +- 1.0 % (5.0, 7.0, 6.0) | -- | -- | -- |" in table
+    assert table.splitlines()[0] == ("| variant | mAP (seeds 0, 1, 2) | Fitness (seeds 0, 1, 2) | MALE (seeds 0, 1, 2) "
+                                     "| MALE < constant |")

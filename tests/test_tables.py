@@ -338,3 +338,49 @@ def test_a_curve_file_that_is_not_dvclives_is_refused_naming_it(tmp_path):
     bad.write_text("epoch,map\n1,0.1\n")
     with pytest.raises(AOTFormatError, match="map.tsv"):
         read_curve(bad)
+
+
+def _seed_record(profile=None):
+    per_seed = {"map": [0.10, 0.14, 0.12], "map50": [0.2, 0.2, 0.2], "fitness": [0.30, 0.20, 0.25],
+                "male": [50.0, 150.0, 90.0], "male_constant": [100.0, 120.0, 100.0]}
+    return {"machine": "a 2-core test box", "profile": profile, "seeds": [0, 1, 2], "committed_seed": 0,
+            "split": "test", "variants": {"sigmoid_sl1": {"per_seed": per_seed}}}
+
+
+def test_report_shows_the_seed_record_beside_this_run():
+    inputs = _paper_inputs()
+    metrics = {**inputs.metrics, "sigmoid_sl1": {**inputs.metrics["sigmoid_sl1"], "map": 0.10, "fitness": 0.30,
+                                                 "male": 50.0}}
+    params = {"train": {"seed": 0}}
+    report = render_report(build_tables(inputs), metrics, inputs.runtime, params, [], None,
+                           seeds=_seed_record(), seeds_source="bench/records/seeds.json")
+    assert "## Seed variance" in report and "measured on: a 2-core test box" in report
+    assert ("| sigmoid_sl1 | 10.0 % | 12.0 +- 2.0 % (10.0, 14.0, 12.0) | 30.0 % | 25.0 +- 5.0 % (30.0, 20.0, 25.0) "
+            "| 50.0 m | 96.7 +- 50.3 m (50.0, 150.0, 90.0) | 2 of 3 |") in report
+    assert "stale" not in report
+    # this run's seed no longer agrees with the record: said, not hidden
+    metrics["sigmoid_sl1"]["map"] = 0.11
+    report = render_report(build_tables(inputs), metrics, inputs.runtime, params, [], None,
+                           seeds=_seed_record(), seeds_source="bench/records/seeds.json")
+    assert "**The record is stale**" in report and "sigmoid_sl1 map" in report
+
+
+def test_a_seed_record_of_another_profile_is_not_set_beside_this_run():
+    inputs = _paper_inputs()
+    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {"profile": "paper"}, [], None,
+                           seeds=_seed_record(), seeds_source="bench/records/seeds.json")
+    assert "is a record of the profile default, not of this run's (paper)" in report
+    assert "| sigmoid_sl1 | " not in report.split("## Seed variance")[1].split("## ")[0]
+    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None)
+    assert "(no seed record: params.yaml `tables.seeds_record` is null)" in report
+
+
+def test_an_unreadable_seed_record_is_an_error_naming_it(tmp_path):
+    from stages.tables import load_seed_record
+
+    assert load_seed_record(None) is None
+    with pytest.raises(AOTFormatError, match="missing.json.*tables.seeds_record"):
+        load_seed_record(str(tmp_path / "missing.json"))
+    (tmp_path / "bad.json").write_text('{"seeds": [0]}')
+    with pytest.raises(AOTFormatError, match="bad.json: not a seed record"):
+        load_seed_record(str(tmp_path / "bad.json"))
