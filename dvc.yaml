@@ -354,6 +354,7 @@ stages:
       - stages/tables.py
       - pipeline/tables.py
       - pipeline/report.py
+      - pipeline/seeds.py
       - pipeline/__init__.py
       - stages/__init__.py
       - pipeline/claims.py

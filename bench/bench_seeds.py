@@ -89,8 +89,8 @@ def summarise(values: list[float | None]) -> dict:
 
 
 def markdown(record: dict) -> str:
-    """The record as REPORT.md's seed table (pipeline.report.seed_table), without a single run's columns."""
-    from pipeline.report import seed_table
+    """The record as REPORT.md's seed table (pipeline.seeds.seed_table), without a single run's columns."""
+    from pipeline.seeds import seed_table
 
     return "\n".join(seed_table(record))
 

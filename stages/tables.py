@@ -7,7 +7,6 @@ params.yaml ``runtime.models``."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from pipeline.errors import AOTFormatError
 from pipeline.params import ParamsError, load_params
 from pipeline.plots import write_per_range
 from pipeline.report import render_report
+from pipeline.seeds import load_seed_record
 from pipeline.tables import TableInputs, build_tables, load_json_dir, runtime_rows, tables_config, write_table
 
 RESULTS = Path("results")
@@ -28,21 +28,6 @@ def frozen_variants(params: dict) -> frozenset[str]:
     default = (params.get("train") or {}).get("trainable", "all")
     return frozenset(name for name, v in (params.get("variants") or {}).items()
                      if ((v or {}).get("train") or {}).get("trainable", default) == "depth_head")
-
-
-def load_seed_record(path: str | None) -> dict | None:
-    """The seed record named by ``tables.seeds_record`` (None: none named); unreadable: an error naming it."""
-    if path is None:
-        return None
-    try:
-        record = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise AOTFormatError(f"{path}: cannot read the seed record named by params.yaml tables.seeds_record "
-                             f"({exc}); run `python -m bench.bench_seeds` or set it to null") from None
-    if not isinstance(record, dict) or not isinstance(record.get("variants"), dict) or \
-            not isinstance(record.get("seeds"), list):
-        raise AOTFormatError(f"{path}: not a seed record of bench.bench_seeds (needs 'seeds' and 'variants')")
-    return record
 
 
 def main(argv: list[str] | None = None) -> int:

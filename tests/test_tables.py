@@ -376,7 +376,7 @@ def test_a_seed_record_of_another_profile_is_not_set_beside_this_run():
 
 
 def test_an_unreadable_seed_record_is_an_error_naming_it(tmp_path):
-    from stages.tables import load_seed_record
+    from pipeline.seeds import load_seed_record
 
     assert load_seed_record(None) is None
     with pytest.raises(AOTFormatError, match="missing.json.*tables.seeds_record"):
