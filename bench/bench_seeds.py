@@ -24,13 +24,14 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import yaml
+
+from pipeline.seeds import seed_table, summarise
 
 REPO = Path(__file__).resolve().parents[1]
 KEYS = ("map", "map50", "fitness", "male", "male_constant")   # male_constant: the constant predictor's MALE
@@ -82,16 +83,8 @@ def seed_metrics(folder: Path, variant: str, *, log) -> dict:
     return json.loads(path.read_text())
 
 
-def summarise(values: list[float | None]) -> dict:
-    known = [v for v in values if v is not None]
-    return {"mean": statistics.fmean(known) if known else None,
-            "sd": statistics.stdev(known) if len(known) > 1 else None, "n": len(known)}
-
-
 def markdown(record: dict) -> str:
     """The record as REPORT.md's seed table (pipeline.seeds.seed_table), without a single run's columns."""
-    from pipeline.seeds import seed_table
-
     return "\n".join(seed_table(record))
 
 

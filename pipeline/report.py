@@ -1,9 +1,9 @@
 """``results/REPORT.md``: the three tables (Markdown), the figures and the datasheet, with where they came from.
 
 Every number in it is read from a file it names (results/metrics/<variant>.json, results/bootstrap/<variant>.json,
-results/runtime/<name>.json, results/datasheet.md, the seed record bench/records/seeds.json). No wall-clock time, no absolute path and nothing about the
-machine that runs ``tables``: the same inputs give the same bytes. The machine of each runtime measurement is the
-one its runtime JSON records.
+results/runtime/<name>.json, results/datasheet.md, the seed record bench/records/seeds.json). No wall-clock time, no
+absolute path and nothing about the machine that runs ``tables``: the same inputs give the same bytes. The machine of
+each runtime measurement is the one its runtime JSON records (of the seed record, the one it records).
 """
 
 from __future__ import annotations

@@ -31,15 +31,21 @@ def load_seed_record(path: str | None) -> dict | None:
 SEED_METRICS = (("map", "mAP", 100, " %"), ("fitness", "Fitness", 100, " %"), ("male", "MALE", 1, " m"))
 
 
+def summarise(values: list[float | None]) -> dict:
+    """Mean and sample sd of the known values (a seed without the metric is None) and how many there are."""
+    known = [v for v in values if v is not None]
+    return {"mean": statistics.fmean(known) if known else None,
+            "sd": statistics.stdev(known) if len(known) > 1 else None, "n": len(known)}
+
+
 def _over_seeds(per_seed: list, scale: float, unit: str) -> str:
     """Mean +- sample sd of the known values, then each seed's value: ``4.1 +- 1.8 % (5.3, 2.8)``."""
-    known = [v for v in per_seed if v is not None]
-    if not known:
+    s = summarise(per_seed)
+    if s["mean"] is None:
         return "--"
-    mean = statistics.fmean(known)
-    sd = f" +- {statistics.stdev(known) * scale:.1f}" if len(known) > 1 else ""
+    sd = "" if s["sd"] is None else f" +- {s['sd'] * scale:.1f}"
     each = ", ".join("--" if v is None else f"{v * scale:.1f}" for v in per_seed)
-    return f"{mean * scale:.1f}{sd}{unit} ({each})"
+    return f"{s['mean'] * scale:.1f}{sd}{unit} ({each})"
 
 
 def _beats_constant(per_seed: dict) -> str:
@@ -77,7 +83,7 @@ def seed_table(record: dict, this_run: dict[str, dict] | None = None) -> list[st
 
 
 def seed_section(record: dict | None, source: str | None, metrics: dict[str, dict],
-                   params: dict[str, Any]) -> list[str]:
+                 params: dict[str, Any]) -> list[str]:
     """REPORT.md's seed section: the committed record beside this run, if the record is of this run's profile and
     its seed of this run (train.seed) agrees with this run's metrics; otherwise why not."""
     if record is None:
