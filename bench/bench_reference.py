@@ -10,9 +10,10 @@ Measured, in images/s:
 1. the reference's bare train step: its YOLOX in training mode (forward + its own loss) + backward + SGD step;
 2. our bare train step: models.network.yolox + models.losses.yolox_loss + backward + SGD step;
    1 and 2 on the same random batch, alternating step by step (the machine's load drifts alike for both), half of
-   the steps before the loop run and half after it;
+   the steps before the loop run and half after it; with ``--channels-last`` also ours in NHWC (train.channels_last),
+   taking its turn in the same rounds;
 3. our whole ``train@2d_only`` loop (models.engine.loop.fit, measured by bench.bench_train.loop_speed on synthetic
-   frames: data preparation, augmentation, EMA, LR schedule, checkpoints);
+   frames: data preparation, augmentation, EMA, LR schedule, checkpoints), with ``--channels-last`` in NHWC too;
 then the ratios (the target: whole loop >= 1.2x the reference's bare step) and a cProfile of one short loop run
 that says where the loop's time beyond the bare step goes.
 
@@ -159,13 +160,18 @@ def reference_step(model: torch.nn.Module, images: torch.Tensor, labels: list[to
     return step
 
 
-def our_step(model: torch.nn.Module, images: torch.Tensor, labels: list[torch.Tensor]) -> Callable[[], float]:
-    """Our train step as models.engine.loop.fit does it, without the loop: forward, yolox_loss, backward, step."""
+def our_step(model: torch.nn.Module, images: torch.Tensor, labels: list[torch.Tensor], *,
+             channels_last: bool = False) -> Callable[[], float]:
+    """Our train step as models.engine.loop.fit does it, without the loop: forward, yolox_loss, backward, step;
+    ``channels_last``: the model and the batch in NHWC, as train.channels_last makes them."""
     from models.decode import make_anchors
     from models.losses import yolox_loss
 
     opt = sgd(model)
     anchors = make_anchors((images.shape[2], images.shape[3]), model.strides)
+    if channels_last:
+        model.to(memory_format=torch.channels_last)
+        images = images.contiguous(memory_format=torch.channels_last)
 
     def step() -> float:
         loss = yolox_loss(model(images).float(), labels, anchors, NUM_CLASSES)["total"]
@@ -264,12 +270,16 @@ def measure(args: argparse.Namespace, env: Path) -> dict[str, Any]:
         f"bench_reference: parameter counts {counts}, expected {PARAMETERS:,} each"
     images, labels = random_batch(args.batch, args.size)
     steps = {"reference": reference_step(ref, images, labels), "ours": our_step(ours, images, labels)}
+    if args.channels_last:
+        torch.manual_seed(0)
+        nhwc = build_yolox(num_classes=NUM_CLASSES).train()
+        steps["ours, channels_last"] = our_step(nhwc, images, labels, channels_last=True)
     time_alternating(steps, 2)                                       # warm-up
     halves = [args.steps // 2, args.steps - args.steps // 2]
     spent = [time_alternating(steps, halves[0])]
     speed = lambda sec, n: {k: n * args.batch / v for k, v in sec.items()}  # noqa: E731
     progress(f"bare steps before the loop: { {k: round(v, 2) for k, v in speed(spent[0], halves[0]).items()} }")
-    out: dict[str, Any] = {"parameters": counts, "loop": {}}
+    out: dict[str, Any] = {"parameters": counts, "loop": {}, "loop_channels_last": {}}
     with tempfile.TemporaryDirectory() as tmp:
         samples = loop_samples(Path(tmp), max(args.loop_steps, args.profile_steps), args.batch)
         out["frames"] = len(samples)
@@ -277,6 +287,11 @@ def measure(args: argparse.Namespace, env: Path) -> dict[str, Any]:
             out["loop"][w] = loop_speed(samples, steps=args.loop_steps, batch=args.batch, size=args.size,
                                         workers=w, out_dir=Path(tmp) / f"ckpt{w}")
             progress(f"whole loop, workers {w}: {out['loop'][w]:.2f} images/s")
+            if args.channels_last:
+                out["loop_channels_last"][w] = loop_speed(
+                    samples, steps=args.loop_steps, batch=args.batch, size=args.size, workers=w,
+                    out_dir=Path(tmp) / f"ckpt{w}_nhwc", channels_last=True)
+                progress(f"whole loop, workers {w}, channels_last: {out['loop_channels_last'][w]:.2f} images/s")
         spent.append(time_alternating(steps, halves[1]))
         out["bare_halves"] = [speed(sec, n) for sec, n in zip(spent, halves) if n]
         out["bare"] = {k: args.steps * args.batch / (spent[0][k] + spent[1][k]) for k in steps}
@@ -296,10 +311,16 @@ def report(r: dict[str, Any], args: argparse.Namespace) -> list[str]:
              f"  our bare train step:                    {ours:6.2f} images/s  ({ours / ref:.2f}x the reference)",
              "    (reference / ours by half: " + "; ".join(
                  f"{h['reference']:.2f} / {h['ours']:.2f}" for h in r["bare_halves"]) + ", before / after the loop)"]
-    for w, loop in r["loop"].items():
+    nhwc = r["bare"].get("ours, channels_last")
+    if nhwc is not None:
+        lines.append(f"  our bare train step, channels_last:     {nhwc:6.2f} images/s  ({nhwc / ref:.2f}x the reference, "
+                     f"{nhwc / ours:.2f}x ours in NCHW)")
+    loops = [(w, loop, "") for w, loop in r["loop"].items()]
+    loops += [(w, loop, ", channels_last") for w, loop in r.get("loop_channels_last", {}).items()]
+    for w, loop, layout in loops:
         verdict = "meets" if loop / ref >= TARGET else "misses"
-        lines.append(f"  our whole train@2d_only loop, workers {w}: {loop:6.2f} images/s  ({loop / ref:.2f}x the "
-                     f"reference's bare step, {verdict} the {TARGET}x target; {loop / ours:.2f}x our bare step)")
+        lines.append(f"  our whole train@2d_only loop, workers {w}{layout}: {loop:6.2f} images/s  ({loop / ref:.2f}x "
+                     f"the reference's bare step, {verdict} the {TARGET}x target; {loop / ours:.2f}x our bare step)")
     if "profile" in r:
         total = r["profile"][0][1]
         n = r["profile_images"]
@@ -321,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=320)
     parser.add_argument("--threads", type=int, default=None,
                         help="torch threads (default: all the cores, as training uses them)")
+    parser.add_argument("--channels-last", action="store_true",
+                        help="also time our bare step and loop with train.channels_last (NHWC)")
     parser.add_argument("--bench-env", type=Path, default=DEFAULT_ENV, help="the bench-only environment")
     args = parser.parse_args(argv)
     problem = missing_env(args.bench_env)

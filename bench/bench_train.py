@@ -20,15 +20,18 @@ import torch
 from bench.bench_gpu import bare_step_speed, synthetic_samples
 
 
-def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_dir: Path) -> float:
-    """Images/s of the whole loop over ``steps`` steps (augmented epochs, as train@2d_only's first ones)."""
+def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_dir: Path,
+               channels_last: bool = False) -> float:
+    """Images/s of the whole loop over ``steps`` steps (augmented epochs, as train@2d_only's first ones);
+    ``channels_last``: train.channels_last (the network and its inputs in NHWC)."""
     from models.data import list_source
     from models.engine.config import TrainConfig
     from models.engine.loop import fit
     from models.network.yolox import build_yolox
 
     n = steps * batch
-    cfg = TrainConfig(input_size=size, epochs=2, batch=batch, no_aug_epochs=0, workers=workers, device="cpu")
+    cfg = TrainConfig(input_size=size, epochs=2, batch=batch, no_aug_epochs=0, workers=workers, device="cpu",
+                      channels_last=channels_last)
     torch.manual_seed(0)
     model = build_yolox()
     t0 = time.perf_counter()

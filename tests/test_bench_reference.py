@@ -132,3 +132,19 @@ def test_the_random_batch_is_seeded_and_the_reference_targets_pad_it():
         assert int((targets[b].sum(1) > 0).sum()) == len(t)  # how the reference's head counts the boxes
     with pytest.raises(ValueError, match="image 0: 3 boxes"):
         br.reference_targets([torch.ones(3, 6)], max_labels=2)
+
+
+def test_the_report_gives_each_layout_its_ratio_to_the_reference_and_its_verdict():
+    r = {"parameters": {"reference": br.PARAMETERS, "ours": br.PARAMETERS},
+         "bare": {"reference": 4.0, "ours": 4.0, "ours, channels_last": 4.4},
+         "bare_halves": [{"reference": 4.0, "ours": 4.0}],
+         "loop": {0: 3.6}, "loop_channels_last": {0: 5.0}}
+    lines = br.report(r, None)
+    assert any("channels_last:" in line and "1.10x the reference" in line and "1.10x ours in NCHW" in line
+               for line in lines)
+    nchw = next(line for line in lines if "loop, workers 0:" in line)
+    nhwc = next(line for line in lines if "loop, workers 0, channels_last:" in line)
+    assert "0.90x the reference's bare step, misses the 1.2x target" in nchw
+    assert "1.25x the reference's bare step, meets the 1.2x target" in nhwc
+    without = br.report({**r, "bare": {"reference": 4.0, "ours": 4.0}, "loop_channels_last": {}}, None)
+    assert not any("channels_last" in line for line in without) and len(without) == len(lines) - 2
