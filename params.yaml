@@ -127,7 +127,8 @@ train:
   resize: letterbox          # letterbox (keep aspect, pad grey) | stretch (each axis to input_size, the paper's)
   device: auto               # auto (CUDA when present) | cpu | cuda | cuda:N; not part of the resume fingerprint
   precision: fp32            # fp32 | fp16 (CUDA, with GradScaler) | bf16 (autocast; the loss stays fp32)
-  channels_last: false       # NHWC memory format (faster convolutions on recent GPUs)
+  channels_last: false       # NHWC memory format: faster convolutions on recent GPUs, and on this 2-core CPU too
+                             # (bench_reference --channels-last: bare step 1.48x NCHW); changes every weight's rounding
   sync_bn: false             # SyncBatchNorm across DDP ranks (CUDA only)
   launcher: python           # runs `<launcher> -m stages.train`: python (one process) or e.g. "torchrun --standalone
                              # --nproc_per_node 2" (DDP over 2 GPUs; batch stays the global batch)

@@ -255,8 +255,8 @@ def _weights_digest(model) -> str:
     return h.hexdigest()
 
 
-def _train_digest(tmp_path, name, *, workers, n=6, epochs=2, size=32, batch=2) -> str:
-    cfg = _cfg(input_size=size, epochs=epochs, batch=batch, workers=workers)
+def _train_digest(tmp_path, name, *, workers, n=6, epochs=2, size=32, batch=2, channels_last=False) -> str:
+    cfg = _cfg(input_size=size, epochs=epochs, batch=batch, workers=workers, channels_last=channels_last)
     torch.manual_seed(0)
     model = build_yolox()
     fit(model, list_source(blob_samples(n, seed=9), cfg.seed), cfg, tmp_path / name, progress=False)
@@ -269,13 +269,14 @@ def test_training_bytes_do_not_depend_on_the_number_of_workers(tmp_path):
     assert digests[0] == digests[2]
 
 
-@pytest.mark.slow  # 2 x 200 steps: about a minute or two on 2 shared cores
-def test_a_few_hundred_steps_are_bit_identical_run_to_run(tmp_path):
+@pytest.mark.slow  # 2 x 200 steps per layout: about a minute or two each on 2 shared cores
+@pytest.mark.parametrize("channels_last", [False, True], ids=["nchw", "channels_last"])
+def test_a_few_hundred_steps_are_bit_identical_run_to_run(tmp_path, channels_last):
     torch.use_deterministic_algorithms(True)
     try:
         # 40 frames, batch 2, 10 epochs = 200 steps at 32 px (one torch thread: the fixture)
-        a = _train_digest(tmp_path, "a", workers=0, n=40, epochs=10, batch=2)
-        b = _train_digest(tmp_path, "b", workers=2, n=40, epochs=10, batch=2)
+        a = _train_digest(tmp_path, "a", workers=0, n=40, epochs=10, batch=2, channels_last=channels_last)
+        b = _train_digest(tmp_path, "b", workers=2, n=40, epochs=10, batch=2, channels_last=channels_last)
     finally:
         torch.use_deterministic_algorithms(False)
     assert a == b
