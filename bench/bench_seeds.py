@@ -4,14 +4,22 @@
     dvc repro shard                                          # once: the default's shards (data/)
     python -m bench.bench_seeds --seeds 0 1 2                # 2d_only over three seeds
     python -m bench.bench_seeds --seeds 0 1 2 --variants 2d_only direct_sl1 cls_ce ordinal
+    python -m bench.bench_seeds --seeds 0 1 --set train.epochs=8 train.channels_last=true --out /tmp/epochs8.json
 
 Each seed runs in ``<workdir>/seed-<s>/`` (``data/`` linked to the project's, ``params.yaml`` the project's with
 ``train.seed: s``), stage by stage in fresh processes: ``stages.train``, ``stages.predict``, ``stages.evaluate``.
 A depth variant fine-tunes from ITS seed's 2d_only checkpoint, so 2d_only runs first. A seed whose metrics exist
-in its folder is not run again (interrupt and rerun freely). The seed of params.yaml (0) is the committed
+in its folder is not run again (interrupt and rerun freely) unless the folder's inputs changed: each folder keeps
+the sha256 of its params.yaml, the project's code (models/, pipeline/, stages/) and the shard manifests, and a
+folder whose fingerprint differs has its results cleared first, so no stale number is reused. The seed of params.yaml (0) is the committed
 ``dvc repro`` run: its metrics are taken from ``results/metrics/`` unless ``--rerun-committed`` (training is
 bit-identical on one machine, so the numbers are the same; ``tests/test_train.py`` proves it over a few hundred
 steps).
+
+``--set section.key=value`` (values read as YAML, keys checked against params.yaml) studies other settings, e.g.
+a longer schedule: its seeds run in ``<workdir>/<the settings>/``, every seed is trained (the committed run is of
+the default's settings), and the record, which must be named with ``--out``, keeps the settings under
+``overrides``; REPORT.md only shows a record without them.
 
 The record (``--out``, default ``bench/records/seeds.json``; git tracks it) holds every seed's mAP, mAP@.5,
 Fitness and MALE per variant, their mean and sample standard deviation, and the machine it ran on; README quotes
@@ -21,13 +29,17 @@ it. Minutes per seed and variant: about 20 for 2d_only and 4 for a depth fine-tu
 from __future__ import annotations
 
 import argparse
+import copy
+import hashlib
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -52,15 +64,66 @@ def machine() -> str:
     return f"{model}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} threads"
 
 
-def prepare_seed(work: Path, seed: int) -> Path:
+def parse_overrides(pairs: list[str], params: dict) -> dict[str, Any]:
+    """``section.key=value`` pairs, values read as YAML, each key one that params.yaml has; sorted by key."""
+    out = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set {pair!r}: expected section.key=value, e.g. train.epochs=8")
+        node: Any = params
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                raise ValueError(f"--set {key}: params.yaml has no such key")
+            node = node[part]
+        out[key] = yaml.safe_load(text)
+    return dict(sorted(out.items()))
+
+
+def with_overrides(params: dict, overrides: dict[str, Any]) -> dict:
+    params = copy.deepcopy(params)
+    for key, value in overrides.items():
+        *parents, leaf = key.split(".")
+        node = params
+        for part in parents:
+            node = node[part]
+        node[leaf] = value
+    return params
+
+
+def study_folder(overrides: dict[str, Any]) -> str:
+    """The folder name of a study's seeds: its settings, e.g. ``train.channels_last=True,train.epochs=8``."""
+    return ",".join(f"{k}={v}" for k, v in overrides.items()).replace("/", "_").replace(" ", "")
+
+
+def inputs_fingerprint(params_text: str) -> str:
+    """sha256 of what a seed folder's results depend on: its params.yaml, the project's code and the shards."""
+    h = hashlib.sha256(params_text.encode())
+    files = [f for root in ("models", "pipeline", "stages") for f in sorted((REPO / root).rglob("*.py"))]
+    files += sorted((REPO / "data" / "shards").glob("*/manifest.json"))
+    for f in files:
+        h.update(f.relative_to(REPO).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def prepare_seed(work: Path, seed: int, overrides: dict[str, Any] | None = None) -> Path:
+    """``<work>/seed-<seed>/``: data linked to the project's, params.yaml the project's with ``train.seed`` (and the
+    overrides); results of other inputs (the fingerprint) are cleared."""
     folder = work / f"seed-{seed}"
     folder.mkdir(parents=True, exist_ok=True)
     data = folder / "data"
     if not data.exists():
         os.symlink(REPO / "data", data, target_is_directory=True)
-    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params = with_overrides(yaml.safe_load((REPO / "params.yaml").read_text()), overrides or {})
     params["train"]["seed"] = seed
-    (folder / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    text = yaml.safe_dump(params, sort_keys=False)
+    (folder / "params.yaml").write_text(text)
+    stamp, fingerprint = folder / "inputs.sha256", inputs_fingerprint(text)
+    if (folder / "results").exists() and (not stamp.is_file() or stamp.read_text().strip() != fingerprint):
+        print(f"bench_seeds: {folder}: its params, code or shards changed since its results; clearing them",
+              flush=True)
+        shutil.rmtree(folder / "results")
+    stamp.write_text(fingerprint + "\n")
     return folder
 
 
@@ -97,8 +160,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "bench" / "records" / "seeds.json", help="the record")
     ap.add_argument("--rerun-committed", action="store_true",
                     help="train the seed of params.yaml too instead of taking results/metrics/")
+    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", dest="overrides",
+                    help="study other settings, e.g. train.epochs=8 (needs --out; every seed is trained)")
     args = ap.parse_args(argv)
     params = yaml.safe_load((REPO / "params.yaml").read_text())
+    try:
+        overrides = parse_overrides(args.overrides, params)
+    except ValueError as exc:
+        ap.error(str(exc))
+    if overrides and args.out.resolve() == ap.get_default("out").resolve():
+        ap.error("--set changes the settings: name the study's record with --out "
+                 f"({ap.get_default('out').relative_to(REPO)} is the default's, which REPORT.md quotes)")
+    work = args.workdir / study_folder(overrides) if overrides else args.workdir
     unknown = [v for v in args.variants if v not in params["variants"]]
     if unknown:
         ap.error(f"unknown variant(s) {unknown}; params.yaml has {sorted(params['variants'])}")
@@ -114,8 +187,8 @@ def main(argv: list[str] | None = None) -> int:
 
     per_seed: dict[str, dict[str, list]] = {v: {k: [] for k in KEYS} for v in variants}
     for seed in args.seeds:
-        reuse = seed == committed_seed and not args.rerun_committed
-        folder = REPO if reuse else prepare_seed(args.workdir, seed)
+        reuse = seed == committed_seed and not args.rerun_committed and not overrides
+        folder = REPO if reuse else prepare_seed(work, seed, overrides)
         for variant in variants:
             m = json.loads((REPO / "results/metrics" / f"{variant}.json").read_text()) if reuse else \
                 seed_metrics(folder, variant, log=log)
@@ -123,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
                 per_seed[variant][k].append(m.get(k))
             log(f"seed {seed} {variant}: " + ", ".join(f"{k} {m.get(k)}" for k in KEYS))
     record = {"machine": machine(), "profile": params.get("profile"), "seeds": args.seeds,
-              "committed_seed": committed_seed, "split": "test",
+              "committed_seed": committed_seed, "split": "test", "overrides": overrides,
               "variants": {v: {"per_seed": per_seed[v], "summary": {k: summarise(per_seed[v][k]) for k in KEYS}}
                            for v in variants}}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -88,6 +88,10 @@ def seed_section(record: dict | None, source: str | None, metrics: dict[str, dic
     its seed of this run (train.seed) agrees with this run's metrics; otherwise why not."""
     if record is None:
         return ["(no seed record: params.yaml `tables.seeds_record` is null)"]
+    if record.get("overrides"):
+        settings = ", ".join(f"{k}={v}" for k, v in record["overrides"].items())
+        return [f"(`{source}` is a study of other settings ({settings}), not of this run's: name a record of the "
+                "default's settings in params.yaml `tables.seeds_record`)"]
     profile = params.get("profile")
     if record.get("profile") != profile:
         return [f"(`{source}` is a record of the profile {record.get('profile') or 'default'}, not of this run's "

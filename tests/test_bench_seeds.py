@@ -33,3 +33,38 @@ def test_markdown_shows_each_seed_beside_the_mean():
     assert "| 2d_only | 6.0 +- 1.0 % (5.0, 7.0, 6.0) | -- | -- | -- |" in table
     assert table.splitlines()[0] == ("| variant | mAP (seeds 0, 1, 2) | Fitness (seeds 0, 1, 2) | MALE (seeds 0, 1, 2) "
                                      "| MALE < constant |")
+
+
+def test_settings_to_study_are_checked_against_params_and_read_as_yaml():
+    params = {"train": {"epochs": 4, "channels_last": False, "augment": {"hflip": 0.5}}}
+    assert bench_seeds.parse_overrides(["train.epochs=8", "train.channels_last=true", "train.augment.hflip=0"],
+                                       params) == {"train.augment.hflip": 0, "train.channels_last": True,
+                                                   "train.epochs": 8}
+    with pytest.raises(ValueError, match="train.epoch: params.yaml has no such key"):
+        bench_seeds.parse_overrides(["train.epoch=8"], params)
+    with pytest.raises(ValueError, match="expected section.key=value"):
+        bench_seeds.parse_overrides(["train.epochs"], params)
+    changed = bench_seeds.with_overrides(params, {"train.augment.hflip": 0})
+    assert changed["train"]["augment"]["hflip"] == 0 and params["train"]["augment"]["hflip"] == 0.5
+    assert bench_seeds.study_folder({"train.channels_last": True, "train.epochs": 8}) == \
+        "train.channels_last=True,train.epochs=8"
+
+
+def test_a_seed_folder_keeps_its_results_only_while_its_inputs_are_the_same(tmp_path, capsys):
+    folder = bench_seeds.prepare_seed(tmp_path, 1)
+    metrics = folder / "results" / "metrics" / "2d_only.json"
+    metrics.parent.mkdir(parents=True)
+    metrics.write_text("{}")
+    assert bench_seeds.prepare_seed(tmp_path, 1) == folder and metrics.is_file()   # same inputs: reused
+    bench_seeds.prepare_seed(tmp_path, 1, {"train.epochs": 8})                       # other params: cleared
+    assert not metrics.exists() and "clearing" in capsys.readouterr().out
+    assert yaml.safe_load((folder / "params.yaml").read_text())["train"]["epochs"] == 8
+
+
+def test_a_study_of_other_settings_needs_its_own_record(capsys):
+    with pytest.raises(SystemExit):
+        bench_seeds.main(["--set", "train.epochs=8"])
+    assert "--set changes the settings: name the study's record with --out" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench_seeds.main(["--set", "train.epoch=8", "--out", "x.json"])
+    assert "train.epoch: params.yaml has no such key" in capsys.readouterr().err

@@ -373,6 +373,11 @@ def test_a_seed_record_of_another_profile_is_not_set_beside_this_run():
     assert "| sigmoid_sl1 | " not in report.split("## Seed variance")[1].split("## ")[0]
     report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None)
     assert "(no seed record: params.yaml `tables.seeds_record` is null)" in report
+    study = {**_seed_record(), "overrides": {"train.epochs": 8}}
+    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None,
+                           seeds=study, seeds_source="/tmp/epochs8.json")
+    assert "is a study of other settings (train.epochs=8), not of this run's" in report
+    assert "| sigmoid_sl1 | " not in report.split("## Seed variance")[1].split("## ")[0]
 
 
 def test_an_unreadable_seed_record_is_an_error_naming_it(tmp_path):
