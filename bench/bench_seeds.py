@@ -146,9 +146,39 @@ def seed_metrics(folder: Path, variant: str, *, log) -> dict:
     return json.loads(path.read_text())
 
 
+def val_curve(folder: Path, variant: str) -> list[float] | None:
+    """Val mAP after each epoch of a training (dvclive's ``results/curves/<variant>/plots/metrics/val/map.tsv``);
+    None when it was trained without validation."""
+    path = folder / "results" / "curves" / variant / "plots" / "metrics" / "val" / "map.tsv"
+    if not path.is_file():
+        return None
+    return [float(line.split("\t")[1]) for line in path.read_text().splitlines()[1:] if line.strip()]
+
+
+def curve_table(record: dict) -> list[str]:
+    """2d_only's learning curve in each seed: val mAP after every epoch, then test mAP."""
+    curves = record.get("val_map_per_epoch") or {}
+    if not any(curves.values()):
+        return []
+    epochs = max(len(c or []) for c in curves.values())
+    test = record["variants"].get("2d_only", {}).get("per_seed", {}).get("map") or [None] * len(record["seeds"])
+    pct = lambda v: "--" if v is None else f"{100 * v:.1f} %"  # noqa: E731
+    lines = ["| seed | " + " | ".join(f"val mAP, epoch {e + 1}" for e in range(epochs)) + " | test mAP |",
+             "|---:|" + "---:|" * (epochs + 1)]
+    for seed, m in zip(record["seeds"], test):
+        c = curves.get(str(seed)) or []
+        lines.append(f"| {seed} | " + " | ".join(pct(c[e] if e < len(c) else None) for e in range(epochs))
+                     + f" | {pct(m)} |")
+    return lines
+
+
 def markdown(record: dict) -> str:
-    """The record as REPORT.md's seed table (pipeline.seeds.seed_table), without a single run's columns."""
-    return "\n".join(seed_table(record))
+    """The record as REPORT.md's seed table (pipeline.seeds.seed_table), without a single run's columns, and
+    2d_only's learning curve in each seed."""
+    curve = curve_table(record)
+    settings = ", ".join(f"{k}={v}" for k, v in (record.get("overrides") or {}).items())
+    head = [f"Settings: the default's with {settings}.", ""] if settings else []
+    return "\n".join(head + seed_table(record) + (["", "2d_only's learning curve:", ""] + curve if curve else []))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -186,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         print(msg, flush=True)
 
     per_seed: dict[str, dict[str, list]] = {v: {k: [] for k in KEYS} for v in variants}
+    curves: dict[str, list[float] | None] = {}
     for seed in args.seeds:
         reuse = seed == committed_seed and not args.rerun_committed and not overrides
         folder = REPO if reuse else prepare_seed(work, seed, overrides)
@@ -195,10 +226,13 @@ def main(argv: list[str] | None = None) -> int:
             for k in KEYS:
                 per_seed[variant][k].append(m.get(k))
             log(f"seed {seed} {variant}: " + ", ".join(f"{k} {m.get(k)}" for k in KEYS))
+            if variant == "2d_only":
+                curves[str(seed)] = val_curve(folder, variant)
     record = {"machine": machine(), "profile": params.get("profile"), "seeds": args.seeds,
               "committed_seed": committed_seed, "split": "test", "overrides": overrides,
               "variants": {v: {"per_seed": per_seed[v], "summary": {k: summarise(per_seed[v][k]) for k in KEYS}}
-                           for v in variants}}
+                           for v in variants},
+              "val_map_per_epoch": curves}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=2) + "\n")
     args.out.with_suffix(".md").write_text(markdown(record) + "\n")

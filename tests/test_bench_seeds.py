@@ -68,3 +68,20 @@ def test_a_study_of_other_settings_needs_its_own_record(capsys):
     with pytest.raises(SystemExit):
         bench_seeds.main(["--set", "train.epoch=8", "--out", "x.json"])
     assert "train.epoch: params.yaml has no such key" in capsys.readouterr().err
+
+
+def test_the_learning_curve_of_each_seed_is_read_from_dvclive_and_tabled(tmp_path):
+    tsv = tmp_path / "results" / "curves" / "2d_only" / "plots" / "metrics" / "val" / "map.tsv"
+    tsv.parent.mkdir(parents=True)
+    tsv.write_text("step\tmap\n1\t0.01\n2\t0.055\n")
+    assert bench_seeds.val_curve(tmp_path, "2d_only") == [0.01, 0.055]
+    assert bench_seeds.val_curve(tmp_path, "cls_ce") is None
+    per_seed = {"map": [0.05, 0.07], "map50": [0.1, 0.1], "fitness": [None] * 2, "male": [None] * 2}
+    record = {"seeds": [0, 1], "overrides": {"train.epochs": 2},
+              "variants": {"2d_only": {"per_seed": per_seed}},
+              "val_map_per_epoch": {"0": [0.01, 0.055], "1": [0.02]}}
+    md = bench_seeds.markdown(record).splitlines()
+    assert md[0] == "Settings: the default's with train.epochs=2."
+    assert "| seed | val mAP, epoch 1 | val mAP, epoch 2 | test mAP |" in md
+    assert "| 0 | 1.0 % | 5.5 % | 5.0 % |" in md and "| 1 | 2.0 % | -- | 7.0 % |" in md
+    assert bench_seeds.curve_table({**record, "val_map_per_epoch": {"0": None}}) == []
