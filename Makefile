@@ -34,7 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.bench_download
 	$(BIN)/python -m bench.bench_fitness
 	$(BIN)/python -m bench.bench_train
-	$(BIN)/python -m bench.bench_reference
+	$(BIN)/python -m bench.bench_reference --channels-last
 	$(BIN)/python -m bench.bench_decode
 
 # The reference of bench_reference (Megvii's YOLOX 0.3.0), bench-only and never in $(VENV): its source package is
