@@ -11,10 +11,10 @@ Each seed runs in ``<workdir>/seed-<s>/`` (``data/`` linked to the project's, ``
 A depth variant fine-tunes from ITS seed's 2d_only checkpoint, so 2d_only runs first. A seed whose metrics exist
 in its folder is not run again (interrupt and rerun freely) unless the folder's inputs changed: each folder keeps
 the sha256 of its params.yaml, the project's code (models/, pipeline/, stages/) and the shard manifests, and a
-folder whose fingerprint differs has its results cleared first, so no stale number is reused. The seed of params.yaml (0) is the committed
-``dvc repro`` run: its metrics are taken from ``results/metrics/`` unless ``--rerun-committed`` (training is
-bit-identical on one machine, so the numbers are the same; ``tests/test_train.py`` proves it over a few hundred
-steps).
+folder whose fingerprint differs has its results cleared first, so no stale number is reused. The seed of
+params.yaml (0) is the committed ``dvc repro`` run: its metrics are taken from ``results/metrics/`` unless
+``--rerun-committed`` (training is bit-identical on one machine, so the numbers are the same;
+``tests/test_train.py`` proves it over a few hundred steps).
 
 ``--set section.key=value`` (values read as YAML, keys checked against params.yaml) studies other settings, e.g.
 a longer schedule: its seeds run in ``<workdir>/<the settings>/``, every seed is trained (the committed run is of
@@ -22,8 +22,9 @@ the default's settings), and the record, which must be named with ``--out``, kee
 ``overrides``; REPORT.md only shows a record without them.
 
 The record (``--out``, default ``bench/records/seeds.json``; git tracks it) holds every seed's mAP, mAP@.5,
-Fitness and MALE per variant, their mean and sample standard deviation, and the machine it ran on; README quotes
-it. Minutes per seed and variant: about 20 for 2d_only and 4 for a depth fine-tune on a 2-core CPU.
+Fitness and MALE per variant, their mean and sample standard deviation, 2d_only's val mAP after each epoch, and
+the machine it ran on; README quotes it. Minutes per seed and variant on a 2-core CPU: about 14 for 2d_only and
+3 to 4 for a depth fine-tune.
 """
 
 from __future__ import annotations
