@@ -167,11 +167,11 @@ def our_step(model: torch.nn.Module, images: torch.Tensor, labels: list[torch.Te
     from models.decode import make_anchors
     from models.losses import yolox_loss
 
-    opt = sgd(model)
-    anchors = make_anchors((images.shape[2], images.shape[3]), model.strides)
     if channels_last:
         model.to(memory_format=torch.channels_last)
         images = images.contiguous(memory_format=torch.channels_last)
+    opt = sgd(model)
+    anchors = make_anchors((images.shape[2], images.shape[3]), model.strides)
 
     def step() -> float:
         loss = yolox_loss(model(images).float(), labels, anchors, NUM_CLASSES)["total"]

@@ -10,9 +10,9 @@ Each seed runs in ``<workdir>/seed-<s>/`` (``data/`` linked to the project's, ``
 ``train.seed: s``), stage by stage in fresh processes: ``stages.train``, ``stages.predict``, ``stages.evaluate``.
 A depth variant fine-tunes from ITS seed's 2d_only checkpoint, so 2d_only runs first. A seed whose metrics exist
 in its folder is not run again (interrupt and rerun freely) unless the folder's inputs changed: each folder keeps
-the sha256 of its params.yaml, the project's code (models/, pipeline/, stages/) and the shard manifests, and a
-folder whose fingerprint differs has its results cleared first, so no stale number is reused. The seed of
-params.yaml (0) is the committed ``dvc repro`` run: its metrics are taken from ``results/metrics/`` unless
+the sha256 of its params.yaml and of every file that dvc.yaml names as a dep of the train, predict and evaluate
+stages (code, shards, curated tables), and a folder whose fingerprint differs has its results cleared first, so
+no stale number is reused. The seed of params.yaml (0) is the committed ``dvc repro`` run: its metrics are taken from ``results/metrics/`` unless
 ``--rerun-committed`` (training is bit-identical on one machine, so the numbers are the same;
 ``tests/test_train.py`` proves it over a few hundred steps).
 
@@ -44,7 +44,8 @@ from typing import Any
 
 import yaml
 
-from pipeline.seeds import seed_table, summarise
+from pipeline.curves import read_curves
+from pipeline.seeds import describe_overrides, seed_table, summarise
 
 REPO = Path(__file__).resolve().parents[1]
 KEYS = ("map", "map50", "fitness", "male", "male_constant")   # male_constant: the constant predictor's MALE
@@ -94,16 +95,32 @@ def with_overrides(params: dict, overrides: dict[str, Any]) -> dict:
 
 def study_folder(overrides: dict[str, Any]) -> str:
     """The folder name of a study's seeds: its settings, e.g. ``train.channels_last=True,train.epochs=8``."""
-    return ",".join(f"{k}={v}" for k, v in overrides.items()).replace("/", "_").replace(" ", "")
+    return describe_overrides(overrides, sep=",").replace("/", "_").replace(" ", "")
+
+
+STAGES = ("train", "predict", "evaluate")   # what a seed folder runs; their dvc.yaml deps are its inputs
+
+
+def stage_inputs() -> list[Path]:
+    """The project files that dvc.yaml names as deps of the train, predict and evaluate stages (folders expanded,
+    templated deps left out: they are this folder's own outputs), sorted: what a seed's results depend on besides
+    its params.yaml."""
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    deps = {d for name in STAGES for d in (stages[name].get("do") or stages[name])["deps"] if "${" not in d}
+    files = set()
+    for dep in deps:
+        path = REPO / dep
+        files |= {f for f in path.rglob("*") if f.is_file() and "__pycache__" not in f.parts} if path.is_dir() \
+            else {path}
+    return sorted(files)
 
 
 def inputs_fingerprint(params_text: str) -> str:
-    """sha256 of what a seed folder's results depend on: its params.yaml, the project's code and the shards."""
+    """sha256 of a seed folder's inputs: its params.yaml and the files its stages depend on (stage_inputs; one not
+    made yet counts as missing, so making it changes the fingerprint)."""
     h = hashlib.sha256(params_text.encode())
-    files = [f for root in ("models", "pipeline", "stages") for f in sorted((REPO / root).rglob("*.py"))]
-    files += sorted((REPO / "data" / "shards").glob("*/manifest.json"))
-    for f in files:
-        h.update(f.relative_to(REPO).as_posix().encode() + b"\0" + f.read_bytes())
+    for f in stage_inputs():
+        h.update(f.relative_to(REPO).as_posix().encode() + b"\0" + (f.read_bytes() if f.is_file() else b"missing"))
     return h.hexdigest()
 
 
@@ -142,18 +159,16 @@ def run_stage(folder: Path, stage: str, variant: str) -> float:
 def seed_metrics(folder: Path, variant: str, *, log) -> dict:
     path = folder / "results" / "metrics" / f"{variant}.json"
     if not path.is_file():
-        seconds = {s: round(run_stage(folder, s, variant), 1) for s in ("train", "predict", "evaluate")}
+        seconds = {s: round(run_stage(folder, s, variant), 1) for s in STAGES}
         log(f"  {folder.name} {variant}: " + ", ".join(f"{k} {v:.0f} s" for k, v in seconds.items()))
     return json.loads(path.read_text())
 
 
 def val_curve(folder: Path, variant: str) -> list[float] | None:
-    """Val mAP after each epoch of a training (dvclive's ``results/curves/<variant>/plots/metrics/val/map.tsv``);
-    None when it was trained without validation."""
-    path = folder / "results" / "curves" / variant / "plots" / "metrics" / "val" / "map.tsv"
-    if not path.is_file():
-        return None
-    return [float(line.split("\t")[1]) for line in path.read_text().splitlines()[1:] if line.strip()]
+    """Val mAP after each epoch of a training (its dvclive curves, read by pipeline.curves); None when it was
+    trained without validation."""
+    curve = read_curves(folder / "results" / "curves", [variant]).get(variant, {}).get("val/map")
+    return None if curve is None else [value for _, value in curve]
 
 
 def curve_table(record: dict) -> list[str]:
@@ -177,7 +192,7 @@ def markdown(record: dict) -> str:
     """The record as REPORT.md's seed table (pipeline.seeds.seed_table), without a single run's columns, and
     2d_only's learning curve in each seed."""
     curve = curve_table(record)
-    settings = ", ".join(f"{k}={v}" for k, v in (record.get("overrides") or {}).items())
+    settings = describe_overrides(record.get("overrides") or {})
     head = [f"Settings: the default's with {settings}.", ""] if settings else []
     return "\n".join(head + seed_table(record) + (["", "2d_only's learning curve:", ""] + curve if curve else []))
 

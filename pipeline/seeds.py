@@ -31,6 +31,11 @@ def load_seed_record(path: str | None) -> dict | None:
 SEED_METRICS = (("map", "mAP", 100, " %"), ("fitness", "Fitness", 100, " %"), ("male", "MALE", 1, " m"))
 
 
+def describe_overrides(overrides: dict[str, Any], sep: str = ", ") -> str:
+    """A study's settings (``bench_seeds --set``) as text: ``train.epochs=8, train.channels_last=True``."""
+    return sep.join(f"{k}={v}" for k, v in overrides.items())
+
+
 def summarise(values: list[float | None]) -> dict:
     """Mean and sample sd of the known values (a seed without the metric is None) and how many there are."""
     known = [v for v in values if v is not None]
@@ -89,8 +94,7 @@ def seed_section(record: dict | None, source: str | None, metrics: dict[str, dic
     if record is None:
         return ["(no seed record: params.yaml `tables.seeds_record` is null)"]
     if record.get("overrides"):
-        settings = ", ".join(f"{k}={v}" for k, v in record["overrides"].items())
-        return [f"(`{source}` is a study of other settings ({settings}), not of this run's: name a record of the "
+        return [f"(`{source}` is a study of other settings ({describe_overrides(record['overrides'])}), not of this run's: name a record of the "
                 "default's settings in params.yaml `tables.seeds_record`)"]
     profile = params.get("profile")
     if record.get("profile") != profile:

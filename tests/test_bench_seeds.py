@@ -85,3 +85,10 @@ def test_the_learning_curve_of_each_seed_is_read_from_dvclive_and_tabled(tmp_pat
     assert "| seed | val mAP, epoch 1 | val mAP, epoch 2 | test mAP |" in md
     assert "| 0 | 1.0 % | 5.5 % | 5.0 % |" in md and "| 1 | 2.0 % | -- | 7.0 % |" in md
     assert bench_seeds.curve_table({**record, "val_map_per_epoch": {"0": None}}) == []
+
+
+def test_a_seed_folder_depends_on_its_stages_deps_and_not_on_the_rest_of_the_project():
+    inputs = {f.relative_to(bench_seeds.REPO).as_posix() for f in bench_seeds.stage_inputs()}
+    assert {"stages/train.py", "models/engine/loop.py", "pipeline/shards/reader.py", "pipeline/metrics/male.py",
+            "stages/evaluate.py"} <= inputs
+    assert "pipeline/seeds.py" not in inputs and "pipeline/report.py" not in inputs   # the report's code only
