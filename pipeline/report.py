@@ -8,6 +8,7 @@ each runtime measurement is the one its runtime JSON records (of the seed record
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -101,6 +102,55 @@ def _against_constant(metrics: dict[str, dict], variants: list[str]) -> list[str
         lines.append(f"| {v} | {m['male']:.1f} m | {m['male_constant']:.1f} m ({m['constant_range_m']:.0f} m) | "
                      f"{ratio:.2f} | {m['male_pairs']} | `results/metrics/{v}.json` |")
     return lines if len(lines) > 2 else ["(no depth model evaluated)"]
+
+
+def _by_class(metrics: dict[str, dict], variants: list[str]) -> list[str]:
+    """AP@[.5:.95] / AP@.5 of each class (mAP is their mean) beside the class-agnostic mAP; variants with the same
+    per-class APs (a frozen detector gives every depth variant 2d_only's boxes) share one row."""
+    rows: dict[str, list[str]] = {}
+    first: dict[str, dict] = {}
+    for v in variants:
+        m = metrics.get(v) or {}
+        if m.get("map_by_class") is None:
+            continue
+        key = json.dumps([m["map_by_class"], m.get("map_class_agnostic")], sort_keys=True)
+        rows.setdefault(key, []).append(v)
+        first.setdefault(key, m)
+    if not rows:
+        return ["(no variant evaluated with per-class AP)"]
+    top = next(iter(first.values()))
+    classes = list(top["map_by_class"])
+
+    def pct(v):
+        return "--" if v is None else f"{100 * v:.1f}"
+
+    lines = ["| variants | mAP / mAP@.5 | class-agnostic | "
+             + " | ".join(f"{c} ({top['map_by_class'][c]['truths']})" for c in classes) + " |",
+             "| :--- | :---: | :---: | " + " | ".join(":---:" for _ in classes) + " |"]
+    for key, names in rows.items():
+        m = first[key]
+        label = names[0] if len(names) == 1 else f"{names[0]} and {len(names) - 1} more"
+        cells = [f"{pct(m['map_by_class'].get(c, {}).get('ap'))} / {pct(m['map_by_class'].get(c, {}).get('ap50'))}"
+                 for c in classes]
+        lines.append(f"| {label} | {pct(m.get('map'))} / {pct(m.get('map50'))} | "
+                     f"{pct(m.get('map_class_agnostic'))} / {pct(m.get('map50_class_agnostic'))} | "
+                     + " | ".join(cells) + " |")
+    return lines
+
+
+def _class_confusion(metrics: dict[str, dict], variant: str) -> list[str]:
+    """One variant's truths by true class (rows) and the class of the detection that took each (columns)."""
+    c = (metrics.get(variant) or {}).get("class_confusion")
+    if not c or not c.get("by_true_class"):
+        return []
+    columns = list(next(iter(c["by_true_class"].values())))
+    lines = [f"What `{variant}` detected each truth as (every detection down to predict's threshold, matched to "
+             f"the truths of any class at IoU >= {c['iou']:.1f} by COCO's greedy rule):", "",
+             "| true class | " + " | ".join(columns) + " |",
+             "| :--- | " + " | ".join(":---:" for _ in columns) + " |"]
+    lines += [f"| {name} | " + " | ".join(str(row[k]) for k in columns) + " |"
+              for name, row in c["by_true_class"].items()]
+    return lines + [""]
 
 
 def _pct_or_m(metric: str, v: float | None, signed: bool = False) -> str:
@@ -303,6 +353,15 @@ def render_report(
         "",
         *_against_constant(metrics, variants),
         "",
+        "## 2D detection by class",
+        "",
+        "mAP is the mean over the classes with a truth in the split (COCO's rule), so a class that the detector "
+        "never names right scores 0 however well its boxes sit; the class-agnostic mAP scores every truth and "
+        "detection as one class. AP@[.5:.95] / AP@.5 in %, truths in brackets:",
+        "",
+        *_by_class(metrics, variants),
+        "",
+        *_class_confusion(metrics, variants[0] if variants else ""),
         "## Seed variance",
         "",
         *seed_section(seeds, seeds_source, metrics, params),

@@ -180,7 +180,7 @@ def test_stage_outputs_are_deterministic(tmp_path):
     assert outputs[("a", "2d_only")] == outputs[("b", "2d_only")]
     m = json.loads((tmp_path / "a" / "metrics" / "cls_sa_sl1.json").read_text())
     assert set(m["interpolation"]) == {"equiangular", "sinfit"} and m["fitness"] == 1.0
-    nested = ("interpolation", "by_matching", "per_bin")
+    nested = ("interpolation", "by_matching", "per_bin", "map_by_class", "class_confusion")
     assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k not in nested)
     # one test flight: every resample is the whole split, the interval is the point
     assert (m["fitness_lo"], m["fitness_hi"], m["bootstrap_flights"]) == (1.0, 1.0, 1)
@@ -191,6 +191,8 @@ def test_stage_outputs_are_deterministic(tmp_path):
     two_d = json.loads((tmp_path / "a" / "metrics" / "2d_only.json").read_text())
     assert two_d["fitness"] is None and two_d["male"] is None and two_d["map"] > 0.99
     assert two_d["map_lo"] == two_d["map_hi"] == pytest.approx(two_d["map"], abs=1e-6)
+    assert two_d["map_class_agnostic"] >= two_d["map"]
+    assert list(two_d["map_by_class"]) == list(two_d["class_confusion"]["by_true_class"])   # classes with truths
     plots = tmp_path / "a" / "plots" / "cls_sa_sl1"
     assert sorted(p.name for p in plots.iterdir()) == sorted([*PLOT_FILES, "evaluation.json"])
     grid = (plots / "f1_comb.csv").read_text().splitlines()

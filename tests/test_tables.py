@@ -201,6 +201,32 @@ def test_report_sets_each_depth_model_against_the_constant_predictor():
     assert "| direct_sl1 | 52.7 m | " not in report
 
 
+def test_report_breaks_the_2d_map_down_by_class_and_shares_a_frozen_detectors_row():
+    inputs = _paper_inputs()
+    by_class = {"Airplane": {"ap": 0.0, "ap50": 0.0, "truths": 107, "detections": 184},
+                "Helicopter": {"ap": 0.267, "ap50": 0.578, "truths": 291, "detections": 2712}}
+    confusion = {"t_c": 0.0, "iou": 0.5, "by_true_class": {
+        "Airplane": {"Airplane": 0, "Helicopter": 79, "missed": 28},
+        "Helicopter": {"Airplane": 2, "Helicopter": 221, "missed": 68}}}
+    metrics = dict(inputs.metrics)
+    for v in ("2d_only", "direct_sl1", "direct_mse"):
+        metrics[v] = {**metrics[v], "map": 0.133, "map50": 0.289, "map_class_agnostic": 0.2, "map50_class_agnostic":
+                      0.448, "map_by_class": by_class, "class_confusion": confusion}
+    metrics["ordinal"] = {**metrics["ordinal"], "map": 0.15, "map50": 0.3, "map_class_agnostic": 0.21,
+                          "map50_class_agnostic": 0.45, "map_by_class": {**by_class, "Airplane": {
+                              "ap": 0.033, "ap50": 0.02, "truths": 107, "detections": 99}}}
+    report = render_report(build_tables(inputs), metrics, inputs.runtime, {}, [], None)
+    section = report[report.index("## 2D detection by class"):report.index("## Seed variance")]
+    assert "| variants | mAP / mAP@.5 | class-agnostic | Airplane (107) | Helicopter (291) |" in section
+    assert "| 2d_only and 2 more | 13.3 / 28.9 | 20.0 / 44.8 | 0.0 / 0.0 | 26.7 / 57.8 |" in section
+    assert "| ordinal | 15.0 / 30.0 | 21.0 / 45.0 | 3.3 / 2.0 | 26.7 / 57.8 |" in section
+    assert "| true class | Airplane | Helicopter | missed |" in section
+    assert "| Airplane | 0 | 79 | 28 |" in section and "IoU >= 0.5" in section
+    # without per-class metrics (an older run) the section says so instead of failing
+    bare = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None)
+    assert "(no variant evaluated with per-class AP)" in bare
+
+
 def test_intervals_in_markdown_csv_and_the_optional_pm_latex():
     from pipeline.tables import Cell
 

@@ -86,6 +86,10 @@ def format_report(res: dict, predictions: str, frames_note: str = "") -> str:
         f"mAP@[.5:.95]  {_pct(res.get('map'))}{_interval(res, 'map', 100, ' %')}",
         f"mAP@.5        {_pct(res.get('map50'))}",
     ]
+    if res.get("map_by_class"):
+        lines.append("AP by class   " + ", ".join(f"{name} {_pct(c['ap'])} ({c['truths']} truths)"
+                                                  for name, c in res["map_by_class"].items())
+                     + f"; class-agnostic mAP {_pct(res.get('map_class_agnostic'))}")
     if res["fitness"] is None:
         lines.append("Fitness       -- (no depth predicted)")
     else:

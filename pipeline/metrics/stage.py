@@ -23,7 +23,9 @@ import numpy as np
 import pyarrow as pa
 
 from pipeline.errors import AOTFormatError
+from pipeline.metrics.by_class import class_breakdown
 from pipeline.metrics.config import EvaluateConfig
+from pipeline.metrics.detections import detections_from_table
 from pipeline.metrics.evaluate import MATCHINGS, Evaluation, run_evaluation
 from pipeline.metrics.groundtruth import GroundTruth, load_groundtruth
 from pipeline.metrics.predicted import predicted_groundtruth
@@ -32,9 +34,10 @@ from pipeline.plots import write_plots
 from pipeline.predictions import read_predictions
 from pipeline.shards.manifest import read_manifest
 
+# map(50)_class_agnostic: every truth and detection as one class (pipeline.metrics.by_class);
 # bin_entropy(_fraction): mean entropy of depth_probs in nats (and / ln K) on MALE's detections, null without them
-SCALARS = ("map", "map50", "fitness", "t_c", "t_iou", "mf1_od", "mf1_de", "male", "male_pairs", "bin_entropy",
-           "bin_entropy_fraction")
+SCALARS = ("map", "map50", "map_class_agnostic", "map50_class_agnostic", "fitness", "t_c", "t_iou", "mf1_od",
+           "mf1_de", "male", "male_pairs", "bin_entropy", "bin_entropy_fraction")
 INTERVAL_SCALARS = ("fitness", "map", "male")          # metrics JSON: <name>_lo, <name>_hi
 INTERPOLATION_SCALARS = ("fitness", "male")   # the bins barely move: mAP unchanged, Fitness nearly so
 OTHER_MATCHING_SCALARS = ("fitness", "male", "male_pairs", "ap_centre", "map")
@@ -84,10 +87,15 @@ def _common(inputs: EvaluationInputs, cfg: EvaluateConfig) -> dict[str, Any]:
 def main_evaluation(inputs: EvaluationInputs, cfg: EvaluateConfig, *, has_depth: bool,
                     interpolation: str | None = None) -> Evaluation:
     """The evaluation ``evaluation.json`` holds (and ``aotdepth evaluate --json`` prints): params ``evaluate``'s
-    grids, matching and flight bootstrap, the constant predictor scored in it."""
-    return run_evaluation(inputs.table, inputs.gt, interpolation, has_depth=has_depth, matching=cfg.matching,
-                          bootstrap=(cfg.bootstrap.samples, cfg.bootstrap.seed), constant_m=inputs.constant_m,
-                          **_common(inputs, cfg))
+    grids, matching and flight bootstrap, the constant predictor scored in it; AP by class, the class-agnostic mAP
+    and the class confusion (pipeline.metrics.by_class)."""
+    evaluation = run_evaluation(inputs.table, inputs.gt, interpolation, has_depth=has_depth, matching=cfg.matching,
+                                bootstrap=(cfg.bootstrap.samples, cfg.bootstrap.seed), constant_m=inputs.constant_m,
+                                **_common(inputs, cfg))
+    # what the class mean hides (report-side: training's validation does not compute it)
+    evaluation.summary.update(class_breakdown(inputs.gt, detections_from_table(inputs.table, inputs.gt,
+                                                                                file=str(inputs.path))))
+    return evaluation
 
 
 def evaluation_json(variant: str, evaluation: Evaluation) -> dict[str, Any]:
@@ -114,6 +122,8 @@ def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predic
         metrics[f"{k}_lo"], metrics[f"{k}_hi"] = ci["lo"], ci["hi"]
     metrics["bootstrap_samples"], metrics["bootstrap_flights"] = cfg.bootstrap.samples, len(main.bootstrap.flights)
     metrics["per_bin"] = per_bin(main.summary)
+    metrics["map_by_class"] = main.summary.get("map_by_class")
+    metrics["class_confusion"] = main.summary.get("class_confusion")
     if main.summary["male"] is not None and np.isfinite(constant):
         # the bar every depth model must clear: one constant (the median training range) for every object
         metrics["constant_range_m"] = round(constant, 3)
