@@ -107,18 +107,15 @@ def _against_constant(metrics: dict[str, dict], variants: list[str]) -> list[str
 def _by_class(metrics: dict[str, dict], variants: list[str]) -> list[str]:
     """AP@[.5:.95] / AP@.5 of each class (mAP is their mean) beside the class-agnostic mAP; variants with the same
     per-class APs (a frozen detector gives every depth variant 2d_only's boxes) share one row."""
-    rows: dict[str, list[str]] = {}
-    first: dict[str, dict] = {}
+    groups: dict[str, list[str]] = {}   # same per-class APs -> the variants, in table order
     for v in variants:
         m = metrics.get(v) or {}
-        if m.get("map_by_class") is None:
-            continue
-        key = json.dumps([m["map_by_class"], m.get("map_class_agnostic")], sort_keys=True)
-        rows.setdefault(key, []).append(v)
-        first.setdefault(key, m)
-    if not rows:
+        if m.get("map_by_class") is not None:
+            groups.setdefault(json.dumps([m["map_by_class"], m.get("map_class_agnostic")], sort_keys=True),
+                              []).append(v)
+    if not groups:
         return ["(no variant evaluated with per-class AP)"]
-    top = next(iter(first.values()))
+    top = metrics[next(iter(groups.values()))[0]]
     classes = list(top["map_by_class"])
 
     def pct(v):
@@ -127,8 +124,8 @@ def _by_class(metrics: dict[str, dict], variants: list[str]) -> list[str]:
     lines = ["| variants | mAP / mAP@.5 | class-agnostic | "
              + " | ".join(f"{c} ({top['map_by_class'][c]['truths']})" for c in classes) + " |",
              "| :--- | :---: | :---: | " + " | ".join(":---:" for _ in classes) + " |"]
-    for key, names in rows.items():
-        m = first[key]
+    for names in groups.values():
+        m = metrics[names[0]]
         label = names[0] if len(names) == 1 else f"{names[0]} and {len(names) - 1} more"
         cells = [f"{pct(m['map_by_class'].get(c, {}).get('ap'))} / {pct(m['map_by_class'].get(c, {}).get('ap50'))}"
                  for c in classes]
