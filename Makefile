@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.bench_download
 	$(BIN)/python -m bench.bench_fitness
 	$(BIN)/python -m bench.bench_train
+	$(BIN)/python -m bench.bench_inference
 	$(BIN)/python -m bench.bench_reference --channels-last
 	$(BIN)/python -m bench.bench_decode
 

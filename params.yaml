@@ -1,6 +1,6 @@
 # The embedded default profile: a synthetic AOT tree, sized so that the whole pipeline (every variant) runs on a
-# 2-core CPU machine in about an hour (on a machine whose bare YOLOX-Tiny train step does 11.8 images/s; about
-# twice that where it does 4.5, see README). profiles/paper.yaml records the paper's protocol.
+# 2-core CPU machine in about an hour (68 min measured where the bare NCHW YOLOX-Tiny train step does 4.5 images/s;
+# the machine that sized it does 11.8, see README). profiles/paper.yaml records the paper's protocol.
 
 # The profile applied to this file (written by `python -m pipeline.profiles`, e.g. paper); null: the embedded
 # default. REPORT.md names it.
@@ -100,8 +100,8 @@ shard:
   workers: 1                      # processes writing shards (one shard each at a time); the bytes do not depend on it
 
 # train@<variant> (models/train.py, models/engine/): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU
-# default: 2d_only 3,968 images (frames 512 x 432 letterboxed to 320; 18 min at 2.7-3.9 images/s on a 2-core
-# machine whose bare step does 4.5), each depth variant one epoch of head-only steps (~2 min) from the 2d_only
+# default: 2d_only 3,968 images (frames 512 x 432 letterboxed to 320; 17.5 min at 3.8 images/s in channels_last on
+# a 2-core machine whose bare NCHW step does 4.5), each depth variant one epoch of head-only steps (~2 min) from the 2d_only
 # checkpoint. A variant's `train:` block overrides keys of this section.
 train:
   input_size: 320            # square letterbox side (multiple of 32); synthetic frames 512 x 432 -> 320 x 270
@@ -127,8 +127,8 @@ train:
   resize: letterbox          # letterbox (keep aspect, pad grey) | stretch (each axis to input_size, the paper's)
   device: auto               # auto (CUDA when present) | cpu | cuda | cuda:N; not part of the resume fingerprint
   precision: fp32            # fp32 | fp16 (CUDA, with GradScaler) | bf16 (autocast; the loss stays fp32)
-  channels_last: false       # NHWC memory format: faster convolutions on recent GPUs, and on this 2-core CPU too
-                             # (bench_reference --channels-last: bare step 1.48x NCHW); changes every weight's rounding
+  channels_last: true        # NHWC memory format: faster convolutions on recent GPUs, and on this 2-core CPU too
+                             # (bench_reference --channels-last: bare step 1.48x NCHW); false: NCHW (other rounding)
   sync_bn: false             # SyncBatchNorm across DDP ranks (CUDA only)
   launcher: python           # runs `<launcher> -m stages.train`: python (one process) or e.g. "torchrun --standalone
                              # --nproc_per_node 2" (DDP over 2 GPUs; batch stays the global batch)
@@ -210,7 +210,8 @@ variants:
     train: *depth_finetune
   inverse_sl1:
     depth: {head: regression, encoding: inverse, loss: sl1, scale_m: 100.0}
-    w_de: 30.0               # chosen on val: 3 -> val MALE 76.9 m, 30 -> 65.8 m (test: 149 m -> 81 m)
+    w_de: 3.0                # chosen on val over two trainings of 2d_only: 3 -> val MALE 76.9 m, then 59.1 m; 30 ->
+                             # 65.8 m, then 1,164 m (its head collapsed: 1 % of test ranges at the 10 km clamp)
     init: results/checkpoints/2d_only/last.pt
     train_dep: results/checkpoints/2d_only
     train: *depth_finetune

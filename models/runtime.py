@@ -1,4 +1,5 @@
-"""Runtime benchmark of a variant (table 02_performance): inference = model forward only, batch 1; post-processing
+"""Runtime benchmark of a variant (table 02_performance): inference = model forward only (as predict@ runs it: BN
+folded into the convs, channels_last), batch 1; post-processing
 = decode + NMS + depth decode. Median over repeated runs after warm-up; on CUDA each run is timed with CUDA events
 (the calls are asynchronous: wall time of the call would time the launch only), on the CPU with perf_counter.
 Writes the runtime JSON of docs/CONTRACTS.md with the machine it ran on (timings are measurements: they differ
@@ -23,7 +24,7 @@ from models.decode import make_anchors
 from models.engine.device import DeviceError, Timer, resolve_device
 from models.info import CONVENTION, count_gflops
 from models.network.yolox import count_parameters
-from models.predict import PredictConfig, memory_format_of, postprocess
+from models.predict import PredictConfig, inference_model, memory_format_of, postprocess
 
 RUNTIME_PRECISIONS = ("auto", "fp32", "fp16")
 
@@ -101,9 +102,9 @@ def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, 
     dev = resolve_device(device or "auto")
     prec = _precision(precision, dev)
     half = prec == "fp16"
-    params = count_parameters(model)
+    params = count_parameters(model)       # of the network as trained (BN layers included), as the paper counts
     gflops = count_gflops(model, cfg.input_size)
-    model = model.to(dev).eval()
+    model = inference_model(model.to(dev))  # timed as predict@ runs it: BN folded, channels_last
     if half:
         model = model.half()
     frame = image if image is not None else np.full((cfg.input_size, cfg.input_size), 114, np.uint8)

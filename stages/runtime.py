@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
         checkpoint = CHECKPOINTS / variant.name / "last.pt"
         if not checkpoint.exists():
             raise ValueError(f"{checkpoint}: no checkpoint (run train@{variant.name} first)")
-        model = load_for_inference(checkpoint)
+        model = load_for_inference(checkpoint, fuse=False)  # benchmark() counts its parameters, then fuses
         image = next(iter(iter_samples(SHARDS / "test")), None)
         result = benchmark(model, cfg, codec=build_codec(variant), image=None if image is None else image.image,
                            runs=runtime.runs, warmup=runtime.warmup, device=runtime.device,

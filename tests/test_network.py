@@ -83,3 +83,48 @@ def test_model_info_cli(tmp_path, capsys):
     assert info["parameters"] == 5_034_321 and info["input_size"] == 64
     assert "multiply-add = 2 FLOPs" in info["gflops_convention"] and info["gflops"] > 0
     assert main(["model-info", "--variant", "nope", "--params", str(params)]) == 2
+
+
+def test_spp_pools_as_repeated_small_pools_give_exactly_the_parallel_pools():
+    from torch import nn
+
+    from models.network.blocks import SPPBottleneck
+
+    spp = SPPBottleneck(8, 8).eval()
+    assert spp.cascade and not SPPBottleneck(8, 8, (3, 7)).cascade
+    x = torch.randn(2, 4, 11, 13)
+    x[..., :5, :] = 0.25  # a flat region (letterbox padding): ties everywhere
+    parallel = [nn.functional.max_pool2d(x, k, 1, k // 2) for k in (5, 9, 13)]
+    pooled = [x]
+    for _ in range(3):
+        pooled.append(spp.m[0](pooled[-1]))
+    for a, b in zip(parallel, pooled[1:]):
+        assert torch.equal(a, b)
+    with torch.no_grad():
+        spp.cascade = False
+        reference = spp(torch.randn(1, 8, 9, 9, generator=torch.Generator().manual_seed(1)))
+        spp.cascade = True
+        assert torch.equal(spp(torch.randn(1, 8, 9, 9, generator=torch.Generator().manual_seed(1))), reference)
+
+
+def test_fused_model_computes_the_same_outputs_without_batchnorm():
+    from torch import nn
+
+    from models.network.fuse import fuse_model
+
+    torch.manual_seed(0)
+    model = build_yolox(8).eval()
+    for bn in (m for m in model.modules() if isinstance(m, nn.BatchNorm2d)):  # trained-like statistics
+        bn.running_mean.uniform_(-0.5, 0.5)
+        bn.running_var.uniform_(0.5, 2.0)
+        bn.weight.data.uniform_(0.5, 1.5)
+        bn.bias.data.uniform_(-0.2, 0.2)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    fused = fuse_model(model)
+    assert not any(isinstance(m, nn.BatchNorm2d) for m in fused.modules())
+    assert not fused.training and not any(p.requires_grad for p in fused.parameters())
+    x = torch.rand(2, 3, 64, 64) * 255
+    with torch.no_grad():
+        expected, got = model(x), fused(x)
+    assert torch.allclose(got, expected, rtol=1e-4, atol=1e-4)
+    assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())  # the original is untouched

@@ -198,11 +198,17 @@ def test_a_checkpoint_loads_for_inference_with_its_ema_weights(tmp_path):
     model, ema = build_yolox(1), build_yolox(1)
     save_checkpoint(tmp_path / "last.pt", {"model": model.state_dict(), "ema": ema.state_dict(),
                                            "network": asdict(model.config)})
-    loaded = load_for_inference(tmp_path / "last.pt", "cpu")
+    loaded = load_for_inference(tmp_path / "last.pt", "cpu", fuse=False)
     assert not loaded.training and next(loaded.parameters()).device.type == "cpu"
     for k, v in loaded.state_dict().items():
         assert torch.equal(v, ema.state_dict()[k]), k
     assert any(not torch.equal(v, model.state_dict()[k]) for k, v in loaded.state_dict().items())
+    fused = load_for_inference(tmp_path / "last.pt", "cpu")  # what predict@ runs: BN folded, NHWC
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
+    x = torch.rand(1, 3, 64, 64) * 255
+    with torch.no_grad():
+        assert torch.allclose(fused(x.contiguous(memory_format=torch.channels_last)), loaded(x), rtol=1e-4,
+                              atol=1e-4)
 
 
 def test_cuda_asked_for_without_cuda_is_one_clear_line(monkeypatch):

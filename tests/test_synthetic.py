@@ -557,11 +557,10 @@ def test_labels_only_boxes_equal_the_image_runs_bit_for_bit(width, height, index
         assert _fast_items(plan) == _slow_items(plan)
 
 
-def test_encoded_groundtruth_writer_matches_the_reference_writer():
+def test_groundtruth_writer_gives_the_same_bytes_for_encoded_entities():
     import io
 
     from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta, entity, write_groundtruth
-    from pipeline.sources.synthetic.generate import write_encoded_groundtruth
 
     flights = [(FlightMeta("a" * 32, 2, 64, 48), [entity(time_ns=1, frame=1, flight_id="a" * 32, img_name="x.png"),
                                                   entity(time_ns=2, frame=2, flight_id="a" * 32, img_name="y.png",
@@ -569,5 +568,5 @@ def test_encoded_groundtruth_writer_matches_the_reference_writer():
                (FlightMeta("b" * 32, 0, 64, 48), [])]
     want, got = io.StringIO(), io.StringIO()
     write_groundtruth(want, flights, FILE_METADATA)
-    write_encoded_groundtruth(got, [(m, json.dumps(e)) for m, e in flights], FILE_METADATA)
+    write_groundtruth(got, [(m, json.dumps(e)) for m, e in flights], FILE_METADATA)
     assert got.getvalue() == want.getvalue()

@@ -36,7 +36,7 @@ class TrainConfig:
     resize: str = "letterbox"     # letterbox | stretch
     device: str = "auto"          # auto | cpu | cuda | cuda:N
     precision: str = "fp32"       # fp32 | fp16 (CUDA) | bf16
-    channels_last: bool = False
+    channels_last: bool = True
     sync_bn: bool = False         # SyncBatchNorm across ranks (CUDA only)
     launcher: str = "python"      # dvc.yaml runs `<launcher> -m stages.train` (e.g. torchrun ...)
     dist_timeout_s: float = 600.0  # a collective waiting longer than this fails the run

@@ -15,7 +15,8 @@ from typing import Any
 
 import torch
 
-from models.predict import PredictConfig, predict_samples
+from models.engine.ema import unwrap
+from models.predict import PredictConfig, inference_model, predict_samples
 
 VAL_METRICS = ("map", "map50", "fitness", "male")
 
@@ -32,10 +33,10 @@ class Validator:
         from pipeline.predictions import to_table
         from pipeline.shards.reader import iter_samples
 
-        was_training = model.training
-        rows = list(predict_samples(model, iter_samples(self.shard_dir), self.predict, codec=self.codec,
+        # a fused NHWC copy, as predict@ runs it (bench.bench_inference), the scores of the EMA weights to float rounding
+        inference = inference_model(unwrap(model))
+        rows = list(predict_samples(inference, iter_samples(self.shard_dir), self.predict, codec=self.codec,
                                     total=len(self.gt.keys), progress=False))
-        model.train(was_training)
         summary = evaluate(to_table(rows), self.gt, has_depth=self.codec is not None,
                            file=f"{self.shard_dir} (validation)")
         return {k: summary.get(k) for k in VAL_METRICS}

@@ -66,11 +66,13 @@ def entity(
 
 
 def write_groundtruth(
-    fh: IO[str], flights: Iterable[tuple[FlightMeta, Iterable[dict[str, Any]]]], metadata: dict | None = None
+    fh: IO[str], flights: Iterable[tuple[FlightMeta, Iterable[dict[str, Any]] | str]], metadata: dict | None = None
 ) -> None:
     """Streams a ground-truth file: one flight at a time, so a 434 MiB file never sits in memory.
 
-    ``json.dumps`` writes float NaN as the bare token ``NaN``, exactly as the real file does.
+    A flight's entities are dicts, or their list already encoded as ``json.dumps(entities)`` (the synthetic
+    generator encodes in its worker processes); both give the same bytes. ``json.dumps`` writes float NaN as the
+    bare token ``NaN``, exactly as the real file does.
     """
     fh.write('{"metadata": ')
     fh.write(json.dumps(metadata or FILE_METADATA))
@@ -81,12 +83,17 @@ def write_groundtruth(
         fh.write(json.dumps(meta.flight_id))
         fh.write(': {"metadata": ')
         fh.write(json.dumps(meta.to_json()))
-        fh.write(', "entities": [')
-        for j, ent in enumerate(entities):
-            if j:
-                fh.write(", ")
-            fh.write(json.dumps(ent))
-        fh.write("]}")
+        fh.write(', "entities": ')
+        if isinstance(entities, str):
+            fh.write(entities)
+        else:
+            fh.write("[")
+            for j, ent in enumerate(entities):
+                if j:
+                    fh.write(", ")
+                fh.write(json.dumps(ent))
+            fh.write("]")
+        fh.write("}")
     fh.write("}}\n")
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pipeline.aot.encounters import MAX_RANGE_M, derive_encounters, rows_from_entities, write_encounters
-from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta
+from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta, write_groundtruth
 from pipeline.aot.layout import GROUNDTRUTH_JSON, PART_RE, VALID_ENCOUNTERS_JSON, image_key, imagesets_key, validate_part
 from pipeline.hashing import md5_file
 from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
@@ -87,7 +87,7 @@ def build_flight(task: FlightTask) -> FlightResult:
         entities = flight_entities(plan)   # batched boxes, the same labels (boxes.py)
     meta = FlightMeta(task.flight_id, number_of_frames=len(plan.frames), width=task.camera.width,
                       height=task.camera.height)
-    # Encoded here, in the worker: json.dumps of the list is write_groundtruth's "e1, e2, ..." inside brackets,
+    # Encoded here, in the worker (write_groundtruth writes the text as it is),
     # and only rows within the rule's range can enter an encounter (derive_encounters drops the rest first).
     rows = [row for row in rows_from_entities(entities) if row.range_m is not None and row.range_m <= MAX_RANGE_M]
     return FlightResult(task.part, meta, json.dumps(entities), rows, files)
@@ -131,23 +131,6 @@ def plan_tasks(out: Path, *, seed: int, parts: Sequence[str], flights: int, seco
                                         str(out)))
     order = {p: i for i, p in enumerate(parts)}
     return sorted(tasks, key=lambda t: (order[t.part], t.index))
-
-
-def write_encoded_groundtruth(fh, flights: Iterable[tuple[FlightMeta, str]], metadata: dict) -> None:
-    """groundtruth.write_groundtruth's bytes from each flight's already encoded entity list (tested equal)."""
-    fh.write('{"metadata": ')
-    fh.write(json.dumps(metadata))
-    fh.write(', "samples": {')
-    for i, (meta, entities_json) in enumerate(flights):
-        if i:
-            fh.write(", ")
-        fh.write(json.dumps(meta.flight_id))
-        fh.write(': {"metadata": ')
-        fh.write(json.dumps(meta.to_json()))
-        fh.write(', "entities": ')
-        fh.write(entities_json)
-        fh.write("}")
-    fh.write("}}\n")
 
 
 def _init_worker() -> None:
@@ -242,7 +225,7 @@ def generate(
 
             gt_key = imagesets_key(part, GROUNDTRUTH_JSON)
             with open(out / gt_key, "w", encoding="utf-8", newline="\n") as fh:
-                write_encoded_groundtruth(fh, flights_of(), metadata)
+                write_groundtruth(fh, flights_of(), metadata)
             enc_key = imagesets_key(part, VALID_ENCOUNTERS_JSON)
             write_encounters(str(out / enc_key), derive_encounters(planned_rows))
             for key in (gt_key, enc_key):

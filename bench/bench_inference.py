@@ -1,0 +1,104 @@
+"""Benchmark: the forward pass as predict@, validation and runtime@ run it (BN folded into the convs, NHWC, SPP as
+repeated 5 x 5 pools) against the network as trained (NCHW, BN layers, SPP's parallel 5/9/13 pools), side by side
+in one run: the ways alternate round by round on the same batch and weights, so load drift on a shared machine
+enters every ratio alike. Prints images/s, the ratio to the plain model and the largest output difference.
+
+    python -m bench.bench_inference                 # batch 8 at 320 px, 6 rounds, a depth-head network
+    python -m bench.bench_inference --batch 1 --size 640 --rounds 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections.abc import Callable
+
+import torch
+from torch import nn
+
+WAYS = ("as trained (NCHW, BN, parallel SPP pools)", "SPP as repeated 5x5 pools", "+ channels_last",
+        "+ BN folded (what predict@ runs)")
+
+
+def trained_like(depth_outputs: int = 8, seed: int = 0) -> nn.Module:
+    """A YOLOX-Tiny with BN statistics away from their init (folding an identity BN would prove nothing)."""
+    from models.network.yolox import build_yolox
+
+    torch.manual_seed(seed)
+    model = build_yolox(depth_outputs).eval()
+    for bn in (m for m in model.modules() if isinstance(m, nn.BatchNorm2d)):
+        bn.running_mean.uniform_(-0.5, 0.5)
+        bn.running_var.uniform_(0.5, 2.0)
+        bn.weight.data.uniform_(0.5, 1.5)
+        bn.bias.data.uniform_(-0.2, 0.2)
+    return model
+
+
+def _set_spp_cascade(model: nn.Module, on: bool) -> nn.Module:
+    from models.network.blocks import SPPBottleneck
+
+    for m in model.modules():
+        if isinstance(m, SPPBottleneck):
+            m.cascade = on
+    return model
+
+
+def candidates(model: nn.Module) -> dict[str, tuple[nn.Module, torch.memory_format]]:
+    import copy
+
+    from models.predict import inference_model
+
+    plain = _set_spp_cascade(copy.deepcopy(model), False)
+    cascade = _set_spp_cascade(copy.deepcopy(model), True)
+    nhwc = inference_model(_set_spp_cascade(copy.deepcopy(model), True), fuse=False)
+    fused = inference_model(_set_spp_cascade(copy.deepcopy(model), True))
+    cl = torch.channels_last
+    return dict(zip(WAYS, ((plain, torch.contiguous_format), (cascade, torch.contiguous_format), (nhwc, cl),
+                           (fused, cl))))
+
+
+def _seconds(fn: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+@torch.no_grad()
+def measure(model: nn.Module, *, batch: int, size: int, rounds: int) -> dict[str, dict[str, float]]:
+    x = torch.rand(batch, 3, size, size, generator=torch.Generator().manual_seed(1)) * 255
+    ways = candidates(model)
+    reference = ways[WAYS[0]][0](x)
+    diff = {name: float((m(x.contiguous(memory_format=fmt)) - reference).abs().max()) for name, (m, fmt) in
+            ways.items()}  # also the warm-up run of each
+    times: dict[str, list[float]] = {name: [] for name in ways}
+    for _ in range(rounds):
+        for name, (m, fmt) in ways.items():
+            xi = x.contiguous(memory_format=fmt)
+            times[name].append(_seconds(lambda: m(xi)))
+    return {name: {"images_per_s": batch / statistics.median(t), "max_abs_diff": diff[name]}
+            for name, t in times.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.bench_inference", description=__doc__.splitlines()[0])
+    parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--size", type=int, default=320, help="square input side, a multiple of 32")
+    parser.add_argument("--rounds", type=int, default=6, help="timed rounds of each way (median)")
+    args = parser.parse_args(argv)
+    from models.engine.device import set_cpu_threads
+
+    threads = set_cpu_threads()
+    result = measure(trained_like(), batch=args.batch, size=args.size, rounds=args.rounds)
+    base = result[WAYS[0]]["images_per_s"]
+    print(f"CPU, {threads} torch threads: forward of a batch of {args.batch} at {args.size} px, median of "
+          f"{args.rounds} alternating rounds")
+    for name, r in result.items():
+        print(f"  {name:44s} {r['images_per_s']:6.2f} images/s  {r['images_per_s'] / base:4.2f}x  "
+              f"max |diff| {r['max_abs_diff']:.2e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
