@@ -10,6 +10,7 @@ index), never by worker or rank, so batches do not depend on how many processes 
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -214,6 +215,16 @@ def prefetch(iterator: Iterator[Batch], depth: int) -> Iterator[Batch]:
         if isinstance(item, BaseException):
             raise item
         yield item
+
+
+def prefetch_depth(device: torch.device) -> int:
+    """How many batches ``prefetch`` should prepare ahead for a model on ``device``: 2 on a GPU (the CPU is idle
+    while it computes); on the CPU 1 only where a core is left over from torch's threads. Where there is none
+    (2 cores, 2 torch threads) the decode thread pre-empts a torch thread and every parallel region waits for it:
+    predicting the default's val split took 21 s with the thread and 16 s without."""
+    if device.type != "cpu":
+        return 2
+    return 1 if (os.cpu_count() or 1) > torch.get_num_threads() else 0
 
 
 # A source of training samples: each epoch's order as cheap references, and how to read the sample behind one, so

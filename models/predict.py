@@ -12,7 +12,7 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
-from models.data import SampleLike, iter_batches, prefetch
+from models.data import SampleLike, iter_batches, prefetch, prefetch_depth
 from models.decode import Anchors, cxcywh_to_xyxy, decode_outputs, make_anchors, to_frame_pixels
 from models.nms import batched_nms
 from pipeline.aot.classes import CLASSES
@@ -94,10 +94,13 @@ def detection_rows(key: str, det: Detections, ratio: tuple[float, float], offset
 @torch.no_grad()
 def predict_samples(model: torch.nn.Module, samples: Iterable[SampleLike], cfg: PredictConfig, *,
                     codec: Any = None, total: int | None = None, progress: bool = True,
-                    workers: int = 1) -> Iterator[dict[str, Any]]:
-    """Prediction rows for every sample (model in eval mode; its device is used)."""
+                    workers: int | None = None) -> Iterator[dict[str, Any]]:
+    """Prediction rows for every sample (model in eval mode; its device is used). ``workers``: batches decoded
+    ahead in a background thread (None: ``models.data.prefetch_depth`` of the device); rows do not depend on it."""
     model.eval()
     device = next(model.parameters()).device
+    if workers is None:
+        workers = prefetch_depth(device)
     anchors = make_anchors((cfg.input_size, cfg.input_size), model.strides)  # post-processing runs on the CPU
     num_classes = model.config.num_classes
     memory_format = memory_format_of(model)

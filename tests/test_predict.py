@@ -221,3 +221,21 @@ def test_cuda_asked_for_without_cuda_is_one_clear_line(monkeypatch):
     assert resolve_device("auto").type == "cpu"
     with pytest.raises(DeviceError, match="expected auto | cpu"):
         resolve_device("tpu")
+
+
+def test_decoding_ahead_uses_a_thread_only_where_a_core_is_free_and_never_changes_the_rows(monkeypatch):
+    from models.data import prefetch_depth
+
+    cpu, gpu = torch.device("cpu"), torch.device("cuda", 0)   # a device object only: nothing runs on it
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 2)
+    monkeypatch.setattr("os.cpu_count", lambda: 2)
+    assert prefetch_depth(cpu) == 0 and prefetch_depth(gpu) == 2
+    monkeypatch.setattr("os.cpu_count", lambda: 16)
+    assert prefetch_depth(cpu) == 1
+    monkeypatch.undo()
+    torch.manual_seed(0)
+    model = build_yolox(0).eval()
+    samples = blob_samples(5, seed=3)
+    cfg = PredictConfig(input_size=64, batch=2, conf_threshold=0.0)
+    rows = {w: list(predict_samples(model, samples, cfg, progress=False, workers=w)) for w in (None, 0, 2)}
+    assert rows[0] and rows[None] == rows[0] == rows[2]
