@@ -14,7 +14,6 @@ from pipeline.aot import (
     image_key,
     image_name,
     imagesets_key,
-    is_planned_id,
     parse_image_key,
     parse_image_name,
     sample_key,
@@ -133,11 +132,6 @@ def test_class_from_id_refuses_unknown_classes_and_bad_ids():
     for bad in ("Airplane", "1", "Air plane1", "", None):
         with pytest.raises(AOTFormatError, match="is not <Class><number>"):
             class_from_id(bad)
-
-
-def test_planned_ids():
-    assert is_planned_id("Airplane1") and is_planned_id("Helicopter1")
-    assert not is_planned_id("Airplane2") and not is_planned_id("Bird1")
 
 
 # --- ground truth writer --------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.aot import CLASSES, PLANNED_IDS, class_from_id, parse_image_key
+from pipeline.aot import CLASSES, class_from_id, parse_image_key
 from pipeline.aot.groundtruth import ENTITY_KEYS
 from pipeline.sources.manifest import read_manifest
 from pipeline.sources.synthetic import generate
@@ -31,7 +31,7 @@ HFOV, VFOV = aot_pitch_fov(W, H)
 TINY = dict(seed=11, parts=PARTS, flights=4, seconds=6.0, width=W, height=H, hfov_deg=HFOV, vfov_deg=VFOV,
             progress=False)
 # Labels only at the default camera: many planned boxes of every size, for the geometry checks.
-LABELS = dict(seed=5, parts=PARTS, flights=8, seconds=25.0, images=False, workers=1, progress=False)
+LABELS = dict(seed=5, parts=PARTS, flights=12, seconds=40.0, images=False, workers=1, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +61,16 @@ def _entities(root: Path):
         for fid, sample in _load(root, part)["samples"].items():
             for e in sample["entities"]:
                 yield part, fid, e
+
+
+def _is_planned(e) -> bool:
+    """AOT: planned means the label carries a range (not NaN, key present); the id does not say it."""
+    r = e.get("blob", {}).get("range_distance_m")
+    return r is not None and not math.isnan(r)
+
+
+def _is_aircraft(e) -> bool:
+    return class_from_id(e["id"]) in ("Airplane", "Helicopter")
 
 
 def _raise_on_constant(name):
@@ -113,6 +123,7 @@ def test_groundtruth_schema_and_names(tree):
 
 def test_label_quirks_of_the_real_data(tree):
     ids, planned_ranges, unplanned_ranges, missing_key, empty, gaps = set(), [], [], 0, 0, 0
+    planned_ids, unplanned_ids = set(), set()
     for part in PARTS:
         for sample in _load(tree, part)["samples"].values():
             frames = sorted({e["blob"]["frame"] for e in sample["entities"]})
@@ -124,13 +135,15 @@ def test_label_quirks_of_the_real_data(tree):
                 ids.add(e["id"])
                 if "range_distance_m" not in e["blob"]:
                     missing_key += 1
-                    assert e["id"] not in PLANNED_IDS
+                    unplanned_ids.add(e["id"])
                     continue
                 r = e["blob"]["range_distance_m"]
-                (planned_ranges if e["id"] in PLANNED_IDS else unplanned_ranges).append(r)
+                (planned_ranges if _is_planned(e) else unplanned_ranges).append(r)
+                (planned_ids if _is_planned(e) else unplanned_ids).add(e["id"])
     assert {"Airplane1", "Helicopter1"} <= ids and any(i.startswith("BIrd") for i in ids)
-    assert all(math.isnan(r) for r in unplanned_ranges) and unplanned_ranges
-    assert all(not math.isnan(r) for r in planned_ranges)
+    assert unplanned_ranges and planned_ranges
+    assert "Airplane1" in unplanned_ids, "planned is not tied to the name (the showcase's unplanned Airplane1)"
+    assert not any(i.startswith("Drone") for i in unplanned_ids), "AOT: every drone is planned"
     assert missing_key > 0 and empty > 0 and gaps > 0
     assert any(r < 10 for r in planned_ranges), "bogus planned ranges below 10 m"
     assert max(planned_ranges) > 100
@@ -138,12 +151,23 @@ def test_label_quirks_of_the_real_data(tree):
     assert not fids[0] & fids[1], "camera-0 parts share no flight id (as in AOT)"
 
 
-def test_many_plans_cover_every_class_and_the_unplanned_airplane():
+def test_many_plans_cover_every_class_with_at_most_one_planned_object_per_flight():
     cam = Camera()
-    ids = {o.object_id for i in range(40) for o in plan_flight(3, "part1", i, 20.0, cam, "0" * 32).objects}
-    classes = {class_from_id(i) for i in ids}
-    assert classes == set(CLASSES)
-    assert "Airplane2" in ids and "Helicopter2" not in ids
+    plans = [plan_flight(3, "part1", i, 20.0, cam, "0" * 32) for i in range(120)]
+    ids = {o.object_id for p in plans for o in p.objects}
+    assert {class_from_id(i) for i in ids} == set(CLASSES)
+    planned = [[o for o in p.objects if o.planned] for p in plans]
+    assert all(len(objs) <= 1 for objs in planned) and any(not objs for objs in planned)   # AOT.md
+    assert all(objs[0].object_id == f"{objs[0].cls}1" for objs in planned if objs)
+    assert {objs[0].cls for objs in planned if objs} == {"Airplane", "Helicopter", "Drone"}
+    assert all(o.planned for p in plans for o in p.objects if o.cls == "Drone"), "AOT: every drone is planned"
+    # ids are per class and camera: an unplanned Airplane1 beside a planned helicopter, Airplane2 beside a planned
+    # airplane, never a second helicopter (helicopters are only ever the planned object)
+    unplanned = {o.object_id for p in plans for o in p.objects if not o.planned}
+    assert {"Airplane1", "Airplane2"} <= unplanned and "Helicopter2" not in ids
+    for p in plans:
+        taken = [o.object_id for o in p.objects]
+        assert len(taken) == len(set(taken)), taken
 
 
 def test_tiny_objects_get_fixed_6x6_boxes(labels_tree):
@@ -301,7 +325,7 @@ def test_boxes_frame_the_drawn_objects(tree):
     """Inside a box the object darkens or brightens the frame; the box is tight around it."""
     checked = 0
     for part, fid, e in _entities(tree):
-        if e.get("id") not in PLANNED_IDS or min(e["bb"][2:]) < 12:
+        if not _is_planned(e) or min(e["bb"][2:]) < 12:
             continue
         img = cv2.imread(str(tree / part / "Images" / fid / e["img_name"]), cv2.IMREAD_UNCHANGED).astype(float)
         x, y, w, h = e["bb"]
@@ -321,7 +345,7 @@ def test_apparent_size_times_range_is_constant_per_planned_object(labels_tree):
     per_object = defaultdict(list)
     for part, fid, e in _entities(labels_tree):
         r = e.get("blob", {}).get("range_distance_m")
-        if e.get("id") not in PLANNED_IDS or r is None or r < 10 or r >= 1000:
+        if not _is_planned(e) or not _is_aircraft(e) or r < 10 or r >= 1000:
             continue  # glitch runs: below 10 m and ~1.2 km
         x, y, w, h = e["bb"]
         if x <= 0.5 or y <= 0.5 or x + w >= 511.5 or y + h >= 431.5:
@@ -349,7 +373,7 @@ def test_default_camera_is_aot_pitch_and_keeps_700m_aircraft_detectable():
 
 def test_700m_planned_boxes_are_at_least_10px(labels_tree):
     widths = [e["bb"][2] for _, _, e in _entities(labels_tree)
-              if e.get("id") in PLANNED_IDS and 650 <= e["blob"]["range_distance_m"] <= 750]
+              if _is_planned(e) and _is_aircraft(e) and 650 <= e["blob"]["range_distance_m"] <= 750]
     assert widths and min(widths) >= 16
 
 
@@ -424,7 +448,7 @@ def test_params_yaml_synthetic_section_matches_generate():
 
 # --- cameras, glitch runs, placeholder boxes -------------------------------------------------------------------
 
-CAMERAS = dict(seed=5, parts=["part1", "part2", "part3"], flights=12, seconds=25.0, images=False, workers=1,
+CAMERAS = dict(seed=5, parts=["part1", "part2", "part3"], flights=12, seconds=40.0, images=False, workers=1,
                progress=False)
 
 
@@ -458,8 +482,8 @@ def test_part3_is_camera_1_and_re_records_camera_0_flights(camera_tree):
             ta, tb = a[frame][0]["time"], b[frame][0]["time"]
             assert 5_000_000 <= abs(tb - ta) <= 100_000_000  # ... not synchronised: tens of ms apart
             offsets += 1
-            ra = {e["id"]: e["blob"].get("range_distance_m") for e in a[frame] if e.get("id") in PLANNED_IDS}
-            rb = {e["id"]: e["blob"].get("range_distance_m") for e in b[frame] if e.get("id") in PLANNED_IDS}
+            ra = {e["id"]: e["blob"].get("range_distance_m") for e in a[frame] if _is_planned(e)}
+            rb = {e["id"]: e["blob"].get("range_distance_m") for e in b[frame] if _is_planned(e)}
             for oid in ra.keys() & rb.keys():
                 if min(ra[oid], rb[oid]) >= 10 and max(ra[oid], rb[oid]) < 1000:  # outside glitch runs
                     assert abs(ra[oid] - rb[oid]) <= 1.0
@@ -474,12 +498,12 @@ def test_camera_1_has_its_own_view_and_unplanned_ids(camera_tree):
         src = "part1" if fid in docs["part1"]["samples"] else "part2"
         a, b = _by_frame(docs[src], fid), _by_frame(docs["part3"], fid)
         for frame in a:
-            boxes_a = {e["id"]: e["bb"] for e in a[frame] if e.get("id") in PLANNED_IDS}
-            boxes_b = {e["id"]: e["bb"] for e in b[frame] if e.get("id") in PLANNED_IDS}
+            boxes_a = {e["id"]: e["bb"] for e in a[frame] if _is_planned(e)}
+            boxes_b = {e["id"]: e["bb"] for e in b[frame] if _is_planned(e)}
             missing += len(boxes_a.keys() - boxes_b.keys())  # often out of camera 1's frame
             other_box += sum(boxes_a[k] != boxes_b[k] for k in boxes_a.keys() & boxes_b.keys())
-            un_a = {(e["id"], tuple(e["bb"])) for e in a[frame] if "id" in e and e["id"] not in PLANNED_IDS}
-            un_b = {(e["id"], tuple(e["bb"])) for e in b[frame] if "id" in e and e["id"] not in PLANNED_IDS}
+            un_a = {(e["id"], tuple(e["bb"])) for e in a[frame] if "id" in e and not _is_planned(e)}
+            un_b = {(e["id"], tuple(e["bb"])) for e in b[frame] if "id" in e and not _is_planned(e)}
             same_unplanned += len(un_a & un_b)
             unplanned += len(un_a | un_b)
     assert missing > 0 and other_box > 0
@@ -494,7 +518,7 @@ def test_bogus_ranges_below_10_m_sit_inside_glitch_runs(camera_tree):
             series = defaultdict(list)
             for e in sample["entities"]:
                 r = e.get("blob", {}).get("range_distance_m")
-                if e.get("id") in PLANNED_IDS and r is not None:
+                if _is_planned(e) and r is not None:
                     series[e["id"]].append((e["time"], r))
             for rows in series.values():
                 rows.sort()
@@ -514,7 +538,7 @@ def test_placeholder_boxes_grow_with_range(camera_tree):
         for sample in _load(camera_tree, part)["samples"].values():
             for e in sample["entities"]:
                 r = e.get("blob", {}).get("range_distance_m")
-                if e.get("id") not in PLANNED_IDS or r is None or r < 10 or r >= 1100:
+                if not _is_planned(e) or not _is_aircraft(e) or r < 10 or r >= 1100:
                     continue
                 ph = tuple(e["bb"][2:]) in ((6.0, 6.0), (16.0, 16.0))
                 if r < 300:

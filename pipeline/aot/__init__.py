@@ -3,7 +3,7 @@
 Facts follow ``shared/AOT.md`` (gathered from the official starter kit); see the modules for each.
 """
 
-from pipeline.aot.classes import CLASSES, PLANNED_IDS, class_from_id, is_planned_id
+from pipeline.aot.classes import CLASSES, class_from_id
 from pipeline.aot.layout import (
     BUCKET,
     GROUNDTRUTH_CSV,
@@ -23,8 +23,8 @@ from pipeline.aot.layout import (
 )
 
 __all__ = [
-    "BUCKET", "CLASSES", "GROUNDTRUTH_CSV", "GROUNDTRUTH_JSON", "PARTS", "PLANNED_IDS",
+    "BUCKET", "CLASSES", "GROUNDTRUTH_CSV", "GROUNDTRUTH_JSON", "PARTS",
     "VALID_ENCOUNTERS_CSV", "VALID_ENCOUNTERS_JSON", "ImageName", "class_from_id", "image_key",
-    "image_name", "imagesets_key", "is_planned_id", "parse_image_key", "parse_image_name", "sample_key",
+    "image_name", "imagesets_key", "parse_image_key", "parse_image_name", "sample_key",
     "validate_flight_id", "validate_part",
 ]

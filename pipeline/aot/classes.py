@@ -9,8 +9,8 @@ from pipeline.errors import AOTFormatError
 # The paper's order (figure 2 and the detector's class indices).
 CLASSES = ("Airborne", "Airplane", "Bird", "Drone", "Flock", "Helicopter")
 CLASS_INDEX = {name: i for i, name in enumerate(CLASSES)}
-# GPS-tracked objects that carry a range; everything else is unplanned.
-PLANNED_IDS = ("Airplane1", "Helicopter1")
+# Planned (GPS-tracked) is not a name: an object is planned iff its label carries a range (docs/AOT.md; at most
+# one per flight, usually Helicopter1 or Airplane1, while Airplane2 or an unplanned Airplane1 carry NaN).
 
 _ID_RE = re.compile(r"(?P<name>[A-Za-z]+)(?P<number>[0-9]+)")
 # Case-insensitive lookup repairs spellings such as ``BIrd`` found in the real ground truth.
@@ -29,7 +29,3 @@ def class_from_id(object_id: str, *, file: str | None = None, record: str | None
             file=file, record=record,
         )
     return name
-
-
-def is_planned_id(object_id: str) -> bool:
-    return object_id in PLANNED_IDS

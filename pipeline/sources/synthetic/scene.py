@@ -34,14 +34,17 @@ SIZE_M = {"Airplane": (11.0, 0.2), "Helicopter": (11.0, 0.2), "Bird": (0.7, 0.4)
           "Drone": (0.6, 0.4), "Airborne": (2.0, 0.6)}
 UNPLANNED_AIRPLANE_SIZE_M = (25.0, 0.4)   # the far, unplanned traffic (airliners)
 # Unplanned objects carry no range; they still need a true one to be drawn (log-uniform bounds, m).
-UNPLANNED_RANGE_M = {"Bird": (40, 400), "Flock": (200, 1500), "Drone": (30, 300), "Airborne": (80, 1500),
-                     "Airplane": (1500, 6000)}
-UNPLANNED_WEIGHTS = {"Bird": 0.35, "Airborne": 0.2, "Airplane": 0.18, "Drone": 0.15, "Flock": 0.12}
+UNPLANNED_RANGE_M = {"Bird": (40, 400), "Flock": (200, 1500), "Airborne": (80, 1500), "Airplane": (1500, 6000)}
+# AOT.md: at most one object per flight is planned, most planned labels are helicopters, and every drone is a
+# planned one (a few flights). So the unplanned traffic has no drones.
+NO_PLANNED = 0.07              # flights without a planned object
+PLANNED_WEIGHTS = {"Helicopter": 0.6, "Airplane": 0.36, "Drone": 0.04}
+UNPLANNED_WEIGHTS = {"Bird": 0.41, "Airborne": 0.24, "Airplane": 0.21, "Flock": 0.14}
 KIND = {"Airplane": "airplane", "Helicopter": "helicopter", "Bird": "bird", "Flock": "flock", "Drone": "drone",
         "Airborne": "other"}
 TONE = {"Airplane": (30, 110), "Helicopter": (30, 110), "Bird": (20, 90), "Flock": (30, 90), "Drone": (20, 80),
         "Airborne": (20, 230)}
-PLANNED_SPEED_MS = {"Airplane": (25.0, 55.0), "Helicopter": (8.0, 30.0)}
+PLANNED_SPEED_MS = {"Airplane": (25.0, 55.0), "Helicopter": (8.0, 30.0), "Drone": (4.0, 15.0)}
 CLOSEST_M = (12.0, 320.0)      # closest approach, log-uniform: every planned fly-by can make an encounter
 MAX_PLANNED_RANGE_M = 3000.0   # beyond this the planned aircraft is not labelled (out of sight)
 # Glitch runs (AOT.md): a planned object's range label jumps between ~0 m and ~1.2 km, 20+ steps in a row.
@@ -207,37 +210,44 @@ def plan_flight(seed: int, part: str, index: int, seconds: float, camera: Camera
     duration = (n - 1) / FPS
     first, frames, times = _frames(rng, n, showcase)
 
-    u = rng.random()
-    if showcase:
-        planned_classes = ["Airplane", "Helicopter"]
-    elif u < 0.07:
-        planned_classes = []
-    elif u < 0.2:
-        planned_classes = ["Airplane", "Helicopter"]
-    else:  # most planned labels are helicopters (AOT.md)
-        planned_classes = ["Helicopter"] if rng.random() < 0.6 else ["Airplane"]
+    planned = _planned_class(rng, showcase)
     t_min = 0.1 * duration if showcase else 0.0  # showcase: nothing in the first tenth, so empty-frame entities
-    objects = [_planned(rng, camera, cls, duration, t_min) for cls in planned_classes]
-    objects += _unplanned_objects(rng, camera, duration, t_min, showcase)
+    objects = [] if planned is None else [_planned(rng, camera, planned, duration, t_min)]
+    objects += _unplanned_objects(rng, camera, duration, t_min, showcase, planned)
     objects = _with_glitches(rng, objects, frames, first, showcase)
     return FlightPlan(part=part, index=index, flight_id=flight_id, camera=camera, first_frame=first,
                       frames=tuple(frames), times_ns=tuple(times), objects=tuple(sorted(objects, key=lambda o: o.object_id)),
                       horizon=_horizon(rng, camera, showcase), visibility_m=float(rng.uniform(3000.0, 10000.0)))
 
 
-def _unplanned_objects(rng, camera: Camera, duration: float, t_min: float, showcase: bool) -> list[ObjectPlan]:
-    """The unplanned traffic one camera sees, ids numbered in this camera's labels."""
+def _planned_class(rng, showcase: bool) -> str | None:
+    """The class of the flight's one planned object (its id is ``<class>1``), or None: no planned object."""
+    if showcase:
+        return "Helicopter"
+    if rng.random() < NO_PLANNED:
+        return None
+    names = list(PLANNED_WEIGHTS)
+    weights = np.asarray([PLANNED_WEIGHTS[c] for c in names])
+    return str(rng.choice(names, p=weights / weights.sum()))
+
+
+def _unplanned_objects(rng, camera: Camera, duration: float, t_min: float, showcase: bool,
+                       planned: str | None) -> list[ObjectPlan]:
+    """The unplanned traffic one camera sees, ids numbered in this camera's labels. The planned object keeps
+    ``<class>1`` (in both cameras' labels), so unplanned ids of its class start at 2; those of any other class
+    start at 1: an unplanned ``Airplane1`` beside a planned ``Helicopter1`` (AOT: planned is not tied to the name).
+    The showcase has one: without a range key at all."""
     bird_spelling = "BIrd" if showcase or rng.random() < 0.25 else "Bird"
     names = list(UNPLANNED_WEIGHTS)
     weights = np.asarray([UNPLANNED_WEIGHTS[c] for c in names])
-    unplanned_classes = ["Bird", "Drone"] if showcase else list(
+    unplanned_classes = ["Bird", "Airplane"] if showcase else list(
         rng.choice(names, size=int(rng.integers(0, 4)), p=weights / weights.sum()))
-    counters = {"Airplane": 1}  # Airplane1 is the planned aircraft; unplanned traffic starts at Airplane2
+    counters = {} if planned is None else {planned: 1}
     objects = []
     for cls in unplanned_classes:
         counters[cls] = counters.get(cls, 0) + 1
         obj = _unplanned(rng, camera, str(cls), counters[cls], duration, t_min, bird_spelling)
-        if showcase and cls == "Drone":
+        if showcase and cls == "Airplane":
             obj = replace(obj, range_key=False)
         objects.append(obj)
     return objects
@@ -275,7 +285,8 @@ def camera1_view(source: FlightPlan, seed: int, part: str, index: int) -> Flight
         objects.append(replace(o, t_in=t_in, t_out=t_out, bogus={},
                                path=_path(rng, camera, t_in, t_out, crossing=rng.random() < 0.5)))
     t_min = 0.1 * duration if showcase else 0.0
-    objects += _unplanned_objects(rng, camera, duration, t_min, showcase)
+    planned = next((o.cls for o in source.objects if o.planned), None)   # its id is reserved in this camera too
+    objects += _unplanned_objects(rng, camera, duration, t_min, showcase, planned)
     objects = _with_glitches(rng, objects, list(source.frames), source.first_frame, showcase=False)
     return FlightPlan(part=part, index=index, flight_id=source.flight_id, camera=camera,
                       first_frame=source.first_frame, frames=source.frames, times_ns=tuple(times),
