@@ -210,7 +210,7 @@ def plan_flight(seed: int, part: str, index: int, seconds: float, camera: Camera
     duration = (n - 1) / FPS
     first, frames, times = _frames(rng, n, showcase)
 
-    planned = _planned_class(rng, showcase)
+    planned = _planned_class(rng, showcase, part)
     t_min = 0.1 * duration if showcase else 0.0  # showcase: nothing in the first tenth, so empty-frame entities
     objects = [] if planned is None else [_planned(rng, camera, planned, duration, t_min)]
     objects += _unplanned_objects(rng, camera, duration, t_min, showcase, planned)
@@ -220,10 +220,11 @@ def plan_flight(seed: int, part: str, index: int, seconds: float, camera: Camera
                       horizon=_horizon(rng, camera, showcase), visibility_m=float(rng.uniform(3000.0, 10000.0)))
 
 
-def _planned_class(rng, showcase: bool) -> str | None:
-    """The class of the flight's one planned object (its id is ``<class>1``), or None: no planned object."""
+def _planned_class(rng, showcase: bool, part: str) -> str | None:
+    """The class of the flight's one planned object (its id is ``<class>1``), or None: no planned object. The
+    showcase of an even part flies the rare planned drone, so that a tree of two parts or more always has one."""
     if showcase:
-        return "Helicopter"
+        return "Drone" if part_number(part) % 2 == 0 else "Helicopter"
     if rng.random() < NO_PLANNED:
         return None
     names = list(PLANNED_WEIGHTS)
