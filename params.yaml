@@ -1,6 +1,6 @@
 # The embedded default profile: a synthetic AOT tree, sized so that the whole pipeline (every variant) runs on a
-# 2-core CPU machine in about an hour (68 min measured where the bare NCHW YOLOX-Tiny train step does 4.5 images/s;
-# the machine that sized it does 11.8, see README). profiles/paper.yaml records the paper's protocol.
+# 2-core CPU machine within an hour (37.8 min measured from an empty data/ on a 2-core AMD EPYC; about an hour on
+# the slower Xeon of earlier runs, see README). profiles/paper.yaml records the paper's protocol.
 
 # The profile applied to this file (written by `python -m pipeline.profiles`, e.g. paper); null: the embedded
 # default. REPORT.md names it.
@@ -15,8 +15,8 @@ download:
     # degrees to the right) and re-records every 2nd of its flights from part1/part2 under the same flight id
     # (AOT: 716 of 1,531), so the default exercises the split by flight id across parts.
     parts: [part1, part2, part3]
-    flights: 24            # in all parts together (spread evenly): 19 flight ids; 992 train frames after subsample
-                           # and split (1,056 with the two camera-0 parts alone), so training time stays the same
+    flights: 24            # in all parts together (spread evenly): 19 flight ids; 887 train frames after subsample
+                           # and split
     seconds: 60            # per flight, at 10 Hz (AOT's sequences are about 120 s)
     images: true           # false: labels only (ground truth + valid encounters, no PNGs; for benchmarks)
     # The default camera: AOT's pixel pitch (about 0.48 mrad/px, its 2448 x 2048 px over 67.8 x 56.8 deg) on a
@@ -100,12 +100,12 @@ shard:
   workers: 1                      # processes writing shards (one shard each at a time); the bytes do not depend on it
 
 # train@<variant> (models/train.py, models/engine/): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU
-# default: 2d_only 3,968 images (frames 512 x 432 letterboxed to 320; 17.5 min at 3.8 images/s in channels_last on
-# a 2-core machine whose bare NCHW step does 4.5), each depth variant one epoch of head-only steps (~2 min) from the 2d_only
-# checkpoint. A variant's `train:` block overrides keys of this section.
+# default: 2d_only 3,548 images (frames 512 x 432 letterboxed to 320; 8.6 min at 7.0 images/s in channels_last on a
+# 2-core AMD EPYC, validation included), each depth variant one epoch of head-only steps (65 to 90 s with its
+# validation) from the 2d_only checkpoint. A variant's `train:` block overrides keys of this section.
 train:
   input_size: 320            # square letterbox side (multiple of 32); synthetic frames 512 x 432 -> 320 x 270
-  epochs: 4                  # 1056 synthetic train frames x 4 = 528 iterations of 8
+  epochs: 4                  # 887 synthetic train frames x 4 = 444 iterations of 8
   batch: 8
   lr_per_image: 0.00015625   # YOLOX: 0.01 per 64 images
   warmup_epochs: 1           # quadratic warm-up, then cosine to min_lr_ratio * lr

@@ -2,7 +2,7 @@
 # Deep-merged onto params.yaml (pipeline/profiles.py); it proves that the stages fit together, not that models learn.
 download:
   synthetic:
-    flights: 5               # 2/2/1 over part1-3: 4 flight ids (one seen by both cameras), each split gets frames
+    flights: 6               # 2/2/2 over part1-3: 5 flight ids (one seen by both cameras), each split gets frames
     seconds: 12
     width: 256               # AOT's pixel pitch kept: half the default frame, half its field of view
     height: 216
