@@ -123,9 +123,10 @@ def test_groundtruth_schema_and_names(tree):
 
 def test_label_quirks_of_the_real_data(tree):
     ids, planned_ranges, unplanned_ranges, missing_key, empty, gaps = set(), [], [], 0, 0, 0
-    planned_ids, unplanned_ids = set(), set()
+    unplanned_ids = set()
     for part in PARTS:
         for sample in _load(tree, part)["samples"].values():
+            planned_ids = set()
             frames = sorted({e["blob"]["frame"] for e in sample["entities"]})
             gaps += sum(b - a > 1 for a, b in zip(frames, frames[1:]))
             for e in sample["entities"]:
@@ -140,6 +141,7 @@ def test_label_quirks_of_the_real_data(tree):
                 r = e["blob"]["range_distance_m"]
                 (planned_ranges if _is_planned(e) else unplanned_ranges).append(r)
                 (planned_ids if _is_planned(e) else unplanned_ids).add(e["id"])
+            assert len(planned_ids) <= 1, f"AOT: at most one planned object per flight, got {sorted(planned_ids)}"
     assert {"Airplane1", "Helicopter1"} <= ids and any(i.startswith("BIrd") for i in ids)
     assert unplanned_ranges and planned_ranges
     assert "Airplane1" in unplanned_ids, "planned is not tied to the name (the showcase's unplanned Airplane1)"
