@@ -21,8 +21,9 @@ venv: $(STAMP)
 repro: $(STAMP)
 	$(BIN)/dvc repro
 
+# Two workers (pytest-xdist), one test file each at a time; tests/conftest.py hands out the slow files first.
 test: $(STAMP) browser
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 # The review page's test drives a real headless browser: Debian's chromium (playwright, in the venv, only talks to it;
 # it downloads no browser). Installed here where it is missing and we may (root); elsewhere the test says it skips,

@@ -18,29 +18,30 @@ stages:
     deps:
       - stages/download.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
-      - pipeline/hashing.py
+      - pipeline/core
       - pipeline/sources
       - pipeline/aot
       - pipeline/curation/__init__.py
       - pipeline/curation/columnar.py   # the selection reads the ground truth's batches as columns, as ingest does
       - pipeline/curation/downloaded.py
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - pipeline/curation/validate.py
     params:
       - download
     outs:
       - data/raw/manifest.parquet
   ingest:
-    cmd: python -m stages.ingest
+    cmd: >-
+      python -m stages.ingest --manifest data/raw/manifest.parquet --out data/interim
+      --metrics-out data/interim/ingest_metrics.json
     deps:
       - stages/ingest.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/sources/__init__.py
       - pipeline/sources/manifest.py
       - pipeline/curation/__init__.py
@@ -49,7 +50,7 @@ stages:
       - pipeline/curation/validate.py
       - pipeline/curation/columnar.py
       - pipeline/curation/downloaded.py
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - pipeline/curation/ranges.py
       - data/raw/manifest.parquet   # stands for the ground truth and valid-encounters files
     params:
@@ -62,18 +63,21 @@ stages:
     metrics:
       - data/interim/ingest_metrics.json
   fix_labels:
-    cmd: python -m stages.fix_labels
+    cmd: >-
+      python -m stages.fix_labels --frames data/interim/frames.parquet --objects data/interim/objects.parquet
+      --ranges data/interim/ranges.parquet --objects-out data/interim/objects_fixed.parquet
+      --fixes-out data/curated/label_fixes.parquet --metrics-out data/curated/fix_labels_metrics.json
     deps:
       - stages/fix_labels.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/curation/__init__.py
       - pipeline/curation/rules.py
       - pipeline/curation/decisions.py
       - pipeline/curation/ranges.py    # reads the full range tracks (keys as codes)
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - pipeline/aot   # decisions check parts, flight ids and classes
       - data/interim/frames.parquet
       - data/interim/objects.parquet
@@ -87,16 +91,19 @@ stages:
     metrics:
       - data/curated/fix_labels_metrics.json
   subsample:
-    cmd: python -m stages.subsample
+    cmd: >-
+      python -m stages.subsample --frames data/interim/frames.parquet --objects data/interim/objects_fixed.parquet
+      --frames-out data/curated/frames.parquet --objects-out data/curated/objects.parquet
+      --metrics-out data/curated/subsample_metrics.json
     deps:
       - stages/subsample.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/curation/__init__.py
       - pipeline/curation/subsample.py
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - data/interim/frames.parquet
       - data/interim/objects_fixed.parquet
     params:
@@ -107,20 +114,21 @@ stages:
     metrics:
       - data/curated/subsample_metrics.json
   split:
-    cmd: python -m stages.split
+    cmd: >-
+      python -m stages.split --frames data/curated/frames.parquet --objects data/curated/objects.parquet
+      --splits-out data/curated/splits.csv --metrics-out data/curated/split_metrics.json
     deps:
       - stages/split.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/curation/__init__.py
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - pipeline/aot
       - pipeline/curation/split.py
       - pipeline/curation/divergence.py
       - pipeline/depthbins.py
-      - pipeline/aot/classes.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
     params:
@@ -131,23 +139,23 @@ stages:
     metrics:
       - data/curated/split_metrics.json
   shard:
-    cmd: python -m stages.shard
+    cmd: >-
+      python -m stages.shard --curated data/curated --manifest data/raw/manifest.parquet --out data/shards
+      --metrics-out results/metrics/shard.json
     deps:
       - stages/shard.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/aot
-      - pipeline/hashing.py
       - pipeline/shards
-      - pipeline/aot/layout.py
       - pipeline/export/__init__.py
       - pipeline/export/croissant.py   # data/shards/croissant.json
       - pipeline/export/card.py        # data/shards/README.md
       - pipeline/curation/__init__.py
       - pipeline/curation/rules.py     # the label rules, listed as provenance
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/splits.csv
@@ -165,27 +173,29 @@ stages:
       - results/metrics/shard.json:
           cache: false
   suspects:                             # the queue of suspect labels (docs/REVIEW.md "Suspects queue")
-    cmd: python -m stages.suspects
+    cmd: >-
+      python -m stages.suspects --frames data/curated/frames.parquet --objects data/curated/objects.parquet
+      --splits data/curated/splits.csv --fixes data/curated/label_fixes.parquet --predictions results/predictions
+      --queue-out results/review/suspects.parquet --page-out results/review/suspects.md
     deps:
       - stages/suspects.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/aot
       - pipeline/curation/__init__.py
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - pipeline/review/__init__.py
       - pipeline/review/physics.py
       - pipeline/review/model_checks.py
       - pipeline/review/suspects.py
       - pipeline/review/queue.py          # the queue's schema
       - pipeline/predictions.py
-      - pipeline/metrics                  # matching.py (IoU), registry.py (2D-only); the package __init__ imports the rest
+      - pipeline/metrics                  # matching.py (IoU); the package __init__ imports the rest
       - pipeline/shards                   # ... and what pipeline/metrics imports
       - pipeline/depthbins.py
       - pipeline/interpolation.py
-      - pipeline/hashing.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/splits.csv
@@ -201,18 +211,21 @@ stages:
       - results/review/suspects.md:
           cache: false
   review:
-    cmd: python -m stages.review
+    cmd: >-
+      python -m stages.review --audit data/curated/label_fixes.parquet --suspects results/review/suspects.parquet
+      --objects data/interim/objects_fixed.parquet --frames data/interim/frames.parquet
+      --manifest data/raw/manifest.parquet --out results/review/page
     deps:
       - stages/review.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/aot
       - pipeline/curation/__init__.py
       - pipeline/curation/audit.py        # the crops (_crop)
       - pipeline/curation/rules.py
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - pipeline/review/__init__.py
       - pipeline/review/page.py
       - pipeline/review/queue.py          # reads the suspects queue
@@ -231,23 +244,21 @@ stages:
     outs:
       - results/review/page               # index.html + crops/*.png: open from disk, zip to send
   histograms:
-    cmd: python -m stages.histograms
+    cmd: >-
+      python -m stages.histograms --shards data/shards --curated data/curated
+      --raw-manifest data/raw/manifest.parquet --figures-out results/figures --datasheet-out results/datasheet.md
     deps:
       - stages/histograms.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/shards          # reads the shards' objects
       - pipeline/aot
-      - pipeline/hashing.py
-      - pipeline/figures.py
-      - pipeline/datasheet.py
+      - pipeline/reporting
       - pipeline/depthbins.py
       - pipeline/curation/__init__.py
       - pipeline/curation/divergence.py
-      - pipeline/aot/classes.py
-      - pipeline/aot/layout.py
       - data/curated/objects.parquet      # placeholder boxes per distance bin
       - data/shards/train/manifest.json   # the manifests change whenever a shard does
       - data/shards/val/manifest.json
@@ -267,22 +278,23 @@ stages:
       - results/datasheet.md:
           cache: false
   export:                               # COCO and YOLO files of the curated splits (docs/EXPORTS.md)
-    cmd: python -m stages.export
+    cmd: >-
+      python -m stages.export --curated data/curated --shards data/shards --manifest data/raw/manifest.parquet
+      --out data/exports
     deps:
       - stages/export.py
       - stages/__init__.py
+      - stages/common.py
       - pipeline/__init__.py
-      - pipeline/params.py
-      - pipeline/errors.py
+      - pipeline/core
       - pipeline/export
       - pipeline/aot
       - pipeline/curation/__init__.py
-      - pipeline/curation/tables.py
+      - pipeline/curation/schemas.py
       - pipeline/metrics                  # groundtruth.py reads splits.csv (the package __init__ imports the rest)
       - pipeline/shards                   # manifest.py: the quarantined frames
       - pipeline/depthbins.py             # ... and what those two packages import
       - pipeline/interpolation.py
-      - pipeline/hashing.py
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/label_fixes.parquet
@@ -298,19 +310,19 @@ stages:
   train:
     foreach: ${variants}
     do:
-      cmd: ${train.launcher} -m stages.train --variant ${key}
+      cmd: >-
+        ${train.launcher} -m stages.train --variant ${key} --shards data/shards/train --curated data/curated
+        --checkpoints results/checkpoints/${key} --curves results/curves/${key}
       deps:
         - stages/train.py
         - models
         - stages/__init__.py
+        - stages/common.py
         - pipeline/__init__.py
-        - pipeline/params.py
-        - pipeline/errors.py
+        - pipeline/core
         - pipeline/shards          # decodes the training images
         - pipeline/aot
         - pipeline/depthbins.py    # bin targets and decoding
-        - pipeline/hashing.py
-        - pipeline/profiles.py     # merges a variant's train overrides
         - pipeline/metrics/__init__.py      # validation after epochs (models/engine/validation.py): the
         - pipeline/metrics/evaluate.py      # evaluation modules it imports, by file, so that a change of the
         - pipeline/metrics/ap.py            # report-only modules (stage.py, the CLI) re-runs no training
@@ -347,20 +359,20 @@ stages:
   predict:
     foreach: ${variants}
     do:
-      cmd: python -m stages.predict --variant ${key}
+      cmd: >-
+        python -m stages.predict --variant ${key} --shards data/shards --checkpoints results/checkpoints/${key}
+        --out results/predictions/${key}
       deps:
         - stages/predict.py
         - models
-        - pipeline/params.py                # the strict reader of the train/predict/runtime sections
+        - pipeline/core
         - pipeline/predictions.py
         - stages/__init__.py
+        - stages/common.py
         - pipeline/__init__.py
-        - pipeline/errors.py
         - pipeline/shards          # reads the val/test shards
         - pipeline/aot
         - pipeline/depthbins.py    # bin targets and decoding
-        - pipeline/hashing.py
-        - pipeline/profiles.py     # merges a variant's train overrides
         - results/checkpoints/${key}
         - data/shards/val/manifest.json
         - data/shards/test/manifest.json
@@ -374,20 +386,20 @@ stages:
   runtime:
     foreach: ${runtime.models}          # the paper's representative rows of table 02
     do:
-      cmd: python -m stages.runtime --variant ${item.variant} --interpolation ${item.interpolation} --name ${key}
+      cmd: >-
+        python -m stages.runtime --variant ${item.variant} --interpolation ${item.interpolation} --name ${key}
+        --shards data/shards/test --checkpoints results/checkpoints/${item.variant} --out results/runtime/${key}.json
       deps:
         - stages/runtime.py
         - models
-        - pipeline/params.py                # the strict reader of the train/predict/runtime sections
+        - pipeline/core
         - pipeline/interpolation.py
         - stages/__init__.py
+        - stages/common.py
         - pipeline/__init__.py
-        - pipeline/errors.py
         - pipeline/shards          # reads the test frame it times
         - pipeline/aot
         - pipeline/depthbins.py    # bin targets and decoding
-        - pipeline/hashing.py
-        - pipeline/profiles.py     # merges a variant's train overrides
         - pipeline/predictions.py
         - results/checkpoints/${item.variant}
         - data/shards/test/manifest.json
@@ -406,27 +418,27 @@ stages:
   evaluate:
     foreach: ${variants}
     do:
-      cmd: python -m stages.evaluate --variant ${key}
+      cmd: >-
+        python -m stages.evaluate --variant ${key} --curated data/curated --predictions results/predictions
+        --shards data/shards --metrics-out results/metrics --plots-out results/plots --bootstrap-out results/bootstrap
       deps:
         - stages/evaluate.py
         - pipeline/metrics
-        - pipeline/plots.py
         - pipeline/plot_templates
         - pipeline/interpolation.py
         - pipeline/depthbins.py
         - pipeline/predictions.py
         - pipeline/__init__.py
         - stages/__init__.py
-        - pipeline/params.py
-        - pipeline/errors.py
-        - pipeline/hashing.py
+        - stages/common.py
+        - pipeline/core
         - pipeline/aot
         - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
         - pipeline/export/__init__.py      # COCO results JSON as predictions (a detector's results.json)
         - pipeline/export/coco_results.py
         - pipeline/export/split_tables.py  # ... its image and category ids
         - pipeline/curation/__init__.py
-        - pipeline/curation/tables.py
+        - pipeline/curation/schemas.py
         - results/predictions/${key}
         - data/curated/frames.parquet
         - data/curated/objects.parquet
@@ -467,24 +479,20 @@ stages:
             title: depth-bin confusion (Fitness operating point)
             cache: false
   tables:
-    cmd: python -m stages.tables
+    cmd: >-
+      python -m stages.tables --metrics results/metrics --bootstrap results/bootstrap --runtime results/runtime
+      --curves results/curves --figures results/figures --datasheet results/datasheet.md
+      --tables-out results/tables --per-range-out results/per_range --report-out results/REPORT.md
     deps:
       - stages/tables.py
-      - pipeline/tables.py
-      - pipeline/report.py
-      - pipeline/seeds.py
+      - pipeline/reporting
       - pipeline/__init__.py
       - stages/__init__.py
-      - pipeline/claims.py
-      - pipeline/claims.yaml
-      - pipeline/comparisons.py
-      - pipeline/curves.py
-      - pipeline/plots.py
+      - stages/common.py
+      - pipeline/core
       - pipeline/depthbins.py
       - pipeline/interpolation.py
-      - pipeline/params.py
-      - pipeline/errors.py
-      - pipeline/metrics                 # the bootstrap's interval rule (pipeline/comparisons.py)
+      - pipeline/metrics                 # the bootstrap's interval rule (pipeline/reporting/comparisons.py)
       - pipeline/aot
       - results/metrics
       - results/bootstrap
@@ -499,6 +507,7 @@ stages:
       - variants                  # the rows, and which variants trained with the detector frozen
       - profile
       - train.trainable
+      - train.seed                  # REPORT.md names the training seed
       - runtime.models              # table 02's rows (name -> variant, interpolation)
     outs:
       - results/tables:

@@ -2,7 +2,7 @@
 # 2-core CPU machine within an hour (37.8 min measured from an empty data/ on a 2-core AMD EPYC; about an hour on
 # the slower Xeon of earlier runs, see README). profiles/paper.yaml records the paper's protocol.
 
-# The profile applied to this file (written by `python -m pipeline.profiles`, e.g. paper); null: the embedded
+# The profile applied to this file (written by `python -m pipeline.core.profiles`, e.g. paper); null: the embedded
 # default. REPORT.md names it.
 profile: null
 
@@ -28,7 +28,7 @@ download:
     hfov_deg: 14.18        # horizontal field of view, degrees (pinhole)
     vfov_deg: 11.98        # vertical field of view, degrees
     workers: 2             # processes building flights (the bytes do not depend on it)
-  s3:                      # the real dataset (pipeline/sources/download.py); needs internet, no AWS account
+  s3:                      # the real dataset (pipeline/sources/s3/); needs internet, no AWS account
     bucket: airborne-obj-detection-challenge-training
     parts: [part1]
     partial: true          # true: only the partial set's frames (the paper's); false: every image
@@ -201,7 +201,7 @@ runtime:
     cls_sa_sl1_sinfit: {variant: cls_sa_sl1, interpolation: sinfit}
     ordinal: {variant: ordinal, interpolation: none}
 
-# The variant registry (models/variants.py). Each variant: depth (null: 2D only, else the depth codec spec of
+# The variant registry (pipeline/core/variants.py). Each variant: depth (null: 2D only, else the depth codec spec of
 # models/depth/codec.py), w_de (L = L_OD + w_de * L_DE), init (a checkpoint to start from, or null), train_dep
 # (the path train@<variant> depends on for that init -- results/checkpoints/2d_only when init is the 2d_only
 # checkpoint; the train manifest otherwise), optional train overrides. Depth variants fine-tuned from 2d_only

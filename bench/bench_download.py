@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.aot.layout import GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON, image_key
-from pipeline.sources.download import download
-from pipeline.sources.s3 import make_client
+from pipeline.sources.s3.source import download
+from pipeline.sources.s3.client import make_client
 from tests.s3server import MotoServer, make_public_bucket
 
 BUCKET = "aot-bench"

@@ -43,7 +43,7 @@ def synthetic_samples(root: Path, *, width: int, height: int, flights: int, seco
     (PNG bytes and labels in the shards' JSON form); objects of an unknown class or with no box are left out."""
     from pipeline.aot.classes import class_from_id
     from pipeline.aot.groundtruth import iter_entities, load_groundtruth
-    from pipeline.errors import AOTFormatError
+    from pipeline.core.errors import AOTFormatError
     from pipeline.sources.synthetic.generate import generate
 
     generate(root, seed=seed, parts=["part1"], flights=flights, seconds=seconds, width=width, height=height,
@@ -75,7 +75,7 @@ def train_throughput(samples, *, device: str, size: int, per_gpu: int, steps: in
     """The project's training loop, fp16: images/s over the whole run (data loading, EMA, checkpoints included)."""
     from models.data import list_source
     from models.engine.config import TrainConfig
-    from models.engine.loop import fit
+    from models.engine.loop import FitOptions, fit
     from models.network.yolox import build_yolox
 
     epochs = max(1, math.ceil(steps * per_gpu / len(samples)))
@@ -88,7 +88,7 @@ def train_throughput(samples, *, device: str, size: int, per_gpu: int, steps: in
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats()
     t0 = time.perf_counter()
-    summary = fit(model, list_source(samples, 0), cfg, out_dir, progress=False, resume=False)
+    summary = fit(model, list_source(samples, 0), cfg, out_dir, FitOptions(progress=False, resume=False))
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     seconds = time.perf_counter() - t0
@@ -104,7 +104,7 @@ def bare_step_speed(samples, *, device: str, size: int, batch: int, precision: s
     """Images/s of bare train steps (forward, fp32 loss, backward, SGD) on one fixed batch."""
     from models.data import collate, prepare
     from models.decode import make_anchors
-    from models.engine.device import Precision, images_to_device, resolve_device
+    from models.device import Precision, images_to_device, resolve_device
     from models.losses import yolox_loss
     from models.network.yolox import build_yolox
 
@@ -145,8 +145,9 @@ def table02_rows(*, device: str, size: int, runs: int, image: np.ndarray | None)
     """Table 02's rows (params.yaml runtime.models) at ``size`` px, batch 1, FP16 on CUDA."""
     from models.predict import PredictConfig
     from models.runtime import benchmark
-    from models.variants import build_codec, build_model, load_variants
-    from pipeline.params import load_params
+    from models.variants import build_codec, build_model
+    from pipeline.core.variants import load_variants
+    from pipeline.core.params import load_params
 
     params = load_params("params.yaml")
     variants = load_variants(params)
@@ -183,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         print(f"bench_gpu: no CUDA device on this machine (torch {torch.__version__}): nothing measured")
         return 0
-    from models.engine.device import set_cpu_threads
+    from models.device import set_cpu_threads
 
     set_cpu_threads()
     cuda = args.device.startswith("cuda")
@@ -223,8 +224,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {r['name']:<20} inference {r['inference_ms']:8.2f} ms   post-processing "
                   f"{r['postprocess_ms']:7.2f} ms")
     if torch.cuda.device_count() >= 2:
-        print("2 or more GPUs: the DDP path is `torchrun --standalone --nproc_per_node N -m stages.train "
-              "--variant 2d_only` (not timed here)")
+        print("2 or more GPUs: the DDP path is train.launcher `torchrun --standalone --nproc_per_node N` "
+              "(dvc repro train@2d_only; not timed here)")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
     return 0

@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=320, help="square input side, a multiple of 32")
     parser.add_argument("--rounds", type=int, default=6, help="timed rounds of each way (median)")
     args = parser.parse_args(argv)
-    from models.engine.device import set_cpu_threads
+    from models.device import set_cpu_threads
 
     threads = set_cpu_threads()
     result = measure(trained_like(), batch=args.batch, size=args.size, rounds=args.rounds)

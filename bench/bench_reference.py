@@ -212,12 +212,12 @@ def loop_samples(tmp: Path, steps: int, batch: int) -> list:
 PROFILE_PARTS = [
     ("forward (network)", "models/network/yolox.py", "forward"),
     ("loss (yolox_loss)", "models/losses.py", "yolox_loss"),
-    ("backward + SGD step", "models/engine/device.py", "backward_and_step"),
+    ("backward + SGD step", "models/device.py", "backward_and_step"),
     ("data prep (read, decode, letterbox, augment, collate)", "models/engine/loader.py", "__iter__"),
     ("EMA update", "models/engine/ema.py", "update"),
     ("EMA copy at start", "models/engine/ema.py", "__init__"),
     ("checkpoint save", "models/checkpoint.py", "save_checkpoint"),
-    ("images/labels to device", "models/engine/device.py", "images_to_device"),
+    ("images/labels to device", "models/device.py", "images_to_device"),
     ("LR schedule", "models/engine/schedule.py", "learning_rate"),
     ("progress bar (tqdm)", "tqdm/std.py", "update"),
 ]
@@ -350,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(problem)
         return 0
-    from models.engine.device import set_cpu_threads
+    from models.device import set_cpu_threads
 
     threads = set_cpu_threads()
     if args.threads:

@@ -35,6 +35,7 @@ import hashlib
 import json
 import os
 import platform
+import shlex
 import shutil
 import subprocess
 import sys
@@ -44,8 +45,8 @@ from typing import Any
 
 import yaml
 
-from pipeline.curves import read_curves
-from pipeline.seeds import describe_overrides, seed_table, summarise
+from pipeline.reporting.curves import read_curves
+from pipeline.reporting.seeds import describe_overrides, seed_table, summarise
 
 REPO = Path(__file__).resolve().parents[1]
 KEYS = ("map", "map50", "fitness", "male", "male_constant")   # male_constant: the constant predictor's MALE
@@ -145,11 +146,19 @@ def prepare_seed(work: Path, seed: int, overrides: dict[str, Any] | None = None)
     return folder
 
 
+def stage_argv(stage: str, variant: str) -> list[str]:
+    """``<stage>@<variant>``'s arguments as dvc.yaml's cmd passes them (its paths, relative to a seed folder): the
+    words after ``-m stages.<stage>``, ``${key}`` the variant."""
+    cmd = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"][stage]["do"]["cmd"]
+    words = shlex.split(cmd.replace("${key}", variant))
+    return words[words.index(f"stages.{stage}") + 1:]
+
+
 def run_stage(folder: Path, stage: str, variant: str) -> float:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", f"stages.{stage}", "--variant", variant], cwd=folder, env=env,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    done = subprocess.run([sys.executable, "-m", f"stages.{stage}", *stage_argv(stage, variant)], cwd=folder,
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if done.returncode != 0:
         raise SystemExit(f"bench_seeds: {stage} --variant {variant} failed in {folder} (exit {done.returncode}):\n"
                          f"{done.stdout.strip()[-2000:]}")
@@ -165,7 +174,7 @@ def seed_metrics(folder: Path, variant: str, *, log) -> dict:
 
 
 def val_curve(folder: Path, variant: str) -> list[float] | None:
-    """Val mAP after each epoch of a training (its dvclive curves, read by pipeline.curves); None when it was
+    """Val mAP after each epoch of a training (its dvclive curves, read by pipeline.reporting.curves); None when it was
     trained without validation."""
     curve = read_curves(folder / "results" / "curves", [variant]).get(variant, {}).get("val/map")
     return None if curve is None else [value for _, value in curve]
@@ -189,7 +198,7 @@ def curve_table(record: dict) -> list[str]:
 
 
 def markdown(record: dict) -> str:
-    """The record as REPORT.md's seed table (pipeline.seeds.seed_table), without a single run's columns, and
+    """The record as REPORT.md's seed table (pipeline.reporting.seeds.seed_table), without a single run's columns, and
     2d_only's learning curve in each seed."""
     curve = curve_table(record)
     settings = describe_overrides(record.get("overrides") or {})

@@ -26,7 +26,7 @@ def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_
     ``channels_last``: train.channels_last (the network and its inputs in NHWC)."""
     from models.data import list_source
     from models.engine.config import TrainConfig
-    from models.engine.loop import fit
+    from models.engine.loop import FitOptions, fit
     from models.network.yolox import build_yolox
 
     n = steps * batch
@@ -35,7 +35,7 @@ def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_
     torch.manual_seed(0)
     model = build_yolox()
     t0 = time.perf_counter()
-    fit(model, list_source(samples[:n // 2], 0), cfg, out_dir, progress=False, resume=False)
+    fit(model, list_source(samples[:n // 2], 0), cfg, out_dir, FitOptions(progress=False, resume=False))
     return n / (time.perf_counter() - t0)
 
 
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=320)
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
     args = parser.parse_args(argv)
-    from models.engine.device import set_cpu_threads
+    from models.device import set_cpu_threads
 
     threads = set_cpu_threads()
     with tempfile.TemporaryDirectory() as tmp:

@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from models.info import model_info  # torch is imported only here
-    from models.variants import get_variant
+    from pipeline.core.variants import get_variant
 
     info = model_info(get_variant(args.variant, args.params), args.input_size)
     if args.json:

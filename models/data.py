@@ -48,7 +48,7 @@ class AugmentConfig:
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any] | None, *, file: str = "params.yaml") -> "AugmentConfig":
-        from pipeline.params import config_from_section
+        from pipeline.core.params import config_from_section
 
         # no scale augmentation (it would change apparent distance): such a key is refused as unknown
         return config_from_section(cls, p, "train.augment", file=file)

@@ -32,7 +32,7 @@ class PredictConfig:
     def from_params(cls, predict: Mapping[str, Any] | None, train: Mapping[str, Any] | None, *,
                     file: str = "params.yaml") -> "PredictConfig":
         """params.yaml ``predict`` read strictly (``splits`` is the stage's), plus the train input settings."""
-        from pipeline.params import check_keys, coerce, config_from_section
+        from pipeline.core.params import check_keys, coerce, config_from_section
 
         section = check_keys(predict, PREDICT_KEYS, "predict", file)
         cfg = config_from_section(cls, {k: v for k, v in section.items() if k != "splits"}, "predict", file=file)
@@ -127,7 +127,7 @@ def load_for_inference(checkpoint: str | Path, device: str = "cpu", *, channels_
     built from the checkpoint's own settings, on ``device`` (auto | cpu | cuda | cuda:N), made ready by
     ``inference_model``. ``fuse=False`` keeps the BN layers (the network as trained: parameter counts)."""
     from models.checkpoint import load_checkpoint
-    from models.engine.device import resolve_device
+    from models.device import resolve_device
     from models.network.yolox import YOLOX, NetworkConfig
 
     device = resolve_device(device)

@@ -21,7 +21,7 @@ import torch
 
 from models.data import collate, letterbox, object_labels
 from models.decode import make_anchors
-from models.engine.device import DeviceError, Timer, resolve_device
+from models.device import DeviceError, Timer, resolve_device
 from models.info import CONVENTION, count_gflops
 from models.network.yolox import count_parameters
 from models.predict import PredictConfig, inference_model, memory_format_of, postprocess
@@ -38,7 +38,7 @@ class RuntimeConfig:
 
     @classmethod
     def from_params(cls, runtime: Mapping[str, Any] | None, *, file: str = "params.yaml") -> "RuntimeConfig":
-        from pipeline.params import ParamsError, config_from_section
+        from pipeline.core.params import ParamsError, config_from_section
 
         cfg = config_from_section(cls, runtime, "runtime", file=file, extra=("models",))
         if cfg.runs < 1 or cfg.warmup < 0:

@@ -1,14 +1,14 @@
 """Training YOLOX-Tiny (and its depth variants) as YOLOX does, on CPU or GPUs, resumable per epoch.
 
 This module runs one registry variant (``train_variant``): threads, the process group under torchrun, the model
-and its init, the fingerprint that decides whether a checkpoint may be resumed. The engine lives in
-``models.engine``: ``config`` (TrainConfig), ``loop`` (fit), ``ema``, ``schedule`` (LR and parameter groups),
-``device`` (device, precision, timing), ``distributed`` and ``loader``.
+and its init. The engine lives in ``models.engine``: ``config`` (TrainConfig), ``loop`` (fit: the epochs),
+``state`` (resume and save), ``identity`` (what a checkpoint must match to be resumed), ``ema``, ``schedule`` (LR
+and parameter groups), ``distributed`` and ``loader``; device, precision and timing in ``models.device`` (shared
+with prediction).
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import random
 from collections.abc import Mapping
@@ -19,15 +19,11 @@ import torch
 from torch import nn
 
 from models.checkpoint import init_from_checkpoint, load_coco_weights
+from models.device import resolve_device, set_cpu_threads
 from models.engine.config import TrainConfig
-from models.engine.device import resolve_device, set_cpu_threads
 from models.engine.distributed import World, destroy_process_group, init_process_group, world_from_env
-from models.engine.ema import ModelEMA
-from models.engine.loop import LOSS_KEYS, fingerprint, fit
-from models.engine.schedule import TRAINABLE, freeze_for, learning_rate, param_groups, set_train_mode
-
-__all__ = ["LOSS_KEYS", "TRAINABLE", "ModelEMA", "TrainConfig", "fingerprint", "fit", "freeze_for", "init_depth_head",
-           "initialise", "learning_rate", "param_groups", "set_threads", "set_train_mode", "train_variant"]
+from models.engine.identity import input_fingerprint
+from models.engine.loop import FitOptions, fit
 
 
 def initialise(model: nn.Module, init: str | None = None, coco_weights: str | None = None, *,
@@ -65,28 +61,6 @@ def set_threads(world: World | None = None) -> int:
     return set_cpu_threads((world or World()).local_size)
 
 
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def input_fingerprint(variant, train_shards: str | Path, coco_weights: str | None) -> dict[str, Any]:
-    """The inputs a checkpoint was trained from: the train shards' manifest, the init checkpoint and COCO weights
-    (by content, not by name), and the depth codec's spec. Any change starts training over."""
-    manifest = Path(train_shards) / "manifest.json"
-    if not manifest.exists():
-        raise ValueError(f"{manifest}: no manifest of the train shards (run the shard stage)")
-    return {
-        "variant": variant.name, "depth": variant.depth, "init": variant.init, "coco_weights": coco_weights,
-        "train_manifest_sha256": file_sha256(manifest),
-        "init_sha256": file_sha256(variant.init) if variant.init else None,
-        "coco_weights_sha256": file_sha256(coco_weights) if coco_weights else None,
-    }
-
-
 def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coco_weights: str | None = None,
                   resume: bool = True, progress: bool = True, stop_after_epochs: int | None = None,
                   curated: str | Path | None = None, curves_dir: str | Path | None = None) -> dict[str, Any]:
@@ -121,10 +95,12 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
 
             validate = make_validator(cfg.val_split, Path(train_shards).parent, curated, input_size=cfg.input_size,
                                       resize=cfg.resize, codec=codec)
-        summary = fit(model, shard_source(str(train_shards), cfg.seed), cfg, out_dir, codec=codec,
-                      w_de=variant.w_de, extra_fingerprint=input_fingerprint(variant, train_shards, coco_weights),
-                      resume=resume, init_report=init_report, progress=progress, world=world,
-                      stop_after_epochs=stop_after_epochs, validate=validate, curves_dir=curves_dir)
+        source = shard_source(str(train_shards), cfg.seed)
+        options = FitOptions(codec=codec, w_de=variant.w_de,
+                             inputs=input_fingerprint(variant, train_shards, coco_weights), init_report=init_report,
+                             resume=resume, progress=progress, stop_after_epochs=stop_after_epochs, world=world,
+                             validate=validate, curves_dir=curves_dir)
+        summary = fit(model, source, cfg, out_dir, options)
         summary = {"variant": variant.name, "world_size": world.size, **summary}
         if world.is_main:
             Path(out_dir, "train_summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")

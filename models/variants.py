@@ -1,70 +1,9 @@
-"""The variant registry: params.yaml ``variants:`` maps a name to its depth head, w_DE, init and train overrides.
-
-A variant's effective training settings are the ``train`` section with the variant's ``train`` overrides merged
-on top, so one place (params.yaml) decides every run.
-"""
+"""What a variant needs torch for: its depth codec and its network. The registry itself (what a variant is, the
+2D-only and frozen-detector rules) is torch-free and lives in ``pipeline/core/variants.py``."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
-
-from pipeline.errors import AOTFormatError
-from pipeline.params import load_params
-from pipeline.profiles import deep_merge
-
-
-@dataclass(frozen=True)
-class Variant:
-    name: str
-    depth: Mapping[str, Any] | None   # the depth codec spec; None for the 2D-only detector
-    w_de: float
-    init: str | None                  # checkpoint to initialise from (e.g. results/checkpoints/2d_only/last.pt)
-    train: Mapping[str, Any] = field(default_factory=dict)
-    train_dep: str | None = None      # the DVC dependency that stands for ``init`` (dvc.yaml reads it)
-
-
-def load_variants(params: Mapping[str, Any], *, file: str = "params.yaml") -> dict[str, Variant]:
-    table = params.get("variants")
-    if not isinstance(table, Mapping) or not table:
-        raise AOTFormatError("no 'variants' mapping", file=file)
-    base_train = params.get("train") or {}
-    out = {}
-    for name, spec in table.items():
-        spec = spec or {}
-        if not isinstance(spec, Mapping):
-            raise AOTFormatError("a variant must be a mapping", file=file, record=f"variants.{name}")
-        unknown = set(spec) - {"depth", "w_de", "init", "train", "train_dep"}
-        if unknown:
-            raise AOTFormatError(f"unknown key(s) {sorted(unknown)}", file=file, record=f"variants.{name}")
-        depth = spec.get("depth")
-        if depth is not None and not (isinstance(depth, Mapping) and depth):
-            raise AOTFormatError(f"depth must be null (2D only) or a codec spec, got {depth!r}", file=file,
-                                 record=f"variants.{name}")
-        init, train_dep = spec.get("init") or None, spec.get("train_dep")
-        # DVC must know that this variant's training reads its init checkpoint, or it would run them in any order
-        if init and not (train_dep and Path(init).is_relative_to(Path(train_dep))):
-            raise AOTFormatError(f"init {init!r} needs train_dep set to the folder holding it (e.g. "
-                                 f"{str(Path(init).parent)!r}) so that dvc.yaml orders the stages",
-                                 file=file, record=f"variants.{name}")
-        out[str(name)] = Variant(
-            name=str(name),
-            depth=None if depth is None else dict(depth),   # one rule with pipeline.metrics: null is 2D only
-            w_de=float(spec.get("w_de") or 0.0),
-            init=init,
-            train=deep_merge(base_train, spec.get("train") or {}),
-            train_dep=train_dep,
-        )
-    return out
-
-
-def get_variant(name: str, params_path: str | Path = "params.yaml") -> Variant:
-    variants = load_variants(load_params(params_path), file=str(params_path))
-    if name not in variants:
-        raise AOTFormatError(f"unknown variant {name!r} (known: {', '.join(variants)})", file=str(params_path))
-    return variants[name]
+from pipeline.core.variants import Variant
 
 
 def build_codec(variant: Variant):

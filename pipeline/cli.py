@@ -15,13 +15,13 @@ import importlib
 import sys
 from collections.abc import Mapping
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 # name -> module; keep sorted by pipeline order. The model commands are models.cli.MODEL_COMMANDS.
 COMMANDS = {
     "synth": "pipeline.sources.synthetic.cli",
     "download": "pipeline.sources.download_cli",
-    "audit": "pipeline.curation.audit_cli",
+    "audit": "pipeline.review.audit_cli",
     "evaluate": "pipeline.metrics.cli",
     "export": "pipeline.export.cli",
 }

@@ -15,7 +15,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.aot.classes import CLASSES
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 SCHEMA = pa.schema([
     ("key", pa.string()),

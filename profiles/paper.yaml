@@ -1,6 +1,6 @@
 # The paper's protocol ("Long Range Object-Level Monocular Depth Estimation for UAVs", chapter 4), for a user with
 # internet, the disk for the AOT partial set (~500 GB for all parts) and a GPU. Apply it with
-#   python -m pipeline.profiles params.yaml profiles/paper.yaml   (rewrites params.yaml)  then  dvc repro
+#   python -m pipeline.core.profiles params.yaml profiles/paper.yaml   (rewrites params.yaml)  then  dvc repro
 download:
   source: s3                 # the public bucket, anonymous
   s3:

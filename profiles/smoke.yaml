@@ -1,5 +1,5 @@
 # The tiny profile of `make smoke` and the end-to-end test: the whole DVC pipeline, every variant, in minutes.
-# Deep-merged onto params.yaml (pipeline/profiles.py); it proves that the stages fit together, not that models learn.
+# Deep-merged onto params.yaml (pipeline/core/profiles.py); it proves that the stages fit together, not that models learn.
 download:
   synthetic:
     flights: 6               # 2/2/2 over part1-3: 5 flight ids (one seen by both cameras), each split gets frames
@@ -11,7 +11,7 @@ download:
 split:
   candidates: 20
 train:
-  input_size: 64
+  input_size: 32             # the smallest YOLOX input (stride 32): the stages' compute is a small share of the run
   epochs: 1
   batch: 4
   warmup_epochs: 0.5

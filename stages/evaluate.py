@@ -9,41 +9,24 @@ prints, every interval included; both run ``pipeline.metrics.stage``),
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, load_params
-
-CURATED = Path("data/curated")
-SHARDS = Path("data/shards")
-PREDICTIONS = Path("results/predictions")
-METRICS = Path("results/metrics")
-PLOTS = Path("results/plots")
-BOOTSTRAP = Path("results/bootstrap")
+from pipeline.core.params import load_params
+from stages.common import add_paths, run_stage, stage_parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stages.evaluate", description=__doc__.splitlines()[0])
-    parser.add_argument("--variant", required=True, help="a name from params.yaml 'variants'")
-    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
-    args = parser.parse_args(argv)
+def evaluate(args) -> None:
     from pipeline.metrics.config import evaluate_config
-    from pipeline.metrics.registry import is_2d_only
     from pipeline.metrics.stage import evaluate_variant, write_outputs
+    from pipeline.core.variants import is_2d_only
 
-    try:
-        all_params = load_params(args.params)
-        variants = all_params.get("variants") or {}
-        two_d = is_2d_only(variants, args.variant, file=args.params)
-        cfg = evaluate_config(all_params.get("evaluate"), variants=set(variants), file=args.params)
-        result = evaluate_variant(args.variant, cfg, curated=CURATED, predictions_dir=PREDICTIONS,
-                                  shards_dir=SHARDS, has_depth=not two_d)
-    except (AOTFormatError, ParamsError) as exc:
-        print(f"evaluate: error: {exc}", file=sys.stderr)
-        return 2
-    metrics_path, plot_paths = write_outputs(result, METRICS, PLOTS, BOOTSTRAP)
+    params = load_params(args.params)
+    variants = params.get("variants") or {}
+    two_d = is_2d_only(variants, args.variant, file=args.params)
+    cfg = evaluate_config(params.get("evaluate"), variants=set(variants), file=args.params)
+    result = evaluate_variant(args.variant, cfg, curated=args.curated, predictions_dir=args.predictions,
+                              shards_dir=args.shards, has_depth=not two_d)
+    metrics_path, plot_paths = write_outputs(result, args.metrics_out, args.plots_out, args.bootstrap_out)
     m = result.metrics
 
     def ci(name: str, scale: float, unit: str) -> str:
@@ -59,7 +42,14 @@ def main(argv: list[str] | None = None) -> int:
           f"{m['bootstrap_flights']} flights) -> {metrics_path}, {len(plot_paths)} files")
     for name, r in (m.get("interpolation") or {}).items():
         print(f"  interpolation {name}: MALE {'--' if r['male'] is None else format(r['male'], '.1f') + ' m'}")
-    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = stage_parser("evaluate", __doc__)
+    parser.add_argument("--variant", required=True, help="a name from params.yaml 'variants'")
+    # the folders that hold this variant's inputs and outputs (<variant>/, <variant>.json, <split>/manifest.json)
+    add_paths(parser, "curated", "predictions", "shards", "metrics-out", "plots-out", "bootstrap-out")
+    return run_stage("evaluate", parser, evaluate, argv)
 
 
 if __name__ == "__main__":

@@ -6,37 +6,30 @@ format or split dropped from params leaves nothing stale behind.
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, load_params
-
-CURATED = Path("data/curated")
-RAW = Path("data/raw")
-SHARDS = Path("data/shards")
-EXPORTS = Path("data/exports")
+from pipeline.core.params import load_params
+from stages.common import add_paths, run_stage, stage_parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stages.export", description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
-    args = parser.parse_args(argv)
+def export(args) -> None:
     from pipeline.export.exports import export_config, run_exports, summary_line
     from pipeline.export.images import clear
 
-    try:
-        cfg = export_config(load_params(args.params).get("export"), file=args.params)
-        clear(EXPORTS)
-        summaries = run_exports(EXPORTS, formats=cfg.formats, splits=cfg.splits, curated=CURATED, raw=RAW,
-                                images=cfg.images, shards=SHARDS if cfg.quarantine_flags else None)
-    except (AOTFormatError, ParamsError) as exc:
-        print(f"export: error: {exc}", file=sys.stderr)
-        return 2
+    cfg = export_config(load_params(args.params).get("export"), file=args.params)
+    clear(args.out)
+    # the manifest stands for the downloaded tree it sits in, which holds the images export.images links or copies
+    summaries = run_exports(args.out, formats=cfg.formats, splits=cfg.splits, curated=args.curated,
+                            raw=args.manifest.parent, images=cfg.images,
+                            shards=args.shards if cfg.quarantine_flags else None)
     for s in summaries:
         print(f"export: {summary_line(s)}")
-    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = stage_parser("export", __doc__)
+    add_paths(parser, "curated", "shards", "manifest", "out")   # --curated, --shards: the folders of those tables
+    return run_stage("export", parser, export, argv)
 
 
 if __name__ == "__main__":

@@ -1,42 +1,34 @@
-"""DVC stage ``histograms``: the paper's figures 1 and 2 (``results/figures/``) and ``results/datasheet.md``.
+"""DVC stage ``histograms``: the paper's figures 1 and 2 and the datasheet, from the shards and the curated tables.
 
-Reads the shards through their manifests (``data/shards/<split>/manifest.json``), the curated label fixes and
-splits, and params.yaml (provenance); writes the .dat/.tex/.png figure files and the datasheet.
+Reads the shards through their manifests (``<shards>/<split>/manifest.json``), the curated label fixes and splits,
+the download manifest and params.yaml (provenance), at the paths dvc.yaml's cmd passes; writes the .dat/.tex/.png
+figure files and the datasheet.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from pipeline.datasheet import load_split_objects, write_datasheet
-from pipeline.errors import AOTFormatError
-from pipeline.figures import write_figures
-from pipeline.params import load_params
+from pipeline.core.params import load_params
+from pipeline.reporting.datasheet import load_split_objects, write_datasheet
+from pipeline.reporting.figures import write_figures
+from stages.common import add_paths, run_stage, stage_parser
 
-SHARDS = Path("data/shards")
-CURATED = Path("data/curated")
-RAW_MANIFEST = Path("data/raw/manifest.parquet")
-FIGURES = Path("results/figures")
-DATASHEET = Path("results/datasheet.md")
+
+def run(args) -> None:
+    params = load_params(args.params)
+    objects = load_split_objects(args.shards)
+    for path in write_figures(args.figures_out, objects):
+        print(f"histograms: wrote {path}")
+    write_datasheet(args.datasheet_out, shard_root=args.shards, curated_dir=args.curated,
+                    raw_manifest=args.raw_manifest, params=params, objects_by_split=objects)
+    print(f"histograms: wrote {args.datasheet_out}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stages.histograms", description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
-    args = parser.parse_args(argv)
-    try:
-        objects = load_split_objects(SHARDS)
-        for path in write_figures(FIGURES, objects):
-            print(f"histograms: wrote {path}")
-        write_datasheet(DATASHEET, shard_root=SHARDS, curated_dir=CURATED, raw_manifest=RAW_MANIFEST,
-                        params=load_params(args.params), objects_by_split=objects)
-    except AOTFormatError as exc:
-        print(f"histograms: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"histograms: wrote {DATASHEET}")
-    return 0
+    parser = stage_parser("histograms", __doc__)
+    add_paths(parser, "shards", "curated", "raw-manifest", "figures-out", "datasheet-out")
+    return run_stage("histograms", parser, run, argv)
 
 
 if __name__ == "__main__":

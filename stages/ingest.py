@@ -7,47 +7,40 @@ ingested whole, with a note.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 from pipeline.curation.ingest import ingest, ingest_options
-from pipeline.curation.tables import write_metrics
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, section
-from pipeline.sources.manifest import MANIFEST_NAME
-
-RAW, OUT = "data/raw", "data/interim"
-MANIFEST = f"{RAW}/{MANIFEST_NAME}"
-METRICS = f"{OUT}/ingest_metrics.json"
+from pipeline.curation.schemas import write_metrics
+from pipeline.core.params import section
+from stages.common import add_paths, run_stage, stage_parser
 
 
-def manifest_to_match(match_manifest: bool) -> str | None:
+def manifest_to_match(manifest: Path, match_manifest: bool) -> str | None:
     if not match_manifest:
         return None
-    if not Path(MANIFEST).is_file():
-        print(f"ingest: note: no {MANIFEST}; every frame of the ground truth is ingested", file=sys.stderr)
+    if not manifest.is_file():
+        print(f"ingest: note: no {manifest}; every frame of the ground truth is ingested", file=sys.stderr)
         return None
-    return MANIFEST
+    return str(manifest)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stages.ingest", description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
-    args = parser.parse_args(argv)
-    try:
-        p = ingest_options(section("ingest", args.params), args.params)
-        metrics = ingest(RAW, OUT, partial=p.partial, strict=p.strict, box_tolerance_px=p.box_tolerance_px,
-                         batch_bytes=int(p.batch_mib * 2**20), manifest=manifest_to_match(p.match_manifest),
-                         workers=p.workers, progress=True)
-    except (AOTFormatError, ParamsError) as exc:
-        print(f"ingest: error: {exc}", file=sys.stderr)
-        return 2
-    write_metrics(METRICS, metrics)
+def run(args) -> None:
+    p = ingest_options(section("ingest", args.params), args.params)
+    # the manifest sits at the root of the downloaded tree and stands for it in dvc.yaml
+    metrics = ingest(args.manifest.parent, args.out, partial=p.partial, strict=p.strict,
+                     box_tolerance_px=p.box_tolerance_px, batch_bytes=int(p.batch_mib * 2**20),
+                     manifest=manifest_to_match(args.manifest, p.match_manifest), workers=p.workers, progress=True)
+    write_metrics(args.metrics_out, metrics)
     print(f"ingest: {metrics['records_in']} records -> {metrics['objects']} objects, {metrics['frames']} frames, "
           f"{metrics['rejects']} rejects, {metrics['not_selected']} outside the partial set, "
           f"{metrics['not_downloaded']} without a downloaded image")
-    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = stage_parser("ingest", __doc__)
+    add_paths(parser, "manifest", "out", "metrics-out")   # --out: the folder of the interim tables
+    return run_stage("ingest", parser, run, argv)
 
 
 if __name__ == "__main__":

@@ -8,43 +8,35 @@ sections of pipeline.export.croissant); writes the count metrics (quarantined fr
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-from pathlib import Path
 
-from pipeline.errors import AOTFormatError
 from pipeline.export.card import write_card
 from pipeline.export.croissant import write_croissant
-from pipeline.params import load_params, section
+from pipeline.core.params import load_params, section
 from pipeline.shards.writer import ShardOptions, shard_dataset, shard_metrics
-
-CURATED = Path("data/curated")
-RAW = Path("data/raw")
-OUT = Path("data/shards")
-METRICS = Path("results/metrics/shard.json")
+from stages.common import add_paths, run_stage, stage_parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stages.shard", description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
-    args = parser.parse_args(argv)
-    try:
-        opts = ShardOptions.from_params(section("shard", args.params))
-        manifests = shard_dataset(CURATED, RAW, OUT, opts, progress=True)
-        params = load_params(args.params)
-        write_croissant(OUT, params)
-        write_card(OUT, params)
-    except AOTFormatError as exc:
-        print(f"shard: error: {exc}", file=sys.stderr)
-        return 2
+def shard(args) -> None:
+    opts = ShardOptions.from_params(section("shard", args.params))
+    # the manifest stands for the downloaded tree it sits in, which holds the images
+    manifests = shard_dataset(args.curated, args.manifest.parent, args.out, opts, progress=True)
+    params = load_params(args.params)
+    write_croissant(args.out, params)
+    write_card(args.out, params)
     metrics = shard_metrics(manifests)
-    METRICS.parent.mkdir(parents=True, exist_ok=True)
-    METRICS.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    args.metrics_out.parent.mkdir(parents=True, exist_ok=True)
+    args.metrics_out.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     for split, m in metrics["splits"].items():
         print(f"shard: {split}: {m['samples']} samples, {m['objects']} objects, {m['shards']} shard(s), "
               f"{m['quarantined']} quarantined")
-    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = stage_parser("shard", __doc__)
+    add_paths(parser, "curated", "manifest", "out", "metrics-out")   # --curated: the folder of the curated tables
+    return run_stage("shard", parser, shard, argv)
 
 
 if __name__ == "__main__":

@@ -7,21 +7,17 @@ or a pipeline that has not trained yet).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import polars as pl
 
-from pipeline.curation.tables import CURATED_OBJECTS, FRAMES, read_table
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, load_params
+from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES, read_table
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, load_params
 from pipeline.review.physics import camera_hfov_deg, prepare_objects
 from pipeline.review.suspects import model_suspects, physics_suspects, rank_suspects, suspects_options, write_queue
-
-CURATED = Path("data/curated")
-PREDICTIONS = Path("results/predictions")
-OUT_PARQUET, OUT_MD = Path("results/review/suspects.parquet"), Path("results/review/suspects.md")
+from stages.common import add_paths, run_stage, stage_parser
 
 
 def _table(path: Path, schema) -> pl.DataFrame:
@@ -43,33 +39,30 @@ def _splits(path: Path) -> pl.DataFrame:
     return pl.read_csv(path, schema={"part": pl.String, "flight_id": pl.String, "split": pl.String})
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stages.suspects", description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
-    parser.add_argument("--physics-only", action="store_true",
-                        help="only the model-free checks (no predictions read)")
-    args = parser.parse_args(argv)
-    try:
-        params = load_params(args.params)
-        section = params.get("suspects")
-        if section is None:
-            raise ParamsError(f"{args.params}: no section 'suspects'")
-        opts = suspects_options(section, args.params)
-        hfov = camera_hfov_deg(opts.hfov_deg, params["download"])
-        labels = prepare_objects(_table(CURATED / "objects.parquet", CURATED_OBJECTS),
-                              _table(CURATED / "frames.parquet", FRAMES), _splits(CURATED / "splits.csv"),
-                              _fixes(CURATED / "label_fixes.parquet"), hfov)
-        rows = [physics_suspects(labels, opts.physics)]
-        if not args.physics_only:
-            rows.append(model_suspects(labels, PREDICTIONS, params["variants"], opts.model, file=args.params))
-        queue = rank_suspects(pl.concat(rows))
-    except (AOTFormatError, ParamsError) as exc:
-        print(f"suspects: error: {exc}", file=sys.stderr)
-        return 2
-    write_queue(OUT_PARQUET, OUT_MD, queue, top_n=opts.top_n, model_checks=not args.physics_only)
+def suspects(args) -> None:
+    params = load_params(args.params)
+    section = params.get("suspects")
+    if section is None:
+        raise ParamsError(f"{args.params}: no section 'suspects'")
+    opts = suspects_options(section, args.params)
+    hfov = camera_hfov_deg(opts.hfov_deg, params["download"])
+    labels = prepare_objects(_table(args.objects, CURATED_OBJECTS), _table(args.frames, FRAMES),
+                             _splits(args.splits), _fixes(args.fixes), hfov)
+    rows = [physics_suspects(labels, opts.physics)]
+    if not args.physics_only:
+        rows.append(model_suspects(labels, args.predictions, params["variants"], opts.model, file=args.params))
+    queue = rank_suspects(pl.concat(rows))
+    write_queue(args.queue_out, args.page_out, queue, top_n=opts.top_n, model_checks=not args.physics_only)
     counts = dict(sorted(queue.group_by("check").len().iter_rows()))
     print(f"suspects: {queue.height} suspects of {labels.objects.height} objects {counts}")
-    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = stage_parser("suspects", __doc__)
+    add_paths(parser, "frames", "objects", "splits", "fixes", "predictions", "queue-out", "page-out")
+    parser.add_argument("--physics-only", action="store_true",
+                        help="only the model-free checks (no predictions read)")
+    return run_stage("suspects", parser, suspects, argv)
 
 
 if __name__ == "__main__":

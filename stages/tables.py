@@ -1,72 +1,52 @@
-"""DVC stage ``tables``: the paper's three tables from results/metrics, results/bootstrap and results/runtime ->
-``results/tables/{00_results,01_results_interpolation,02_performance}.{tex,md,csv}`` (with ``tables.latex_intervals``
-also ``*_pm.tex``), ``results/per_range/per_range.{csv,png}`` and ``results/REPORT.md`` (paired comparisons, the
-paper's claims of ``pipeline/claims.yaml`` checked, the training curves of ``results/curves``). Table 02's rows are
-params.yaml ``runtime.models``."""
+"""DVC stage ``tables``: the paper's three tables, the per-range figure and results/REPORT.md from the run's results.
+
+Reads the metrics, bootstrap and runtime JSONs, the training curves, the figures and the datasheet (the paths
+dvc.yaml's cmd passes) and params.yaml (``tables``, ``variants``, ``runtime.models``: table 02's rows); writes
+``{00_results,01_results_interpolation,02_performance}.{tex,md,csv}`` (with ``tables.latex_intervals`` also
+``*_pm.tex``), ``per_range.{csv,png}`` and REPORT.md (paired comparisons, the paper's claims of
+``pipeline/reporting/claims.yaml`` checked, seed variance, training curves).
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from pipeline.claims import RunResults, check_claims, load_claims
-from pipeline.comparisons import check_paired
-from pipeline.curves import read_curves
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, load_params
-from pipeline.plots import write_per_range
-from pipeline.report import render_report
-from pipeline.seeds import load_seed_record
-from pipeline.tables import TableInputs, build_tables, load_json_dir, runtime_rows, tables_config, write_table
+from pipeline.core.params import load_params
+from pipeline.reporting.config import tables_config
+from pipeline.reporting.inputs import read_report_inputs, read_table_inputs
+from pipeline.reporting.paper_tables import build_tables
+from pipeline.reporting.per_range import PER_RANGE_PNG, write_per_range
+from pipeline.reporting.render import write_table
+from pipeline.reporting.report import render_report
+from stages.common import add_paths, run_stage, stage_parser
 
-RESULTS = Path("results")
+INPUTS = ("metrics", "bootstrap", "runtime", "curves", "figures", "datasheet")
+OUTPUTS = ("tables-out", "per-range-out", "report-out")
 
 
-def frozen_variants(params: dict) -> frozenset[str]:
-    """Variants trained with the detector frozen (``trainable: depth_head``, their own or the train section's)."""
-    default = (params.get("train") or {}).get("trainable", "all")
-    return frozenset(name for name, v in (params.get("variants") or {}).items()
-                     if ((v or {}).get("train") or {}).get("trainable", default) == "depth_head")
+def run(args) -> int:
+    params = load_params(args.params)
+    cfg = tables_config(params.get("tables"), file=args.params)
+    inputs = read_table_inputs(params, cfg, metrics=args.metrics, bootstrap=args.bootstrap, runtime=args.runtime,
+                               file=args.params)
+    tables = build_tables(inputs)
+    report = read_report_inputs(params, cfg, tables, inputs, curves=args.curves, figures=args.figures,
+                                datasheet=args.datasheet, per_range_png=args.per_range_out / PER_RANGE_PNG,
+                                report=args.report_out)
+    for table in tables:
+        write_table(table, args.tables_out, cfg.latex_intervals)
+    write_per_range(inputs.metrics, report.variants, args.per_range_out)
+    args.report_out.write_text(render_report(report), encoding="utf-8")
+    held = sum(v.verdict == "holds" for v in report.claims)
+    print(f"tables: {', '.join(t.name for t in tables)} -> {args.tables_out}; report -> {args.report_out} "
+          f"({held} of {len(report.claims)} of the paper's claims hold)")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m stages.tables", description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default="params.yaml", help="params file (default: params.yaml)")
-    args = parser.parse_args(argv)
-    try:
-        params = load_params(args.params)
-        cfg = tables_config(params.get("tables"), file=args.params)
-        variants = params.get("variants") or {}
-        metrics = {k: v for k, v in load_json_dir(RESULTS / "metrics").items() if k in variants}
-        bootstrap = {k: v for k, v in load_json_dir(RESULTS / "bootstrap").items() if k in variants}
-        check_paired(bootstrap, str(RESULTS / "bootstrap"))
-        rows = runtime_rows(params.get("runtime"), variants, file=args.params)   # table 02's rows
-        inputs = TableInputs(metrics=metrics, runtime=load_json_dir(RESULTS / "runtime"),
-                             interpolation_variant=cfg.interpolation_variant, sinfit_runtime=cfg.sinfit_runtime,
-                             variants=variants, bootstrap=bootstrap, runtime_rows=rows)
-        tables = build_tables(inputs)
-        claims = load_claims(variants=set(variants))
-        curves = read_curves(RESULTS / "curves", list(variants))
-        seeds = load_seed_record(cfg.seeds_record)
-    except (AOTFormatError, ParamsError) as exc:
-        print(f"tables: error: {exc}", file=sys.stderr)
-        return 2
-    for table in tables:
-        write_table(table, RESULTS / "tables", cfg.latex_intervals)
-    verdicts = check_claims(claims, RunResults(metrics, bootstrap, inputs.runtime, frozen_variants(params)))
-    per_range = write_per_range(metrics, [r.variant for r in tables[0].rows], RESULTS / "per_range")
-    figures = sorted(str(p.relative_to(RESULTS)) for p in (RESULTS / "figures").glob("*.png"))
-    datasheet = RESULTS / "datasheet.md"
-    report = render_report(tables, inputs.metrics, inputs.runtime, params, figures,
-                           datasheet.read_text(encoding="utf-8") if datasheet.exists() else None,
-                           bootstrap=bootstrap, claims=verdicts, per_range=str(per_range[1].relative_to(RESULTS)),
-                           curves=curves, seeds=seeds, seeds_source=cfg.seeds_record)
-    (RESULTS / "REPORT.md").write_text(report, encoding="utf-8")
-    held = sum(v.verdict == "holds" for v in verdicts)
-    print(f"tables: {', '.join(t.name for t in tables)} -> {RESULTS / 'tables'}; report -> {RESULTS / 'REPORT.md'} "
-          f"({held} of {len(verdicts)} of the paper's claims hold)")
-    return 0
+    parser = stage_parser("tables", __doc__)
+    add_paths(parser, *INPUTS, *OUTPUTS)
+    return run_stage("tables", parser, run, argv)
 
 
 if __name__ == "__main__":

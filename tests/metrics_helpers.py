@@ -55,8 +55,8 @@ def random_case(rng: np.random.Generator, n_frames: int = 30, classes=("Airplane
 
 def project_runtime_rows():
     """Table 02's rows as the project's params.yaml declares them (``runtime.models``)."""
-    from pipeline.params import project_section
-    from pipeline.tables import runtime_rows
+    from pipeline.core.params import project_section
+    from pipeline.reporting.runtime_table import runtime_rows
 
     return runtime_rows(project_section("runtime"), project_section("variants"))
 

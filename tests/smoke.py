@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pipeline.profiles import apply_profile
+from pipeline.core.profiles import apply_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,12 +35,24 @@ def make_scratch_copy(dest: Path, root: Path = ROOT) -> Path:
     return dest
 
 
+def smoke_env(dest: Path) -> dict[str, str]:
+    """The environment of the smoke run's stages.
+
+    Stages run as `python -m stages.X`: this interpreter's bin goes first on PATH so that the venv's python is used.
+    Bytecode goes to a cache beside the copy (PYTHONPYCACHEPREFIX), never into it: DVC hashes the code folders as
+    deps (a __pycache__ written by a later stage would change an earlier stage's deps), and each of the run's ~65
+    stage processes then reuses the modules the first one compiled instead of compiling them again."""
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = str(dest.parent / f"{dest.name}.pycache")
+    return env
+
+
 def run_smoke(dest: Path, profile: str = "profiles/smoke.yaml", targets: list[str] | None = None) -> Path:
     make_scratch_copy(dest)
     apply_profile(dest / "params.yaml", dest / profile)
-    env = dict(os.environ)
-    # stages run as `python -m stages.X`: put this interpreter's bin first so the venv's python is used.
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env = smoke_env(dest)
     dvc = [sys.executable, "-m", "dvc"]
     subprocess.run(dvc + ["repro", *(targets or [])], cwd=dest, check=True, env=env)
     return dest

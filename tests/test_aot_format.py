@@ -32,7 +32,7 @@ from pipeline.aot.encounters import (
     write_encounters,
 )
 from pipeline.aot.groundtruth import FlightMeta, entity, iter_entities, write_groundtruth
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 FLIGHT = "673f29c3e4b4428fa26bc55d812d45d9"
 TIME = 1566556046185850341

@@ -12,7 +12,7 @@ import pytest
 from pipeline.aot import image_key
 from pipeline.cli import main
 from pipeline.curation.rules import apply_rules
-from pipeline.curation.tables import CURATED_OBJECTS, FRAMES, LABEL_FIXES, OBJECTS, write_table
+from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES, LABEL_FIXES, OBJECTS, write_table
 
 FID = "d" * 32
 
@@ -93,7 +93,7 @@ def test_help_lists_the_rules(capsys):
 def decided(tree: Path) -> Path:
     """The tree's audit with two reviewer decisions applied (pipeline.curation.decisions)."""
     from pipeline.curation.decisions import apply_decisions, read_decisions
-    from pipeline.curation.tables import read_table
+    from pipeline.curation.schemas import read_table
 
     path = tree / "decisions.csv"
     path.write_text("part,flight_id,frame,object_id,action,rule,value,reason,reviewer\n"

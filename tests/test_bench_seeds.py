@@ -91,4 +91,4 @@ def test_a_seed_folder_depends_on_its_stages_deps_and_not_on_the_rest_of_the_pro
     inputs = {f.relative_to(bench_seeds.REPO).as_posix() for f in bench_seeds.stage_inputs()}
     assert {"stages/train.py", "models/engine/loop.py", "pipeline/shards/reader.py", "pipeline/metrics/male.py",
             "stages/evaluate.py"} <= inputs
-    assert "pipeline/seeds.py" not in inputs and "pipeline/report.py" not in inputs   # the report's code only
+    assert "pipeline/reporting/seeds.py" not in inputs and "pipeline/reporting/report.py" not in inputs   # the report's code only

@@ -11,8 +11,9 @@ import pytest
 from pipeline.depthbins import NUM_CLASSES
 from pipeline.metrics.entropy import mean_entropy, row_entropy
 from pipeline.metrics.evaluate import evaluate
-from pipeline.report import render_report
-from pipeline.tables import TableInputs, build_tables, to_csv, to_markdown, write_table
+from pipeline.reporting.paper_tables import TableInputs, build_tables
+from pipeline.reporting.render import to_csv, to_markdown, write_table
+from pipeline.reporting.report import ReportInputs, render_report
 from tests.metrics_helpers import make_gt, make_predictions, project_runtime_rows, runtime_jsons
 
 LN_K = math.log(NUM_CLASSES)
@@ -69,13 +70,14 @@ def test_entropy_table_beside_table_01(tmp_path):
     assert written == ["01_bin_entropy.csv", "01_bin_entropy.md", "01_results_interpolation.csv",
                        "01_results_interpolation.md", "01_results_interpolation.tex"]   # no LaTeX of it
     assert "entropy" not in (tmp_path / "01_results_interpolation.tex").read_text()
-    report = render_report(tables, metrics, _inputs(metrics).runtime, {}, [], None)
+    report = render_report(ReportInputs(tables=tables, metrics=metrics, runtime=_inputs(metrics).runtime,
+                                        params={}))
     assert md in report and report.index("Table 2: bin interpolation") < report.index("Mean entropy of the bin")
 
 
 def test_the_report_names_no_latex_file_for_the_entropy_table():
-    from pipeline.report import _sources
-    from pipeline.tables import bin_entropy_table
+    from pipeline.reporting.report_blocks import sources_line
+    from pipeline.reporting.paper_tables import bin_entropy_table
 
     table = bin_entropy_table({"cls_ce": {"bin_entropy": 1.0, "bin_entropy_fraction": 0.48}})
-    assert ".tex" not in _sources(table, latex=False) and "01_bin_entropy.tex" in _sources(table)
+    assert ".tex" not in sources_line(table, latex=False) and "01_bin_entropy.tex" in sources_line(table)

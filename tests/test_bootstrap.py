@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pipeline.aot.classes import CLASSES
-from pipeline.comparisons import paired, values
+from pipeline.reporting.comparisons import paired, values
 from pipeline.metrics.ap import ap_inputs, average_precision, mean_ap
 from pipeline.metrics.bootstrap import draw, flight_of_key, frame_flights, run_bootstrap
 from pipeline.metrics.coco import coco_map

@@ -9,11 +9,13 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.claims import FAILS, HOLDS, UNDECIDED, RunResults, check_claims, load_claims
-from pipeline.errors import AOTFormatError
+from pipeline.reporting.claims import FAILS, HOLDS, UNDECIDED, RunResults, check_claims, load_claims
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.config import evaluate_config
-from pipeline.params import ParamsError, project_section
-from pipeline.tables import TablesConfig, TableInputs, build_tables, tables_config, to_markdown
+from pipeline.core.params import ParamsError, project_section
+from pipeline.reporting.config import TablesConfig, tables_config
+from pipeline.reporting.paper_tables import TableInputs, build_tables
+from pipeline.reporting.render import to_markdown
 from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 
 R = 200
@@ -152,7 +154,7 @@ def test_bold_only_where_distinguishable_and_unknown_layout_variants_fail():
     assert [r.variant for r in extra.rows][-1] == "new_one"
 
 
-def test_tables_stage_main(tmp_path, monkeypatch, capsys):
+def test_tables_stage_main(tmp_path, capsys):
     from stages import tables as stage
 
     results = tmp_path / "results"
@@ -173,8 +175,11 @@ def test_tables_stage_main(tmp_path, monkeypatch, capsys):
     params = tmp_path / "params.yaml"
     text = (ROOT_PARAMS.read_text().replace("latex_intervals: false", "latex_intervals: true"))
     params.write_text(text)
-    monkeypatch.setattr(stage, "RESULTS", results)
-    assert stage.main(["--params", str(params)]) == 0
+    argv = ["--params", str(params)] + [f"--{option}={results / name}" for option, name in (   # as dvc.yaml's cmd
+        ("metrics", "metrics"), ("bootstrap", "bootstrap"), ("runtime", "runtime"), ("curves", "curves"),
+        ("figures", "figures"), ("datasheet", "datasheet.md"), ("tables-out", "tables"),
+        ("per-range-out", "per_range"), ("report-out", "REPORT.md"))]
+    assert stage.main(argv) == 0
     assert "of the paper's claims hold" in capsys.readouterr().out
     report = (results / "REPORT.md").read_text()
     assert "## The paper's claims, checked" in report and "| Ordinal regression beats" in report
@@ -186,21 +191,21 @@ def test_tables_stage_main(tmp_path, monkeypatch, capsys):
     csv_lines = (results / "per_range" / "per_range.csv").read_text().splitlines()
     assert csv_lines[0].startswith("variant,bin,bin_m,male_m") and len(csv_lines) == 4
     first = (results / "REPORT.md").read_bytes()
-    assert stage.main(["--params", str(params)]) == 0 and (results / "REPORT.md").read_bytes() == first
+    assert stage.main(argv) == 0 and (results / "REPORT.md").read_bytes() == first
     params.write_text(text.replace("latex_intervals: true", "latex_interval: true"))
-    assert stage.main(["--params", str(params)]) == 2
+    assert stage.main(argv) == 2
     assert "tables: unknown key(s) ['latex_interval']" in capsys.readouterr().err
     # table 02's rows are runtime.models: a JSON of an undeclared row, or a declared row without one, fails
     params.write_text(text)
     (results / "runtime" / "old_row.json").write_text(json.dumps({"inference_ms": 1.0}))
-    assert stage.main(["--params", str(params)]) == 2
+    assert stage.main(argv) == 2
     err = capsys.readouterr().err
     assert "runtime/old_row.json" in err and "not a row of table 02" in err
     (results / "runtime" / "old_row.json").unlink()
     (results / "runtime" / "ordinal.json").unlink()
-    assert stage.main(["--params", str(params)]) == 2
+    assert stage.main(argv) == 2
     err = capsys.readouterr().err
     assert "runtime/ordinal.json" in err and "no runtime measurement for table 02's row 'ordinal'" in err
 
 
-ROOT_PARAMS = __import__("pipeline.params", fromlist=["PROJECT_PARAMS"]).PROJECT_PARAMS
+ROOT_PARAMS = __import__("pipeline.core.params", fromlist=["PROJECT_PARAMS"]).PROJECT_PARAMS

@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.cli import main as cli_main
 from pipeline.depthbins import NUM_CLASSES
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.export.coco_results import predictions_to_results, read_results, results_to_predictions, write_results
 from pipeline.export.exports import run_exports
 from pipeline.export.split_tables import image_id_map, load_split_tables

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from models.depth import bins, build_codec
-from pipeline.errors import AOTFormatError
-from pipeline.params import load_params
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import load_params
 
 DEPTH_VARIANTS = {
     "direct_sl1": ("regression", 1), "direct_mse": ("regression", 1), "direct_berhu": ("regression", 1),

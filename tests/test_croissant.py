@@ -14,8 +14,8 @@ from PIL import Image
 
 from pipeline.export.croissant import (CROISSANT_NAME, PROVENANCE_SECTIONS, build_croissant, croissant_bytes,
                                        write_croissant)
-from pipeline.hashing import sha256_file
-from pipeline.params import load_params
+from pipeline.core.hashing import sha256_file
+from pipeline.core.params import load_params
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import make_tree
 

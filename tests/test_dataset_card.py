@@ -13,7 +13,7 @@ import yaml
 from PIL import Image
 
 from pipeline.export.card import CARD_NAME, write_card
-from pipeline.params import load_params
+from pipeline.core.params import load_params
 from pipeline.shards.manifest import read_manifest
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import H, W, make_tree

@@ -9,8 +9,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.datasheet import cross_part_flights, js_divergence, split_balance, write_datasheet
-from pipeline.errors import AOTFormatError
+from pipeline.curation.divergence import js_divergence
+from pipeline.reporting.datasheet import cross_part_flights, split_balance, write_datasheet
+from pipeline.core.errors import AOTFormatError
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import FLIGHT_A, image_path, make_tree
 

@@ -16,9 +16,9 @@ import torch.multiprocessing as mp
 from torch import nn
 
 from models.data import AugmentConfig, list_source
+from models.engine.config import TrainConfig
 from models.engine.distributed import World, padded_epoch_length
 from models.engine.loader import EpochPlan, epoch_loader
-from models.train import TrainConfig
 from tests.model_fixtures import FakeSample, blob_samples, one_torch_thread  # noqa: F401
 
 # fork: the children start in a blink with torch already imported (spawn costs seconds of imports per rank)
@@ -113,7 +113,7 @@ def _rank_main(rank: int, world_size: int, port: int, out: str, job: dict) -> No
                        "LOCAL_WORLD_SIZE": str(world_size)})
     torch.set_num_threads(1)
     from models.engine.distributed import destroy_process_group, init_process_group, world_from_env
-    from models.engine.loop import fit
+    from models.engine.loop import FitOptions, fit
     from models.network.yolox import build_yolox
 
     world = world_from_env()
@@ -123,8 +123,8 @@ def _rank_main(rank: int, world_size: int, port: int, out: str, job: dict) -> No
         torch.manual_seed(0)
         model = _freeze_bn(build_yolox())
         samples = job.get("samples") or blob_samples(job.get("n", 8), seed=2)
-        fit(model, list_source(samples, job.get("shuffle", 3)), cfg, job["ckpt_dir"], progress=False,
-            world=world, stop_after_epochs=job.get("stop"))
+        fit(model, list_source(samples, job.get("shuffle", 3)), cfg, job["ckpt_dir"],
+            FitOptions(progress=False, world=world, stop_after_epochs=job.get("stop")))
         torch.save(model.state_dict(), Path(out) / f"rank{rank}.pt")
     finally:
         destroy_process_group()
@@ -139,12 +139,12 @@ def _launch(tmp: Path, name: str, job: dict, world_size: int = 2) -> list[dict]:
 
 
 def _single(tmp: Path, cfg: TrainConfig) -> dict:
-    from models.engine.loop import fit
+    from models.engine.loop import FitOptions, fit
     from models.network.yolox import build_yolox
 
     torch.manual_seed(0)
     model = _freeze_bn(build_yolox())
-    fit(model, list_source(blob_samples(8, seed=2), 3), cfg, tmp / "single", progress=False)
+    fit(model, list_source(blob_samples(8, seed=2), 3), cfg, tmp / "single", FitOptions(progress=False))
     return model.state_dict()
 
 
@@ -189,7 +189,7 @@ def _init_state() -> dict:
 
 
 def test_a_rank_that_raises_fails_the_run_with_its_message(tmp_path, capfd):
-    from pipeline.errors import AOTFormatError  # noqa: F401  (the error the bad sample raises)
+    from pipeline.core.errors import AOTFormatError  # noqa: F401  (the error the bad sample raises)
 
     samples = blob_samples(8, seed=2)
     # sample 1 (unshuffled) is position 1 of the first global batch: rank 1's, and it is not a PNG

@@ -11,8 +11,8 @@ import pytest
 
 from pipeline.curation.decisions import COLUMNS, apply_decisions, counts_by_action, read_decisions
 from pipeline.curation.rules import apply_rules
-from pipeline.curation.tables import CURATED_OBJECTS, LABEL_FIXES, write_table
-from pipeline.errors import AOTFormatError
+from pipeline.curation.schemas import CURATED_OBJECTS, LABEL_FIXES, write_table
+from pipeline.core.errors import AOTFormatError
 from tests.test_fix_labels import FID, PARAMS, series, tables
 
 HEADER = ",".join(COLUMNS)

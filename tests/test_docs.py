@@ -177,7 +177,9 @@ def wrong_commands(page: Path, text: str, commands: dict[str, dict[str, set[str]
             source = module_source(m.group(1))
             for token in command[m.end():].split() if source is not None else ():
                 flag = FLAG.match(token)
-                if flag and f'"{flag.group(1)}"' not in source and f"'{flag.group(1)}'" not in source:
+                # an option is defined by add_argument("--x") or, for a stage's paths, add_paths(parser, "x")
+                names = (flag.group(1), flag.group(1)[2:]) if flag else ()
+                if flag and not any(f'"{n}"' in source or f"'{n}'" in source for n in names):
                     problems.append(f"{where}: {m.group(1)} defines no option {flag.group(1)}")
     return problems
 

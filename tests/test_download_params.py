@@ -4,7 +4,7 @@ import inspect
 
 import pytest
 
-from pipeline.params import ParamsError, project_section
+from pipeline.core.params import ParamsError, project_section
 from pipeline.sources.dispatch import SOURCE_KEYS, source_options
 
 
@@ -53,7 +53,7 @@ def _defaults(fn):
 
 @pytest.mark.parametrize("source", ["synthetic", "s3", "local"])
 def test_code_defaults_equal_params_yaml(source):
-    from pipeline.sources.download import download
+    from pipeline.sources.s3.source import download
     from pipeline.sources.local import use_local
     from pipeline.sources.synthetic import generate
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 import ast
 import functools
 import re
+import shlex
 from collections import deque
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -43,7 +44,7 @@ PROJECT_PACKAGES = ("pipeline", "models", "stages")
 STAGE_CMD = re.compile(r"\bpython3?\s+-m\s+(stages(?:\.\w+)+)")
 INTERPOLATION = re.compile(r"\$\{\s*([\w.@-]+)\s*\}")
 # The loader itself (load_params, section): its calls are the sources, its body is not a stage's read.
-LOADER_MODULES = ("pipeline.params",)
+LOADER_MODULES = ("pipeline.core.params",)
 
 
 # ---------------------------------------------------------------------------------------------- dvc.yaml stages
@@ -54,6 +55,11 @@ class Stage:
     cmd: str
     deps: tuple[str, ...]
     params: tuple[str, ...]
+    outs: tuple[str, ...] = ()     # outs, metrics and plots: what the stage writes
+
+
+def _written(body: Mapping[str, Any]) -> tuple[str, ...]:
+    return tuple(p for kind in ("outs", "metrics", "plots") for p in _entries(body.get(kind)))
 
 
 def _lookup(context: Mapping[str, Any], dotted: str, where: str) -> Any:
@@ -101,10 +107,11 @@ def expand_stages(dvc: Mapping[str, Any], params: Mapping[str, Any]) -> list[Sta
                 context = {**params, "key": key, "item": item}
                 body = _interpolate(spec["do"], context, f"stages.{name}@{key}")
                 stages.append(Stage(f"{name}@{key}", body["cmd"], _entries(body.get("deps")),
-                                    _entries(body.get("params"))))
+                                    _entries(body.get("params")), _written(body)))
         else:
             body = _interpolate(spec, params, f"stages.{name}")
-            stages.append(Stage(name, body["cmd"], _entries(body.get("deps")), _entries(body.get("params"))))
+            stages.append(Stage(name, body["cmd"], _entries(body.get("deps")), _entries(body.get("params")),
+                                _written(body)))
     return stages
 
 
@@ -492,6 +499,27 @@ def test_every_stage_declares_the_params_sections_it_reads():
     assert not problems, "dvc.yaml: stages read params they do not declare:\n" + _grouped(problems, stages)
 
 
+def cmd_paths_not_declared(stage: Stage) -> list[str]:
+    """The paths (words with a ``/``) in ``stage``'s cmd that are none of its deps or outs nor a folder holding one:
+    a path the stage reads or writes behind DVC's back."""
+    declared = [d.strip().rstrip("/") for d in stage.deps + stage.outs]
+    words = shlex.split(stage.cmd)
+    return [w for w in words[words.index("-m") + 2:] if "/" in w
+            and not any(d == w.rstrip("/") or d.startswith(w.rstrip("/") + "/") for d in declared)]
+
+
+def test_every_path_in_a_stage_cmd_is_a_dep_or_an_out():
+    stages, _ = project_stages()
+    problems = [f"stage {s.name}: cmd path {p} is no dep or out (nor a folder holding one)"
+                for s in stages for p in cmd_paths_not_declared(s)]
+    assert not problems, "dvc.yaml:\n" + _grouped(problems, stages)
+    odd = Stage("odd", "python -m stages.odd --in data/a --out results/b/c.json", ("data/a/x.parquet",),
+                (), ("results/b/c.json",))
+    assert cmd_paths_not_declared(odd) == []
+    # the checker itself: a folder holding a dep counts, an undeclared out is named
+    assert cmd_paths_not_declared(Stage(odd.name, odd.cmd, odd.deps, ())) == ["results/b/c.json"]
+
+
 def test_every_stage_reads_some_params_it_declares():
     # the walk must see something for every stage, or it has stopped following the code
     stages, params = project_stages()
@@ -513,26 +541,26 @@ def mini(tmp_path):
     """A tiny project: stages.go imports pipeline.a, which imports pipeline.sub.b inside a function."""
     _write(tmp_path, {
         "stages/__init__.py": "",
-        "stages/go.py": ("from pipeline.params import load_params, section\nfrom pipeline import a\n"
+        "stages/go.py": ("from pipeline.core.params import load_params, section\nfrom pipeline import a\n"
                          "from pipeline.sub import load_more\n"
                          "def main():\n    p = load_params('params.yaml')\n    a.run(p, cfg=section('alpha'))\n"
                          "    load_more()\n"),
         "pipeline/__init__.py": "",
-        "pipeline/params.py": "def load_params(path):\n    return {}\ndef section(name):\n    return {}\n",
+        "pipeline/core/params.py": "def load_params(path):\n    return {}\ndef section(name):\n    return {}\n",
         "pipeline/a.py": ("from .helpers import SECTIONS\n"
                           "def run(params, cfg):\n    from pipeline.sub import b\n"
                           "    return b.use(params.get('beta'), {k: params[k] for k in SECTIONS})\n"),
         "pipeline/helpers.py": "SECTIONS = ('gamma', 'delta')\n",
         "pipeline/sub/__init__.py": "from pipeline.sub.c import X, load_more\n",
         "pipeline/sub/b.py": "def use(x, y):\n    return x\n",
-        "pipeline/sub/c.py": ("from pipeline.params import load_params\nX = 1\n"
+        "pipeline/sub/c.py": ("from pipeline.core.params import load_params\nX = 1\n"
                               "def load_more():\n    return load_params('params.yaml')['epsilon']\n"),
     })
     return tmp_path
 
 
 def test_checker_names_the_stage_and_every_file_a_dep_misses(mini):
-    stage = Stage("go", "python -m stages.go --x 1", ("stages/go.py", "pipeline/a.py", "pipeline/params.py"), ())
+    stage = Stage("go", "python -m stages.go --x 1", ("stages/go.py", "pipeline/a.py", "pipeline/core/params.py"), ())
     problems = missing_code_deps(mini, stage)
     missed = sorted(re.search(r"deps miss (\S+)", p).group(1) for p in problems)
     assert missed == ["pipeline/__init__.py", "pipeline/helpers.py", "pipeline/sub/__init__.py", "pipeline/sub/b.py",
@@ -557,7 +585,7 @@ def test_checker_finds_the_params_sections_read_through_calls(mini):
 
 
 def test_checker_reports_a_params_mapping_it_cannot_follow(mini):
-    _write(mini, {"stages/go.py": ("import json\nfrom pipeline.params import load_params\n"
+    _write(mini, {"stages/go.py": ("import json\nfrom pipeline.core.params import load_params\n"
                                    "def main():\n    print(json.dumps(load_params('params.yaml')))\n")})
     problems = missing_params(mini, Stage("go", "python -m stages.go", (), ()), set())
     assert len(problems) == 1 and "json.dumps()" in problems[0] and "stages.go:4" in problems[0]

@@ -10,7 +10,6 @@ import csv
 import io
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +20,8 @@ import pytest
 import yaml
 
 from tests.accounting import check_curation_accounting
-from tests.smoke import run_smoke
+from tests.smoke import run_smoke, smoke_env
+from tests.stage_cmds import dvc_argv
 
 pytestmark = pytest.mark.slow
 
@@ -43,10 +43,8 @@ def _json(repo: Path, rel: str) -> dict:
 
 
 def _dvc(repo: Path, *args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
     return subprocess.run([sys.executable, "-m", "dvc", *args], cwd=repo, capture_output=True, text=True, check=True,
-                          env=env)
+                          env=smoke_env(repo))
 
 
 def _status(repo: Path) -> dict:
@@ -272,8 +270,8 @@ def test_a_decision_on_a_suspect_changes_exactly_that_object(smoke_repo, tmp_pat
     params_file = repo / "params.yaml"
     params_file.write_text(params_file.read_text().replace("glitch_runs: drop_range", "glitch_runs: flag"))
     _dvc(repo, "repro", "histograms")
-    subprocess.run([sys.executable, "-m", "stages.suspects", "--physics-only"], cwd=repo, check=True,
-                   capture_output=True, text=True)
+    subprocess.run([sys.executable, "-m", "stages.suspects", *dvc_argv("suspects", "--physics-only")], cwd=repo,
+                   check=True, capture_output=True, text=True, env=smoke_env(repo))
     queue = pl.read_parquet(repo / "results/review/suspects.parquet")
     curated = pl.read_parquet(repo / "data/curated/objects.parquet")
     candidates = queue.filter(pl.col("frame").is_not_null()
@@ -320,7 +318,7 @@ def test_a_decision_on_a_suspect_changes_exactly_that_object(smoke_repo, tmp_pat
         if row.height:
             assert row[field].to_list() == [expected], rel
     audit = subprocess.run([sys.executable, "-m", "pipeline.cli", "audit", "--decisions"], cwd=repo,
-                           capture_output=True, text=True, check=True)
+                           capture_output=True, text=True, check=True, env=smoke_env(repo))
     assert "e2e" in audit.stdout and pick["object_id"] in audit.stdout
 
     _dvc(repo, "repro", "-f", "-s", "split", "shard", "histograms")     # regenerated: the same bytes again

@@ -13,13 +13,14 @@ import pytest
 from pipeline.cli import main as cli_main
 from pipeline.depthbins import NUM_CLASSES
 from pipeline.metrics.groundtruth import load_groundtruth
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.config import BootstrapConfig, EvaluateConfig
-from pipeline.metrics.registry import is_2d_only
+from pipeline.core.variants import is_2d_only
 from pipeline.metrics.stage import evaluate_variant, write_outputs
-from pipeline.plots import PLOT_FILES
+from pipeline.metrics.plots import PLOT_FILES
 from pipeline.predictions import read_predictions, to_table, write_predictions
 from pipeline.shards.manifest import build_manifest, write_manifest
+from tests.stage_cmds import dvc_argv
 
 FLIGHT_A, FLIGHT_B = "a" * 32, "b" * 32
 
@@ -268,7 +269,7 @@ def test_cli_json_is_the_stages_evaluation_json(tmp_path, monkeypatch, capsys, m
     quarantined = f"part1_{FLIGHT_A}_000005"     # holds the Bird, never predicted
     _project(tmp_path, monkeypatch, quarantined)
     _params(tmp_path, f", matching: {matching}")
-    assert stage.main(["--variant", "cls_sa_sl1"]) == 0
+    assert stage.main(dvc_argv("evaluate@cls_sa_sl1")) == 0
     written = (tmp_path / "results" / "plots" / "cls_sa_sl1" / "evaluation.json").read_text()
     capsys.readouterr()
     assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--json"]) == 0
@@ -309,23 +310,20 @@ def test_stage_main_writes_metrics_and_refuses_bad_params(tmp_path, monkeypatch,
     _curated(tmp_path)
     _manifest(tmp_path, 3)
     _predictions(tmp_path / "pred" / "ordinal" / "test.parquet")
-    monkeypatch.setattr(stage, "CURATED", tmp_path / "curated")
-    monkeypatch.setattr(stage, "SHARDS", tmp_path / "shards")
-    monkeypatch.setattr(stage, "PREDICTIONS", tmp_path / "pred")
-    monkeypatch.setattr(stage, "METRICS", tmp_path / "metrics")
-    monkeypatch.setattr(stage, "PLOTS", tmp_path / "plots")
-    monkeypatch.setattr(stage, "BOOTSTRAP", tmp_path / "bootstrap")
+    folders = [f"--{name}={tmp_path / folder}" for name, folder in (
+        ("curated", "curated"), ("shards", "shards"), ("predictions", "pred"), ("metrics-out", "metrics"),
+        ("plots-out", "plots"), ("bootstrap-out", "bootstrap"))]
     params = tmp_path / "params.yaml"
     params.write_text("variants:\n  ordinal: {depth: {head: ordinal}}\n"
                       "evaluate: {interpolate_variants: [], bootstrap: {samples: 20, seed: 3}}\n")
-    assert stage.main(["--variant", "ordinal", "--params", str(params)]) == 0
+    assert stage.main(["--variant", "ordinal", "--params", str(params), *folders]) == 0
     m = json.loads((tmp_path / "metrics" / "ordinal.json").read_text())
     assert m["fitness"] == 1.0 and m["bootstrap_samples"] == 20
     assert "95 % over 20 resamples of 1 flights" in capsys.readouterr().out
     params.write_text("variants:\n  ordinal: {depth: {head: ordinal}}\nevaluate: {bootstrap: {sample: 20}}\n")
-    assert stage.main(["--variant", "ordinal", "--params", str(params)]) == 2
+    assert stage.main(["--variant", "ordinal", "--params", str(params), *folders]) == 2
     assert "evaluate.bootstrap: unknown key(s) ['sample']" in capsys.readouterr().err
-    assert stage.main(["--variant", "nope", "--params", str(params)]) == 2
+    assert stage.main(["--variant", "nope", "--params", str(params), *folders]) == 2
     assert "unknown variant 'nope'" in capsys.readouterr().err
 
 
@@ -333,7 +331,7 @@ def test_f1_heat_map_is_labelled_by_the_matching(tmp_path):
     import matplotlib.pyplot as plt
 
     from pipeline.metrics.evaluate import run_evaluation
-    from pipeline.plots import f1_figure
+    from pipeline.metrics.plots import f1_figure
 
     gt = load_groundtruth(_curated(tmp_path), "test")
     table = read_predictions(_predictions(tmp_path / "p.parquet"))

@@ -19,14 +19,15 @@ from pycocotools.cocoeval import COCOeval
 
 from pipeline.aot.classes import CLASSES
 from pipeline.cli import main as cli_main
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.export.exports import export_config, run_exports
 from pipeline.export.split_tables import image_id_map, load_split_tables
 from pipeline.export.yolo import parse_label_line
 from pipeline.metrics.coco import _categories as scored_categories
-from pipeline.params import ParamsError, project_section
+from pipeline.core.params import ParamsError, project_section
 from pipeline.shards.manifest import build_manifest, write_manifest
 from tests.shard_tree import FLIGHT_B, FLIGHT_C, make_tree
+from tests.stage_cmds import dvc_argv
 
 
 @pytest.fixture()
@@ -251,11 +252,11 @@ def test_export_stage_writes_data_exports(tree, tmp_path, monkeypatch, capsys):
     (work / "params.yaml").write_text("export: {formats: [yolo], splits: [test], quarantine_flags: false}\n")
     (work / "data" / "exports" / "coco").mkdir(parents=True)   # a format dropped from params: removed
     monkeypatch.chdir(work)
-    assert stage.main([]) == 0
+    assert stage.main(dvc_argv("export")) == 0
     assert "export: yolo test: 5 images" in capsys.readouterr().out
     assert sorted(p.name for p in (work / "data" / "exports").iterdir()) == ["yolo"]
     (work / "params.yaml").write_text("export: {images: symlink}\n")
-    assert stage.main([]) == 2
+    assert stage.main(dvc_argv("export")) == 2
     assert capsys.readouterr().err.startswith("export: error: params.yaml: export.images")
 
 

@@ -8,9 +8,10 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline import depthbins, figures
+from pipeline import depthbins
+from pipeline.reporting import figures
 from pipeline.aot.classes import CLASSES
-from pipeline.datasheet import load_split_objects
+from pipeline.reporting.datasheet import load_split_objects
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import make_tree
 

@@ -10,7 +10,7 @@ import pytest
 from pycocotools.cocoeval import COCOeval
 
 from pipeline.aot.classes import CLASSES
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.coco import detections_coco, gt_coco
 from pipeline.metrics.detections import detections_from_table
 from pipeline.metrics.evaluate import evaluate

@@ -13,9 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.curation.rules import FixLabelsOptions, apply_rules, counts_by_rule, fix_labels_options, fmt
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, project_section
-from pipeline.curation.tables import FRAMES, OBJECTS
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, project_section
+from pipeline.curation.schemas import FRAMES, OBJECTS
 
 FID = "c" * 32
 PARAMS = dict(min_range_m=10.0, max_range_rate_mps=100.0, range_noise_m=5.0, clip_margin_px=0.5)
@@ -209,7 +209,7 @@ def test_fmt_column_is_fmt_of_every_value():
 
 def ranges_table(rows: list[dict]) -> pa.Table:
     """Ingest's full range track (tables.RANGES) of ``series`` rows."""
-    from pipeline.curation.tables import RANGES
+    from pipeline.curation.schemas import RANGES
 
     return pa.Table.from_pylist([{"part": "part1", "flight_id": FID, "object_id": r["object_id"], "frame": r["frame"],
                                   "time_ns": r["time_ns"], "range_m": r["range_m"]}

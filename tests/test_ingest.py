@@ -16,7 +16,8 @@ from pipeline.aot.encounters import write_encounters
 from pipeline.aot.groundtruth import FlightMeta, entity, load_groundtruth, write_groundtruth
 from pipeline.aot.stream import index_groundtruth, read_batch, split_elements
 from pipeline.curation.ingest import ingest
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
+from tests.stage_cmds import dvc_argv
 
 CORPUS = Path(__file__).parent / "data" / "bad_groundtruth"
 T0 = 1566556046185850341
@@ -362,14 +363,14 @@ def test_stage_matches_the_manifest_and_writes_the_counts(tree: Path, tmp_path: 
                          "match_manifest": True, "workers": 2}}
     (work / "params.yaml").write_text(yaml.safe_dump(params))
     monkeypatch.chdir(work)
-    assert stage.main([]) == 0
-    m = json.loads((work / stage.METRICS).read_text())
+    assert stage.main(dvc_argv("ingest")) == 0
+    m = json.loads((work / "data/interim/ingest_metrics.json").read_text())
     assert m["manifest"] and m["flights_not_downloaded"] == 1 and m["not_downloaded"] > 0
     assert_accounting(m)
     params["ingest"]["match_manifest"] = False
     (work / "params.yaml").write_text(yaml.safe_dump(params))
-    assert stage.main([]) == 0
-    m = json.loads((work / stage.METRICS).read_text())
+    assert stage.main(dvc_argv("ingest")) == 0
+    m = json.loads((work / "data/interim/ingest_metrics.json").read_text())
     assert not m["manifest"] and m["not_downloaded"] == 0
 
 

@@ -152,3 +152,146 @@ def test_the_lock_pins_every_declared_dependency():
         elif not req.specifier.contains(pins[name], prereleases=True):
             problems.append(f"{req.name}: requirements.lock pins {pins[name]}, outside {req.specifier}")
     assert not problems, "pyproject.toml and requirements.lock disagree:\n" + "\n".join(problems)
+
+
+# The floors, lowest first: a module may import its own floor (sideways) or any floor below, never one above.
+# A unit is a top-level module or a subpackage (``pipeline.metrics`` holds every module under pipeline/metrics/).
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("pipeline", "pipeline.core", "pipeline.depthbins"),
+    ("pipeline.aot",),
+    ("pipeline.sources", "pipeline.shards", "pipeline.interpolation", "pipeline.predictions"),
+    ("pipeline.curation",),
+    ("pipeline.metrics", "pipeline.review", "pipeline.export"),
+    ("pipeline.reporting",),
+    ("pipeline.cli",),
+    # models: the building blocks, then what combines them; inference (predict) sits below the training engine,
+    # whose validation runs it
+    ("models", "models.device", "models.network", "models.depth", "models.assign", "models.decode", "models.nms",
+     "models.checkpoint", "models.data"),
+    ("models.losses", "models.variants", "models.info"),
+    ("models.predict",),
+    ("models.engine",),
+    ("models.train", "models.runtime"),
+    ("models.cli",),
+    ("stages",),
+)
+# Imports that run back up, each with why it is tolerated: none today, and the test keeps it so.
+KNOWN_BACK_ARROWS: set[tuple[str, str]] = set()
+
+
+def project_modules(root: Path = ROOT) -> dict[str, Path]:
+    """Every module under pipeline/, models/, stages/ by dotted name (a package by its ``__init__.py``)."""
+    out = {}
+    for top in ("pipeline", "models", "stages"):
+        for path in python_files(top, root):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    """module -> the project modules it imports (anywhere in the file, by ``import``, ``from`` or a module-name
+    string); ``from pipeline import depthbins`` imports the module ``pipeline.depthbins``."""
+    modules = project_modules(root)
+    graph = {}
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        wanted: set[str] = set()
+        skip = _docstrings(tree)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                wanted |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([node.module] if node.module else []))
+                # ``from a import b`` imports the module a.b where there is one, else the name b of module a
+                wanted |= {f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names}
+            elif isinstance(node, ast.Constant) and node.value in modules and id(node) not in skip:
+                wanted.add(node.value)   # a module kept by name (importlib.import_module, a command table)
+        found = set()
+        for target in wanted:
+            while target and target not in modules:   # a name imported from a module -> that module
+                target = target.rpartition(".")[0]
+            if target and target != name:
+                found.add(target)
+        graph[name] = found
+    return graph
+
+
+def unit_of(module: str) -> str:
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] != "stages" else "stages"
+
+
+def floor_of(module: str) -> int:
+    unit = unit_of(module)
+    for floor, units in enumerate(LAYERS):
+        if unit in units:
+            return floor
+    raise AssertionError(f"{module}: its unit {unit} is on no floor of tests/test_layering.py LAYERS; place it")
+
+
+def back_arrows(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
+    return {(a, b) for a, targets in graph.items() for b in targets if floor_of(b) > floor_of(a)}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One import loop per strongly connected component of more than one module (Tarjan's algorithm)."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_runs_back_up_a_floor():
+    graph = import_graph()
+    assert len(graph) > 100
+    arrows = back_arrows(graph)
+    new = sorted(arrows - KNOWN_BACK_ARROWS)
+    assert not new, "imports that run up a floor (tests/test_layering.py LAYERS):\n" + "\n".join(
+        f"{a} (floor {floor_of(a)}) -> {b} (floor {floor_of(b)})" for a, b in new)
+    assert not KNOWN_BACK_ARROWS - arrows, f"gone, drop from KNOWN_BACK_ARROWS: {sorted(KNOWN_BACK_ARROWS - arrows)}"
+
+
+def test_no_import_forms_a_loop():
+    loops = cycles(import_graph())
+    assert not loops, "modules that import each other, directly or round a loop:\n" + "\n".join(map(str, loops))
+
+
+def test_the_floor_checks_see_a_back_arrow_and_a_loop(tmp_path):
+    files = {"pipeline/__init__.py": "", "pipeline/core/errors.py": "from pipeline.curation import rules\n",
+             "pipeline/curation/__init__.py": "", "pipeline/curation/rules.py": "from . import split\n",
+             "pipeline/curation/split.py": "def f():\n    from pipeline.curation.rules import x\n",
+             "models/__init__.py": "", "stages/__init__.py": ""}
+    for rel, text in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    graph = import_graph(tmp_path)
+    assert back_arrows(graph) == {("pipeline.core.errors", "pipeline.curation.rules")}
+    assert cycles(graph) == [["pipeline.curation.rules", "pipeline.curation.split"]]

@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline import cli
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.sources.journal import JOURNAL_NAME
 from pipeline.sources.local import complete, use_local
 from pipeline.sources.manifest import MANIFEST_NAME, SCHEMA

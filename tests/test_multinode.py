@@ -7,7 +7,7 @@ within ``train.dist_timeout_s``; an interrupted two-node run resumes once every 
 writes it on its own node only: a shared or copied ``results/checkpoints/<variant>``), and gives the uninterrupted
 run's weights. docs/MULTINODE.md has the commands.
 
-OMP_NUM_THREADS=1 on every process: the thread count changes the rounding (models.engine.device.set_cpu_threads
+OMP_NUM_THREADS=1 on every process: the thread count changes the rounding (models.device.set_cpu_threads
 honours it), and two "nodes" on one machine must not each take all its cores.
 """
 
@@ -30,6 +30,7 @@ import yaml
 
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import make_tree
+from tests.stage_cmds import dvc_argv
 
 pytestmark = pytest.mark.slow   # each torchrun launch costs 10-25 s of start-up and training on 2 shared cores
 
@@ -72,13 +73,14 @@ def _free_port() -> int:
 
 
 def _torchrun(cwd: Path, *launcher: str) -> subprocess.Popen:
-    """``torchrun <launcher> -m stages.train --variant 2d_only`` in ``cwd``; stdout and stderr to ``cwd/run.log``."""
+    """``torchrun <launcher> -m stages.train <train@2d_only's arguments in dvc.yaml>`` in ``cwd``; stdout and stderr
+    to ``cwd/run.log``."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
     log = open(cwd / "run.log", "ab")
     try:
         return subprocess.Popen([sys.executable, "-m", "torch.distributed.run", *launcher, "-m", "stages.train",
-                                 "--variant", VARIANT], cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+                                 *dvc_argv(f"train@{VARIANT}")], cwd=cwd, env=env, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True)
     finally:
         log.close()
 

@@ -5,7 +5,7 @@ from typing import Optional
 
 import pytest
 
-from pipeline.params import ParamsError, check_keys, coerce, config_from_section, project_section
+from pipeline.core.params import ParamsError, check_keys, coerce, config_from_section, project_section
 
 
 @dataclass(frozen=True)

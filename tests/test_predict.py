@@ -146,7 +146,7 @@ def test_runtime_benchmark_reports_the_contract_fields_and_times_interpolation()
 def test_runtime_median_times_each_run_and_ignores_the_warm_up():
     import time
 
-    from models.engine.device import Timer
+    from models.device import Timer
     from models.runtime import _median_ms
 
     calls = []
@@ -163,7 +163,7 @@ def test_runtime_config_defaults_equal_params_yaml_and_are_strict():
     from dataclasses import asdict
 
     from models.runtime import RuntimeConfig
-    from pipeline.params import project_section
+    from pipeline.core.params import project_section
 
     section = project_section("runtime")
     assert asdict(RuntimeConfig.from_params(section)) == asdict(RuntimeConfig())
@@ -177,7 +177,7 @@ def test_runtime_config_defaults_equal_params_yaml_and_are_strict():
 def test_predict_config_defaults_equal_params_yaml_and_are_strict():
     from dataclasses import asdict
 
-    from pipeline.params import project_section
+    from pipeline.core.params import project_section
 
     predict, train = project_section("predict"), project_section("train")
     assert asdict(PredictConfig.from_params(predict, train)) == asdict(PredictConfig())
@@ -212,7 +212,7 @@ def test_a_checkpoint_loads_for_inference_with_its_ema_weights(tmp_path):
 
 
 def test_cuda_asked_for_without_cuda_is_one_clear_line(monkeypatch):
-    from models.engine.device import DeviceError, resolve_device
+    from models.device import DeviceError, resolve_device
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     with pytest.raises(DeviceError, match="no CUDA device") as info:

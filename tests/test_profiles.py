@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from models.train import TrainConfig
-from models.variants import load_variants
-from pipeline.profiles import apply_profile, deep_merge
+from models.engine.config import TrainConfig
+from pipeline.core.variants import load_variants
+from pipeline.core.profiles import apply_profile, deep_merge
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.shards.manifest import read_manifest
 from pipeline.shards.reader import (Sample, epoch_refs, index_split, iter_samples, read_ref, read_split_index,
                                     read_split_objects)

@@ -23,11 +23,12 @@ import pytest
 from pipeline.aot import image_key
 from pipeline.curation.decisions import apply_decisions, read_decisions
 from pipeline.curation.rules import fmt
-from pipeline.curation.tables import CURATED_OBJECTS, LABEL_FIXES, conform
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, project_section
+from pipeline.curation.schemas import CURATED_OBJECTS, LABEL_FIXES, conform
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, project_section
 from pipeline.review.page import DECISION_HEADER, ReviewOptions, build_page, read_audit, review_options
 from pipeline.review.queue import read_queue as read_suspects
+from tests.stage_cmds import dvc_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = Path("/usr/bin/chromium")
@@ -205,23 +206,24 @@ def test_defaults_are_the_params_file():
 def test_stage_writes_the_page_and_fails_cleanly(fx, tmp_path, monkeypatch, capsys):
     from pipeline.curation.rules import FixLabelsOptions
     from stages import review
-    work = tmp_path / "work"
+    work = tmp_path / "work"   # the inputs where dvc.yaml's review cmd names them
     decisions = FixLabelsOptions().decisions      # the stage reads params fix_labels.decisions (absent: the default)
-    for rel, src in ((review.AUDIT, fx["audit"]), (review.SUSPECTS, fx["suspects"]), (review.OBJECTS, fx["objects"]),
-                     (review.FRAMES, fx["frames"]), (decisions, fx["decisions"])):
+    for rel, src in (("data/curated/label_fixes.parquet", fx["audit"]), ("results/review/suspects.parquet", fx["suspects"]),
+                     ("data/interim/objects_fixed.parquet", fx["objects"]), ("data/interim/frames.parquet", fx["frames"]),
+                     (decisions, fx["decisions"])):
         (work / rel).parent.mkdir(parents=True, exist_ok=True)
         (work / rel).write_bytes(Path(src).read_bytes())
-    (work / review.RAW).parent.mkdir(parents=True, exist_ok=True)
-    fx["raw"].rename(work / review.RAW)
+    (work / "data/raw").parent.mkdir(parents=True, exist_ok=True)
+    fx["raw"].rename(work / "data/raw")
     (work / "params.yaml").write_text(f"review:\n  max_items: 4\nfix_labels:\n  decisions: {decisions}\n",
                                       encoding="utf-8")
     monkeypatch.chdir(work)
-    assert review.main([]) == 0
+    assert review.main(dvc_argv("review")) == 0
     assert "4 of 6 items (2 left out), 5 crops" in capsys.readouterr().out
-    assert (work / review.OUT / "index.html").is_file()
+    assert (work / "results/review/page" / "index.html").is_file()
     (work / "params.yaml").write_text(f"review:\n  max_items: -1\nfix_labels:\n  decisions: {decisions}\n",
                                       encoding="utf-8")
-    assert review.main([]) == 2
+    assert review.main(dvc_argv("review")) == 2
     assert "review: error: review.max_items" in capsys.readouterr().err
 
 

@@ -15,14 +15,14 @@ import pytest
 from boto3.s3.transfer import TransferConfig
 
 from pipeline import cli
-from pipeline.errors import AOTFormatError
-from pipeline.sources.download import download
+from pipeline.core.errors import AOTFormatError
+from pipeline.sources.s3.source import download
 from pipeline.sources.journal import JOURNAL_NAME, Journal
 from pipeline.sources.selection import RemoteObject, local_path, select_flights
 from pipeline.sources.verify import etag_matches, multipart_etag
-from pipeline.hashing import md5_file
+from pipeline.core.hashing import md5_file
 from pipeline.sources.manifest import MANIFEST_NAME
-from pipeline.sources.s3 import make_client
+from pipeline.sources.s3.client import make_client
 from tests.faultproxy import FaultProxy
 from tests.s3server import TEST_BUCKET, MotoServer, free_port, build_tiny_tree, make_public_bucket, tree_files, upload_tree
 

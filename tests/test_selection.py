@@ -8,7 +8,7 @@ import json
 import pytest
 
 from pipeline.aot.encounters import write_encounters
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.sources.selection import partial_image_names
 
 FLIGHT, OTHER = "a" * 32, "b" * 32

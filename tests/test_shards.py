@@ -14,14 +14,15 @@ import pyarrow.dataset as pads
 import pytest
 import webdataset as wds
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.shards import quarantine as q
-from pipeline.hashing import sha256_file
+from pipeline.core.hashing import sha256_file
 from pipeline.shards.manifest import read_manifest, verify_shards
 from pipeline.shards.records import build_split_records, read_curated, read_raw_paths
 from pipeline.shards.tarwriter import TarWriter, tar_size
 from pipeline.shards.writer import ShardOptions, plan_shards, shard_dataset, shard_metrics, write_split
 from tests.shard_tree import FLIGHT_A, FLIGHT_B, H, W, image_path, make_tree
+from tests.stage_cmds import dvc_argv
 
 SPLITS = ("train", "val", "test")
 OPTS = ShardOptions(samples_per_shard=4, bytes_per_shard=10**9, parquet_row_group_size=3)
@@ -217,11 +218,11 @@ def test_stage_strict_exits_2_with_one_line(tmp_path, monkeypatch, capsys):
     tree, _, _ = _quarantine_tree(tmp_path / "data")
     (tmp_path / "params.yaml").write_text("shard:\n  strict: true\n")
     monkeypatch.chdir(tmp_path)
-    assert stage.main([]) == 2
+    assert stage.main(dvc_argv("shard")) == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if "error" in line]  # (tqdm also writes)
     assert len(errors) == 1 and errors[0].startswith("shard: error:") and "strict" in errors[0]
     (tmp_path / "params.yaml").write_text("shard:\n  strict: false\n  samples_per_shard: 4\n")
-    assert stage.main([]) == 0
+    assert stage.main(dvc_argv("shard")) == 0
     metrics = json.loads((tmp_path / "results/metrics/shard.json").read_text())
     assert metrics["total"]["quarantined"] == 2 and metrics["total"]["samples"] == 23
 
@@ -313,7 +314,7 @@ def test_hashes_taken_while_writing_match_the_files(sharded):
 
 
 def test_shard_options_are_strict_and_equal_params_yaml():
-    from pipeline.params import ParamsError, project_section
+    from pipeline.core.params import ParamsError, project_section
 
     assert ShardOptions.from_params(project_section("shard")) == ShardOptions()
     with pytest.raises(ParamsError, match="worker"):

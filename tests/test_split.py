@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.curation.split import SPLITS, assign_splits, split_sizes, write_splits_csv
-from pipeline.curation.tables import CURATED_OBJECTS, FRAMES
-from pipeline.errors import AOTFormatError
+from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES
+from pipeline.core.errors import AOTFormatError
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -125,6 +125,7 @@ def test_pinned_refuses_a_list_that_splits_one_flight_id(tmp_path: Path):
 
 
 def test_stages_twice_give_byte_identical_outputs(tmp_path: Path):
+    from tests.stage_cmds import dvc_argv
     from tests.test_ingest import FA, FB, T0, make_flight, write_tree
 
     work = tmp_path / "work"
@@ -139,8 +140,8 @@ def test_stages_twice_give_byte_identical_outputs(tmp_path: Path):
 
     def run() -> dict[str, str]:
         for stage in ("ingest", "fix_labels", "subsample", "split"):
-            subprocess.run([sys.executable, "-m", f"stages.{stage}"], cwd=work, env=env, check=True,
-                           capture_output=True)
+            subprocess.run([sys.executable, "-m", f"stages.{stage}", *dvc_argv(stage)], cwd=work, env=env,
+                           check=True, capture_output=True)
         return {str(p.relative_to(work)): hashlib.sha256(p.read_bytes()).hexdigest()
                 for d in ("data/interim", "data/curated") for p in sorted((work / d).iterdir())}
 

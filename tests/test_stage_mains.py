@@ -14,10 +14,11 @@ import yaml
 
 from pipeline.curation.split import SplitOptions, split_options
 from pipeline.curation.subsample import SubsampleOptions, subsample_options
-from pipeline.params import ParamsError, project_section
+from pipeline.core.params import ParamsError, project_section
 from pipeline.sources.manifest import write_manifest
 from tests.accounting import check_curation_accounting
 from tests.test_ingest import FA, FB, T0, make_flight, write_tree
+from tests.stage_cmds import dvc_argv
 
 REPO = Path(__file__).resolve().parents[1]
 FC = "c" * 32
@@ -61,7 +62,7 @@ def run_curation() -> None:
     from stages import fix_labels, ingest, split, subsample
 
     for stage in (ingest, fix_labels, subsample, split):
-        assert stage.main([]) == 0, stage.__name__
+        assert stage.main(dvc_argv(stage.__name__.split('.')[-1])) == 0, stage.__name__
 
 
 def test_curation_mains_account_for_every_record(work: Path):
@@ -96,13 +97,13 @@ def test_shard_and_histograms_mains_count_quarantined_frames(work: Path, capsys)
     from stages import histograms, shard
 
     run_curation()
-    assert shard.main([]) == 0  # no images were written: every curated frame is quarantined, none lost
+    assert shard.main(dvc_argv("shard")) == 0  # no images were written: every curated frame is quarantined, none lost
     counts = check_curation_accounting(work)
     assert counts["samples"] == 0 and counts["quarantined"] == counts["curated_frames"] > 0
-    assert histograms.main([]) == 2  # no download manifest: one clear line, naming it
+    assert histograms.main(dvc_argv("histograms")) == 2  # no download manifest: one clear line, naming it
     assert "data/raw/manifest.parquet" in capsys.readouterr().err
     write_manifest(work / "data/raw/manifest.parquet", [])
-    assert histograms.main([]) == 0
+    assert histograms.main(dvc_argv("histograms")) == 0
     sheet = (work / "results/datasheet.md").read_text()
     assert "## Flights recorded by several cameras" in sheet and "## Placeholder boxes per distance bin" in sheet
 
@@ -113,7 +114,7 @@ def test_a_typo_in_a_curation_section_is_refused(work: Path, capsys):
     params = yaml.safe_load((work / "params.yaml").read_text())
     params["fix_labels"]["glitch_rate_mp"] = 300
     (work / "params.yaml").write_text(yaml.safe_dump(params))
-    assert fix_labels.main([]) == 2   # one line naming the file, the section and the key; no traceback
+    assert fix_labels.main(dvc_argv("fix_labels")) == 2   # one line naming the file, the section and the key; no traceback
     err = capsys.readouterr().err
     assert err.startswith("fix_labels: error: ") and "glitch_rate_mp" in err and err.count("\n") == 1
 

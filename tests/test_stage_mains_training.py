@@ -12,6 +12,7 @@ import yaml
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.model_fixtures import one_torch_thread  # noqa: F401
 from tests.shard_tree import make_tree
+from tests.stage_cmds import dvc_argv
 
 TINY_TRAIN = {"input_size": 64, "epochs": 2, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
               "device": "cpu"}
@@ -48,18 +49,18 @@ def project(tmp_path, shards, monkeypatch):
     shutil.copytree(shards[1], tmp_path / "data" / "curated")
     monkeypatch.chdir(tmp_path)
     # the stages take every core; tiny tensors on shared cores run far faster on one thread
-    import models.engine.device
+    import models.device
     import models.train
 
     monkeypatch.setattr(models.train, "set_threads", lambda world=None: 1)
-    monkeypatch.setattr(models.engine.device, "set_cpu_threads", lambda local_world_size=1: 1)
+    monkeypatch.setattr(models.device, "set_cpu_threads", lambda local_world_size=1: 1)
     return params
 
 
 def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
     from stages import predict, runtime, train
 
-    assert train.main(["--variant", "2d_only"]) == 0
+    assert train.main(dvc_argv("train@2d_only")) == 0
     ckpt = Path("results/checkpoints/2d_only/last.pt")
     summary = json.loads(Path("results/checkpoints/2d_only/train_summary.json").read_text())
     assert ckpt.exists() and summary["epochs_done"] == 2 and summary["iters_per_epoch"] == 4  # 15 frames / 4
@@ -73,14 +74,15 @@ def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
     assert lr[0] == "step\tlr" and [r.split("\t")[0] for r in lr[1:]] == ["1", "2"]
     assert (curves / "plots/metrics/val/map50.tsv").read_text().count("\n") == 3
 
-    assert predict.main(["--variant", "2d_only"]) == 0
+    assert predict.main(dvc_argv("predict@2d_only")) == 0
     from pipeline.predictions import read_predictions
 
     for split in ("val", "test"):
         table = read_predictions(Path(f"results/predictions/2d_only/{split}.parquet"))
         assert table.num_rows == 5 * 3   # 5 frames a split, max_detections 3 at threshold 0
 
-    assert runtime.main(["--variant", "2d_only", "--name", "row_2d", "--interpolation", "none"]) == 0
+    # the 2d_only row, under another name (--name, --out given again override the cmd's)
+    assert runtime.main(dvc_argv("runtime@2d_only", "--name", "row_2d", "--out", "results/runtime/row_2d.json")) == 0
     result = json.loads(Path("results/runtime/row_2d.json").read_text())
     assert result["name"] == "row_2d" and result["variant"] == "2d_only"
     assert result["precision"] == "fp32" and result["runs"] == 2 and result["input_size"] == 64
@@ -93,28 +95,28 @@ def test_mains_refuse_bad_params_and_missing_inputs_in_one_line(project, capsys,
     from stages import predict, runtime, train
 
     bad = _params(tmp_path, no_aug_epochs=1.5)
-    assert train.main(["--variant", "2d_only", "--params", str(bad)]) == 2
+    assert train.main(dvc_argv("train@2d_only", "--params", str(bad))) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "train.no_aug_epochs: expected int, got 1.5" in err
 
-    assert predict.main(["--variant", "2d_only"]) == 2
+    assert predict.main(dvc_argv("predict@2d_only")) == 2
     err = capsys.readouterr().err.strip()
     assert "results/checkpoints/2d_only/last.pt: no checkpoint" in err and err.count("\n") == 0
-    assert runtime.main(["--variant", "2d_only"]) == 2
+    assert runtime.main(dvc_argv("runtime@2d_only")) == 2
     assert "no checkpoint" in capsys.readouterr().err
 
     cuda = _params(tmp_path, device="cuda")
     import torch
 
     if not torch.cuda.is_available():
-        assert train.main(["--variant", "2d_only", "--params", str(cuda)]) == 2
+        assert train.main(dvc_argv("train@2d_only", "--params", str(cuda))) == 2
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and "no CUDA device" in err
 
 
 def test_a_changed_train_manifest_with_the_same_samples_starts_over(project, capsys):
     from models.train import train_variant
-    from models.variants import get_variant
+    from pipeline.core.variants import get_variant
 
     variant = get_variant("2d_only", "params.yaml")
     shards, out = Path("data/shards/train"), Path("results/checkpoints/2d_only")
@@ -134,12 +136,12 @@ def test_a_changed_train_manifest_with_the_same_samples_starts_over(project, cap
 
 
 def test_a_depth_variant_fingerprints_its_init_checkpoint_and_codec(project):
-    from models.train import input_fingerprint
-    from models.variants import get_variant
+    from models.engine.identity import input_fingerprint
+    from pipeline.core.variants import get_variant
 
     from stages import train
 
-    assert train.main(["--variant", "2d_only"]) == 0
+    assert train.main(dvc_argv("train@2d_only")) == 0
     variant = get_variant("sigmoid_sl1", "params.yaml")
     fp = input_fingerprint(variant, "data/shards/train", None)
     assert fp["depth"] == variant.depth and len(fp["init_sha256"]) == 64 and len(fp["train_manifest_sha256"]) == 64
@@ -154,5 +156,6 @@ def test_dvc_runs_training_through_the_train_launcher():
     params = yaml.safe_load((root / "params.yaml").read_text())
     assert params["train"]["launcher"] == "python"   # one process by default
     stage = Repo(str(root)).stage.collect("train@2d_only")[0]
-    assert stage.cmd == "python -m stages.train --variant 2d_only"
+    assert stage.cmd == ("python -m stages.train --variant 2d_only --shards data/shards/train --curated data/curated "
+                         "--checkpoints results/checkpoints/2d_only --curves results/curves/2d_only")
     assert "train" in {p for dep in stage.deps if hasattr(dep, "params") for p in (dep.params or [])}

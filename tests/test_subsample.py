@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.curation.subsample import subsample
-from pipeline.curation.tables import CURATED_OBJECTS, FRAMES
+from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES
 
 
 def tables(flights: dict[str, list[int]]):

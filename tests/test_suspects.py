@@ -9,8 +9,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, project_section
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, project_section
 from pipeline.predictions import SCHEMA as PRED_SCHEMA
 from pipeline.predictions import write_predictions
 from pipeline.review import physics

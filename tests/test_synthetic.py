@@ -435,7 +435,7 @@ def test_download_stage_runs_the_synthetic_source_and_names_unknown_sources(tmp_
 def test_params_yaml_synthetic_section_matches_generate():
     import inspect
 
-    from pipeline.params import section
+    from pipeline.core.params import section
 
     synth = section("download", Path(__file__).resolve().parents[1] / "params.yaml")["synthetic"]
     signature = inspect.signature(generate).parameters

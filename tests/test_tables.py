@@ -9,11 +9,12 @@ import re
 
 import pytest
 
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, project_section
-from pipeline.report import render_report
-from pipeline.tables import (TableInputs, build_tables, check_runtime_files, results_table, runtime_rows,
-                             runtime_table, to_csv, to_latex, to_markdown)
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, project_section
+from pipeline.reporting.paper_tables import TableInputs, build_tables, results_table
+from pipeline.reporting.render import to_csv, to_latex, to_markdown
+from pipeline.reporting.report import ReportInputs, render_report
+from pipeline.reporting.runtime_table import check_runtime_files, runtime_rows, runtime_table
 from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 
 # The body rows of the paper's tables (tables/00_results.tex, 01_results_interpolation.tex, 02_performance.tex).
@@ -180,8 +181,9 @@ def test_report_gathers_tables_figures_datasheet_without_absolute_paths():
     tables = build_tables(inputs)
     params = {"download": {"source": "synthetic", "synthetic": {"seed": 7, "parts": ["part1"], "flights": 4,
                                                                 "seconds": 30}}}
-    report = render_report(tables, inputs.metrics, inputs.runtime, params, ["figures/02_depth_histograms.png"],
-                           "# Datasheet\n\n| split | frames |\n|---|---|\n| test | 10 |\n")
+    report = render_report(ReportInputs(tables=tables, metrics=inputs.metrics, runtime=inputs.runtime, params=params,
+                                        figures=["figures/02_depth_histograms.png"],
+                                        datasheet="# Datasheet\n\n| split | frames |\n|---|---|\n| test | 10 |\n"))
     assert "synthetic AOT-format tree (seed 7" in report
     assert "![02_depth_histograms](figures/02_depth_histograms.png)" in report
     assert "## Datasheet\n" in report and "### Datasheet" in report and "| test | 10 |" in report
@@ -195,7 +197,8 @@ def test_report_sets_each_depth_model_against_the_constant_predictor():
     metrics = dict(inputs.metrics)
     metrics["sigmoid_sl1"] = {**metrics["sigmoid_sl1"], "male": 30.0, "male_constant": 120.0,
                               "constant_range_m": 310.0, "male_pairs": 40}
-    report = render_report(build_tables(inputs), metrics, inputs.runtime, {}, [], None)
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+                                        params={}))
     assert "| sigmoid_sl1 | 30.0 m | 120.0 m (310 m) | 0.25 | 40 | `results/metrics/sigmoid_sl1.json` |" in report
     # variants without a constant baseline in their metrics are not listed
     assert "| direct_sl1 | 52.7 m | " not in report
@@ -215,7 +218,8 @@ def test_report_breaks_the_2d_map_down_by_class_and_shares_a_frozen_detectors_ro
     metrics["ordinal"] = {**metrics["ordinal"], "map": 0.15, "map50": 0.3, "map_class_agnostic": 0.21,
                           "map50_class_agnostic": 0.45, "map_by_class": {**by_class, "Airplane": {
                               "ap": 0.033, "ap50": 0.02, "truths": 107, "detections": 99}}}
-    report = render_report(build_tables(inputs), metrics, inputs.runtime, {}, [], None)
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+                                        params={}))
     section = report[report.index("## 2D detection by class"):report.index("## Seed variance")]
     assert "| variants | mAP / mAP@.5 | class-agnostic | Airplane (107) | Helicopter (291) |" in section
     assert "| 2d_only and 2 more | 13.3 / 28.9 | 20.0 / 44.8 | 0.0 / 0.0 | 26.7 / 57.8 |" in section
@@ -223,12 +227,13 @@ def test_report_breaks_the_2d_map_down_by_class_and_shares_a_frozen_detectors_ro
     assert "| true class | Airplane | Helicopter | missed |" in section
     assert "| Airplane | 0 | 79 | 28 |" in section and "IoU >= 0.5" in section
     # without per-class metrics (an older run) the section says so instead of failing
-    bare = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None)
+    bare = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+                                      params={}))
     assert "(no variant evaluated with per-class AP)" in bare
 
 
 def test_intervals_in_markdown_csv_and_the_optional_pm_latex():
-    from pipeline.tables import Cell
+    from pipeline.reporting.table import Cell
 
     cell = Cell(0.5, "percent", lo=0.45, hi=0.57)
     assert cell.latex() == r"\SI{50.0}{\percent}" and cell.latex(pm=True) == r"\SI{50.0 \pm 6.0}{\percent}"
@@ -247,7 +252,8 @@ def test_intervals_in_markdown_csv_and_the_optional_pm_latex():
 
 
 def test_provenance_from_the_keys_that_exist():
-    from pipeline.report import describe_runtime, describe_source
+    from pipeline.reporting.report import describe_source
+    from pipeline.reporting.runtime_table import where_measured
 
     s3 = {"download": {"source": "s3", "s3": {"bucket": "b", "parts": ["part1"], "profile": None}}}
     assert "anonymous requests" in describe_source(s3)
@@ -257,8 +263,8 @@ def test_provenance_from_the_keys_that_exist():
     assert describe_source(local) == "a local AOT copy (root aot): part1"
     local["download"]["local"]["root"] = None
     assert "at download.out (data/raw)" in describe_source(local)
-    lines = describe_runtime({"2d_only": {"variant": "2d_only", "device": "cpu", "machine": "box", "threads": 2},
-                              "old": {"device": "cuda"}})
+    lines = where_measured({"2d_only": {"variant": "2d_only", "device": "cpu", "machine": "box", "threads": 2},
+                            "old": {"device": "cuda"}})
     assert "| 2d_only | 2d_only | cpu | -- | -- | box | 2 | -- |" in lines[2]
     assert lines[3].startswith("| old | -- | cuda |")
 
@@ -331,7 +337,8 @@ def test_report_names_the_split_the_bootstrap_resamples(split):
     metrics = {k: {**v, "split": split} for k, v in inputs.metrics.items()}
     boot = {v: {"seed": 0, "samples": 5, "flights": ["a", "b"], "split": split, "values": {}}
             for v in ("sigmoid_sl1", "ordinal")}
-    report = render_report(build_tables(inputs), metrics, inputs.runtime, {}, [], None, bootstrap=boot)
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+                                        params={}, bootstrap=boot))
     assert f"a bootstrap over {split} flights, 5 resamples of 2 {split} flights (seed 0)" in report
     other = "test" if split == "val" else "val"
     assert f"{other} flights" not in report
@@ -339,7 +346,7 @@ def test_report_names_the_split_the_bootstrap_resamples(split):
 
 def test_report_shows_the_learning_curve_and_every_variants_last_epoch(tmp_path):
     from models.engine.curves import write_curves
-    from pipeline.curves import read_curves
+    from pipeline.reporting.curves import read_curves
 
     epoch = {"total": 3.0, "iou": 1.0, "obj": 1.0, "cls": 1.0, "l1": 0.0, "de": 0.0, "lr": 1e-3}
     write_curves(tmp_path / "2d_only", [{**epoch, "epoch": e, "val": {"map": 0.01 * e, "map50": 0.02 * e,
@@ -350,7 +357,8 @@ def test_report_shows_the_learning_curve_and_every_variants_last_epoch(tmp_path)
     curves = read_curves(tmp_path, ["2d_only", "sigmoid_sl1", "cls_ce"])
     assert set(curves) == {"2d_only", "sigmoid_sl1"} and curves["2d_only"]["val/map"] == [(1, 0.01), (2, 0.02)]
     inputs = _paper_inputs()
-    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None, curves=curves)
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+                                        params={}, curves=curves))
     assert "| 1 | 3.000 | 1.00e-03 | 1.0 % | 2.0 % | -- | -- |" in report    # 2d_only's learning curve
     assert "| 2 | 3.000 | 1.00e-03 | 2.0 % | 4.0 % | -- | -- |" in report
     assert "| sigmoid_sl1 | 1 | 3.000 | 5.0 % | 25.0 % | 80.0 m |" in report
@@ -358,7 +366,7 @@ def test_report_shows_the_learning_curve_and_every_variants_last_epoch(tmp_path)
 
 
 def test_a_curve_file_that_is_not_dvclives_is_refused_naming_it(tmp_path):
-    from pipeline.curves import read_curve
+    from pipeline.reporting.curves import read_curve
 
     bad = tmp_path / "map.tsv"
     bad.write_text("epoch,map\n1,0.1\n")
@@ -378,36 +386,38 @@ def test_report_shows_the_seed_record_beside_this_run():
     metrics = {**inputs.metrics, "sigmoid_sl1": {**inputs.metrics["sigmoid_sl1"], "map": 0.10, "fitness": 0.30,
                                                  "male": 50.0}}
     params = {"train": {"seed": 0}}
-    report = render_report(build_tables(inputs), metrics, inputs.runtime, params, [], None,
-                           seeds=_seed_record(), seeds_source="bench/records/seeds.json")
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+                                        params=params, seeds=_seed_record(), seeds_source="bench/records/seeds.json"))
     assert "## Seed variance" in report and "measured on: a 2-core test box" in report
     assert ("| sigmoid_sl1 | 10.0 % | 12.0 +- 2.0 % (10.0, 14.0, 12.0) | 30.0 % | 25.0 +- 5.0 % (30.0, 20.0, 25.0) "
             "| 50.0 m | 96.7 +- 50.3 m (50.0, 150.0, 90.0) | 2 of 3 |") in report
     assert "stale" not in report
     # this run's seed no longer agrees with the record: said, not hidden
     metrics["sigmoid_sl1"]["map"] = 0.11
-    report = render_report(build_tables(inputs), metrics, inputs.runtime, params, [], None,
-                           seeds=_seed_record(), seeds_source="bench/records/seeds.json")
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+                                        params=params, seeds=_seed_record(), seeds_source="bench/records/seeds.json"))
     assert "**The record is stale**" in report and "sigmoid_sl1 map" in report
 
 
 def test_a_seed_record_of_another_profile_is_not_set_beside_this_run():
     inputs = _paper_inputs()
-    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {"profile": "paper"}, [], None,
-                           seeds=_seed_record(), seeds_source="bench/records/seeds.json")
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+                                        params={"profile": "paper"}, seeds=_seed_record(),
+                                        seeds_source="bench/records/seeds.json"))
     assert "is a record of the profile default, not of this run's (paper)" in report
     assert "| sigmoid_sl1 | " not in report.split("## Seed variance")[1].split("## ")[0]
-    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None)
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+                                        params={}))
     assert "(no seed record: params.yaml `tables.seeds_record` is null)" in report
     study = {**_seed_record(), "overrides": {"train.epochs": 8}}
-    report = render_report(build_tables(inputs), inputs.metrics, inputs.runtime, {}, [], None,
-                           seeds=study, seeds_source="/tmp/epochs8.json")
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+                                        params={}, seeds=study, seeds_source="/tmp/epochs8.json"))
     assert "is a study of other settings (train.epochs=8), not of this run's" in report
     assert "| sigmoid_sl1 | " not in report.split("## Seed variance")[1].split("## ")[0]
 
 
 def test_an_unreadable_seed_record_is_an_error_naming_it(tmp_path):
-    from pipeline.seeds import load_seed_record
+    from pipeline.reporting.seeds import load_seed_record
 
     assert load_seed_record(None) is None
     with pytest.raises(AOTFormatError, match="missing.json.*tables.seeds_record"):

@@ -29,7 +29,7 @@ from torch import Tensor
 
 from models.depth import bins, encodings, losses, ordinal
 from pipeline import depthbins
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 KINDS = ("regression", "classification", "ordinal")
 REGRESSION_LOSSES = tuple(losses.LOSSES)                    # sl1, mse, berhu

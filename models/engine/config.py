@@ -1,4 +1,5 @@
-"""``TrainConfig``: params.yaml ``train`` read strictly (pipeline.params); code defaults equal params.yaml's."""
+"""``TrainConfig``: params.yaml ``train`` read strictly (pipeline.core.params); code defaults equal params.yaml's. Which of
+its settings a checkpoint must match to be resumed: models.engine.identity."""
 
 from __future__ import annotations
 
@@ -7,15 +8,9 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from models.data import RESIZE_MODES, AugmentConfig
-from models.engine.device import PRECISIONS
+from models.device import PRECISIONS
 from models.engine.schedule import TRAINABLE
-from pipeline.params import ParamsError, config_from_section
-
-# Settings that decide where and how fast a run goes, not what it computes: a checkpoint resumes across them
-# (another device, more workers, another launcher). Precision stays in the fingerprint: it changes the numbers.
-# Validation only reads the weights: it changes no update (tested), so a checkpoint resumes across it too.
-NOT_FINGERPRINTED = ("device", "workers", "launcher", "dist_timeout_s", "val_split", "val_every")
-
+from pipeline.core.params import ParamsError, config_from_section
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -70,10 +65,3 @@ def _values(cfg: TrainConfig) -> str:
     d = asdict(cfg)
     return ", ".join(f"{k}={d[k]!r}" for k in ("input_size", "epochs", "batch", "workers", "no_aug_epochs",
                                                  "trainable", "resize", "precision"))
-
-
-def fingerprinted(cfg: TrainConfig) -> dict[str, Any]:
-    d = asdict(cfg)
-    for k in NOT_FINGERPRINTED:
-        d.pop(k)
-    return d

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 # The paper's order (figure 2 and the detector's class indices).
 CLASSES = ("Airborne", "Airplane", "Bird", "Drone", "Flock", "Helicopter")

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 MAX_RANGE_M = 700.0
 MAX_GAP = 3

@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from typing import NamedTuple
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 BUCKET = "airborne-obj-detection-challenge-training"
 PARTS = ("part1", "part2", "part3")

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import orjson
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 CHUNK_BYTES = 8 << 20
 BATCH_BYTES = 8 << 20

@@ -32,8 +32,8 @@ import pyarrow as pa
 from pipeline.aot.classes import CLASSES
 from pipeline.aot.layout import FLIGHT_ID_RE, PART_RE
 from pipeline.curation.rules import NULL, RULE_BY_NAME, fmt, fmt_box
-from pipeline.curation.tables import LABEL_FIXES, conform
-from pipeline.errors import AOTFormatError
+from pipeline.curation.schemas import LABEL_FIXES, conform
+from pipeline.core.errors import AOTFormatError
 
 COLUMNS = ("part", "flight_id", "frame", "object_id", "action", "rule", "value", "reason", "reviewer")
 ACTIONS = ("accept", "reject", "remove_range", "set_range", "set_class", "set_box", "drop_object")

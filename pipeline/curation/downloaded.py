@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.aot.layout import IMAGE_KEY_RE
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.sources.manifest import read_manifest
 
 Downloaded = dict[tuple[str, str], np.ndarray]  # (part, flight_id) -> sorted int64 times of its fetched images

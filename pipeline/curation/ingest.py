@@ -41,10 +41,10 @@ from pipeline.aot.stream import BATCH_BYTES, Batch, FlightEntry, index_groundtru
 from pipeline.curation.columnar import read_flight
 from pipeline.curation.downloaded import Downloaded, downloaded_images
 from pipeline.curation.ranges import track_ranges, track_ranges_of_records
-from pipeline.curation.tables import FRAMES, OBJECTS, RANGES, REJECTS, ParquetSink, write_table
+from pipeline.curation.schemas import FRAMES, OBJECTS, RANGES, REJECTS, ParquetSink, write_table
 from pipeline.curation.validate import FlightRecords, RecordProblem, check_entity
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, config_from_section
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, config_from_section
 
 FRAMES_FILE, OBJECTS_FILE, REJECTS_FILE = "frames.parquet", "objects.parquet", "rejects.parquet"
 RANGES_FILE = "ranges.parquet"  # the full range tracks (pipeline.curation.ranges), beside the objects

@@ -20,8 +20,8 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.curation.tables import RANGES, conform
-from pipeline.errors import AOTFormatError
+from pipeline.curation.schemas import RANGES, conform
+from pipeline.core.errors import AOTFormatError
 
 KEYS = ("part", "flight_id", "object_id")
 

@@ -36,8 +36,8 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pipeline.curation.tables import CURATED_OBJECTS, LABEL_FIXES, conform
-from pipeline.params import ParamsError, config_from_section
+from pipeline.curation.schemas import CURATED_OBJECTS, LABEL_FIXES, conform
+from pipeline.core.params import ParamsError, config_from_section
 
 
 @dataclass(frozen=True)

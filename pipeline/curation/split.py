@@ -30,8 +30,8 @@ import pyarrow as pa
 from pipeline.aot import CLASSES
 from pipeline.curation.divergence import js_score
 from pipeline.depthbins import NUM_CLASSES, bin_index
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, config_from_section
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, config_from_section
 
 SPLITS = ("train", "val", "test")
 Flight = tuple[str, str]

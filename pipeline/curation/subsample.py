@@ -16,7 +16,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pipeline.params import ParamsError, config_from_section
+from pipeline.core.params import ParamsError, config_from_section
 
 
 @dataclass(frozen=True)

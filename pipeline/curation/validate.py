@@ -24,8 +24,8 @@ import pyarrow as pa
 
 from pipeline.aot import class_from_id
 from pipeline.aot.encounters import in_spans
-from pipeline.curation.tables import FRAMES, OBJECTS
-from pipeline.errors import AOTFormatError
+from pipeline.curation.schemas import FRAMES, OBJECTS
+from pipeline.core.errors import AOTFormatError
 
 ABOVE_HORIZON_VALUES = (-1, 0, 1)
 _CLASS_OF: dict[str, str] = {}  # object id -> class, memoised (a file has few distinct ids)

@@ -17,7 +17,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.export.split_tables import CATEGORY_IDS, CATEGORY_NAMES, image_id_map
 from pipeline.predictions import to_table, validate
 

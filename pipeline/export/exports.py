@@ -11,12 +11,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.export.coco import write_coco
 from pipeline.export.images import IMAGE_MODES, check_mode
 from pipeline.export.split_tables import SPLITS, load_split_tables, quarantined_frames
 from pipeline.export.yolo import write_yolo
-from pipeline.params import ParamsError, config_from_section
+from pipeline.core.params import ParamsError, config_from_section
 
 WRITERS = {"coco": write_coco, "yolo": write_yolo}
 FORMATS = tuple(WRITERS)

@@ -9,7 +9,7 @@ import os
 import shutil
 from pathlib import Path
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 IMAGE_MODES = ("none", "link", "copy")
 

@@ -22,8 +22,8 @@ import pyarrow.parquet as pq
 
 from pipeline.aot.classes import CLASS_INDEX, CLASSES
 from pipeline.aot.layout import sample_key
-from pipeline.curation.tables import CURATED_OBJECTS, FRAMES
-from pipeline.errors import AOTFormatError
+from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.groundtruth import read_split_flights
 
 SPLITS = ("train", "val", "test")

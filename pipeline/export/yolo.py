@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.aot.classes import CLASSES
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.export.images import clear, place_image
 from pipeline.export.split_tables import SPLITS, YOLO_CLASS, SplitTables, image_file_name
 

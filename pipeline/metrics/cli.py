@@ -120,11 +120,11 @@ def format_report(res: dict, predictions: str, frames_note: str = "") -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from pipeline.errors import AOTFormatError
+    from pipeline.core.errors import AOTFormatError
     from pipeline.metrics.config import evaluate_config
-    from pipeline.metrics.registry import is_2d_only
+    from pipeline.core.variants import is_2d_only
     from pipeline.metrics.stage import dumps, evaluation_json, load_inputs, main_evaluation, predictions_path
-    from pipeline.params import ParamsError, load_params
+    from pipeline.core.params import ParamsError, load_params
 
     try:
         params = load_params(args.params)

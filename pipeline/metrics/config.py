@@ -1,4 +1,4 @@
-"""The ``evaluate`` params section, read strictly (``pipeline.params``): unknown keys refused, numbers checked,
+"""The ``evaluate`` params section, read strictly (``pipeline.core.params``): unknown keys refused, numbers checked,
 the metric grids validated. The defaults equal params.yaml's (a test compares them)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.metrics.evaluate import MATCHINGS
 from pipeline.metrics.fitness import tc_grid
-from pipeline.params import ParamsError, config_from_section
+from pipeline.core.params import ParamsError, config_from_section
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 
 from pipeline.aot.classes import CLASS_INDEX
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.groundtruth import GroundTruth
 
 

@@ -10,7 +10,7 @@ import pyarrow as pa
 
 from pipeline.aot.classes import CLASSES
 from pipeline.depthbins import LABELS
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.ap import ap_inputs, average_precision, mean_ap
 from pipeline.metrics.bootstrap import Bootstrap, run_bootstrap
 from pipeline.metrics.coco import coco_map

@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 
 from pipeline.aot.classes import CLASS_INDEX
 from pipeline.aot.layout import sample_key
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 FRAME_COLUMNS = ("part", "flight_id", "frame", "width", "height")
 OBJECT_COLUMNS = ("part", "flight_id", "frame", "class", "x", "y", "w", "h", "range_m")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.groundtruth import GroundTruth, load_groundtruth
 from pipeline.shards.manifest import read_manifest
 

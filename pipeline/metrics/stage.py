@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.by_class import class_breakdown
 from pipeline.metrics.config import EvaluateConfig
 from pipeline.metrics.detections import detections_from_table
@@ -30,7 +30,7 @@ from pipeline.metrics.evaluate import MATCHINGS, Evaluation, run_evaluation
 from pipeline.metrics.groundtruth import GroundTruth, load_groundtruth
 from pipeline.metrics.predicted import predicted_groundtruth
 from pipeline.metrics.male import male
-from pipeline.plots import write_plots
+from pipeline.metrics.plots import write_plots
 from pipeline.predictions import read_predictions
 from pipeline.shards.manifest import read_manifest
 

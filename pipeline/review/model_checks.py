@@ -27,7 +27,7 @@ import numpy as np
 import polars as pl
 
 from pipeline.aot.classes import CLASS_INDEX, CLASSES
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.matching import pair_iou
 from pipeline.predictions import read_predictions
 from pipeline.review.physics import CHECK_COLUMNS, CHECK_SCHEMA, Labels, frame_key

@@ -29,8 +29,8 @@ import polars as pl
 from pipeline.aot import image_key
 from pipeline.curation.audit import _crop
 from pipeline.curation.rules import RULE_BY_NAME
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, config_from_section
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, config_from_section
 
 DECISION_HEADER = ("part", "flight_id", "frame", "object_id", "action", "rule", "value", "reason", "reviewer")
 AUDIT_COLUMNS = ("part", "flight_id", "frame", "object_id", "class", "rule", "action", "field", "before", "after")

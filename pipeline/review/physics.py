@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 import polars as pl
 
 from pipeline.aot.classes import CLASSES
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 AOT_HFOV_DEG = 67.8          # AOT's camera: 2448 px over 67.8 degrees (docs/AOT.md)
 TRACK = ["part", "flight_id", "object_id"]

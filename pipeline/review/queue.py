@@ -8,7 +8,7 @@ from pathlib import Path
 import polars as pl
 import pyarrow as pa
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 SUSPECTS = pa.schema([
     ("rank", pa.int64()), ("part", pa.string()), ("flight_id", pa.string()), ("frame", pa.int64()),

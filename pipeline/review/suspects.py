@@ -21,8 +21,8 @@ from typing import Any
 
 import polars as pl
 
-from pipeline.curation.tables import write_table
-from pipeline.params import ParamsError, check_keys, config_from_section
+from pipeline.curation.schemas import write_table
+from pipeline.core.params import ParamsError, check_keys, config_from_section
 from pipeline.review.model_checks import ModelOptions, depth_disagrees, detector_disagrees, read_variant_predictions
 from pipeline.review.queue import SUSPECTS
 from pipeline.review.physics import PHYSICS_CHECKS, SUSPECT_COLUMNS, Labels, PhysicsOptions, with_names
@@ -86,7 +86,7 @@ def model_suspects(labels: Labels, predictions_root: str | Path, variants: Mappi
                    opts: ModelOptions, *, file: str = "params.yaml") -> pl.DataFrame:
     """The model-assisted rows: cleanlab on ``opts.detector_variant``'s detections, depth on every depth variant.
     Every variant of the registry must have its predictions folder (a missing one is an AOTFormatError)."""
-    from pipeline.metrics.registry import is_2d_only
+    from pipeline.core.variants import is_2d_only
 
     if opts.detector_variant not in variants:
         raise ParamsError(f"{file}: suspects.detector_variant {opts.detector_variant!r} is not a variant "

@@ -10,8 +10,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import AOTFormatError
-from pipeline.hashing import sha256_file
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.hashing import sha256_file
 
 MANIFEST_NAME = "manifest.json"
 FORMAT_VERSION = 1

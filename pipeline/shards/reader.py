@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import polars as pl
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.shards.manifest import read_manifest
 from pipeline.shards.parquet import SCHEMA
 

@@ -16,7 +16,7 @@ from typing import Any
 import polars as pl
 
 from pipeline.aot.layout import parse_image_key, sample_key, validate_flight_id, validate_part
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 SPLITS = ("train", "val", "test")
 FRAME_COLUMNS = ("part", "flight_id", "frame", "time_ns", "img_name", "width", "height")

@@ -18,8 +18,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from pipeline.errors import AOTFormatError
-from pipeline.params import ParamsError, config_from_section
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.params import ParamsError, config_from_section
 from pipeline.shards.manifest import MANIFEST_NAME, build_manifest, write_manifest
 from pipeline.shards.parquet import parquet_name, write_parquet_shard_hashed
 from pipeline.shards.quarantine import check_png

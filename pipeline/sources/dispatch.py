@@ -9,7 +9,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from pipeline.params import ParamsError, check_keys, coerce
+from pipeline.core.params import ParamsError, check_keys, coerce
 
 SOURCES = ("synthetic", "s3", "local")
 # Each source's params (params.yaml download.<source>) and their types: read strictly, so a typo is an error
@@ -67,7 +67,8 @@ def fetch(source: str, out: str | Path, opts: Mapping[str, Any], *, progress: bo
         generate(out, progress=progress, **opts)
         return None
     if source == "s3":
-        from pipeline.sources.download import DownloadError, download
+        from pipeline.sources.s3.client import DownloadError
+        from pipeline.sources.s3.source import download
 
         try:
             return download(out, progress=progress, **opts).counts   # absent keys: download()'s defaults

@@ -19,8 +19,8 @@ from typing import Any
 from tqdm import tqdm
 
 from pipeline.aot.layout import GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON, parse_image_key, validate_part
-from pipeline.errors import AOTFormatError
-from pipeline.hashing import md5_file
+from pipeline.core.errors import AOTFormatError
+from pipeline.core.hashing import md5_file
 from pipeline.sources.journal import JOURNAL_NAME, PART_SUFFIX, Journal
 from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
 from pipeline.sources.selection import (

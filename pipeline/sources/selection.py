@@ -1,7 +1,7 @@
 """What to fetch or verify of an AOT tree: the parts' ImageSets files, the flights (``flights: N``), the images
 of the partial set, and the local path of a key (built only after the key passed the layout check).
 
-Shared by the ``s3`` source (:mod:`pipeline.sources.download`) and the ``local`` one (:mod:`pipeline.sources.local`);
+Shared by the ``s3`` source (:mod:`pipeline.sources.s3`) and the ``local`` one (:mod:`pipeline.sources.local`);
 imports no S3 client library.
 """
 
@@ -31,8 +31,8 @@ from pipeline.aot.layout import (
     validate_part,
 )
 from pipeline.aot.stream import FlightEntry, index_groundtruth, read_batch
-from pipeline.curation.columnar import frames_and_names
-from pipeline.errors import AOTFormatError
+from pipeline.aot.batches import frames_and_names
+from pipeline.core.errors import AOTFormatError
 
 DEFAULT_PARTS = ("part1",)
 REQUIRED_IMAGESETS = (GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON)

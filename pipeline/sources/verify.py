@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from pipeline.hashing import md5_file
+from pipeline.core.hashing import md5_file
 from pipeline.sources.journal import Journal
 from pipeline.sources.selection import RemoteObject
 

@@ -24,7 +24,7 @@ from tqdm import tqdm
 from pipeline.aot.encounters import MAX_RANGE_M, derive_encounters, rows_from_entities, write_encounters
 from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta, write_groundtruth
 from pipeline.aot.layout import GROUNDTRUTH_JSON, PART_RE, VALID_ENCOUNTERS_JSON, image_key, imagesets_key, validate_part
-from pipeline.hashing import md5_file
+from pipeline.core.hashing import md5_file
 from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
 from pipeline.sources.synthetic.backdrop import make_backdrop
 from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_HFOV_DEG, DEFAULT_VFOV_DEG, DEFAULT_WIDTH, Camera

@@ -1,4 +1,4 @@
-"""The paper's claims (``pipeline/claims.yaml``) checked against this run: each gets a verdict -- holds, does not
+"""The paper's claims (``pipeline/reporting/claims.yaml``) checked against this run: each gets a verdict -- holds, does not
 hold, or undecided at this sample size -- and the numbers behind it. The rules per kind are in claims.yaml."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from typing import Any
 
 import yaml
 
-from pipeline.comparisons import Difference, paired, values
-from pipeline.errors import AOTFormatError
+from pipeline.reporting.comparisons import Difference, paired, values
+from pipeline.core.errors import AOTFormatError
 
 CLAIMS_FILE = Path(__file__).with_name("claims.yaml")
 HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "undecided"

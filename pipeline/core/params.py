@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 import yaml
 
 # The project's own params.yaml (the embedded default): the one source of defaults that code and tests compare to.
-PROJECT_PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
+PROJECT_PARAMS = Path(__file__).resolve().parents[2] / "params.yaml"
 
 T = TypeVar("T")
 

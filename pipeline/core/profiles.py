@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(
-        prog="python -m pipeline.profiles",
+        prog="python -m pipeline.core.profiles",
         description="Apply a profile (a YAML of overrides) to a params file, e.g. profiles/paper.yaml.",
     )
     parser.add_argument("params", help="the params file to rewrite, e.g. params.yaml")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.bootstrap import interval
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 Curve = list[tuple[int, float]]
 

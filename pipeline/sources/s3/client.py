@@ -1,7 +1,8 @@
-"""The S3 client for AOT: anonymous (UNSIGNED) by default, as the public bucket wants.
+"""The S3 client for AOT, anonymous (UNSIGNED) by default as the public bucket wants, and what its errors mean.
 
 Credentials are used only when the user gives them (a profile, or credentials in the environment); an explicit
-endpoint URL wins, and otherwise botocore itself honours ``AWS_ENDPOINT_URL`` / ``AWS_ENDPOINT_URL_S3``. Retries are set explicitly (botocore "standard" mode) so a flaky link is survivable.
+endpoint URL wins, and otherwise botocore itself honours ``AWS_ENDPOINT_URL`` / ``AWS_ENDPOINT_URL_S3``. Retries
+are set explicitly (botocore "standard" mode) so a flaky link is survivable.
 """
 
 from __future__ import annotations
@@ -11,11 +12,34 @@ import os
 import boto3
 from botocore import UNSIGNED
 from botocore.config import Config
+from botocore.exceptions import ClientError
+
+from pipeline.core.errors import AOTFormatError
 
 DEFAULT_REGION = "us-east-1"  # the AOT bucket's region; any region works for an explicit endpoint
+DEFAULT_WORKERS = 16   # parallel listings and transfers, and the connection pool sized for them
+DEFAULT_ATTEMPTS = 10  # tries per request (botocore) and per object (the transfer)
 
 
-def client_config(*, attempts: int = 10, workers: int = 16, sign: bool = False, path_style: bool = False) -> Config:
+class DownloadError(RuntimeError):
+    """Objects that could not be listed or fetched after every attempt (the link, not the input, is at fault)."""
+
+
+def client_error(exc: ClientError, bucket: str, key: str) -> AOTFormatError:
+    """A refusal by S3 (no such bucket, access denied, ...) as the input error it is, naming the object."""
+    code = exc.response.get("Error", {}).get("Code", "")
+    where = f"s3://{bucket}/{key}"
+    if code == "NoSuchBucket":
+        return AOTFormatError(f"bucket {bucket!r} does not exist", file=where)
+    if code in ("AccessDenied", "403", "AllAccessDisabled"):
+        return AOTFormatError(
+            f"access denied to bucket {bucket!r} (anonymous access needs a public bucket; try --profile)", file=where
+        )
+    return AOTFormatError(f"S3 error {code or exc}", file=where)
+
+
+def client_config(*, attempts: int = DEFAULT_ATTEMPTS, workers: int = DEFAULT_WORKERS, sign: bool = False,
+                  path_style: bool = False) -> Config:
     """botocore settings: standard retries with ``attempts`` tries in all, a connection pool per worker."""
     if attempts < 1:
         raise ValueError(f"attempts must be >= 1, got {attempts}")
@@ -37,8 +61,8 @@ def make_client(
     endpoint_url: str | None = None,
     profile: str | None = None,
     sign: bool | None = None,
-    attempts: int = 10,
-    workers: int = 16,
+    attempts: int = DEFAULT_ATTEMPTS,
+    workers: int = DEFAULT_WORKERS,
     region: str | None = None,
 ):
     """An S3 client. ``sign=None`` means: sign when credentials are given (a profile, or ``AWS_PROFILE`` /

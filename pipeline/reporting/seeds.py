@@ -10,7 +10,7 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 
 def load_seed_record(path: str | None) -> dict | None:

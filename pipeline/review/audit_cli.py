@@ -11,7 +11,7 @@ import polars as pl
 from pipeline.curation import audit
 from pipeline.curation.decisions import ACTIONS
 from pipeline.curation.rules import RULES
-from pipeline.errors import AOTFormatError
+from pipeline.core.errors import AOTFormatError
 
 HELP = ("audit the label fixes and flags: per rule, class and flight; reviewers' decisions; one flight frame by "
         "frame; an image gallery; the suspects queue")

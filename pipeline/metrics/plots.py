@@ -26,18 +26,20 @@ CONFUSION_CSV = "depth_confusion.csv"
 PLOT_FILES = (F1_CSV, F1_PNG, ERROR_CSV, ERROR_PNG, CONFUSION_CSV)
 
 
-def _num(v: float, nd: int = 6) -> str:
+def format_number(v: float, nd: int = 6) -> str:
+    """A number for a CSV cell: rounded, trailing zeros dropped, empty when not finite."""
     return "" if not np.isfinite(v) else f"{round(float(v), nd):.{nd}f}".rstrip("0").rstrip(".")
 
 
-def _write_csv(path: Path, header: list[str], rows) -> None:
+def write_csv(path: Path, header: list[str], rows) -> None:
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(header)
         w.writerows(rows)
 
 
-def _save(fig, path: Path) -> None:
+def save_png(fig, path: Path) -> None:
+    """The same figure gives the same bytes: fixed dpi, no Software tag."""
     fig.savefig(path, dpi=100, metadata={"Software": None})
     plt.close(fig)
 
@@ -78,17 +80,17 @@ def f1_figure(ev: Evaluation, title: str):
 
 def write_f1_grid(ev: Evaluation, out: Path, title: str) -> None:
     g = ev.grid
-    rows = [[_num(tc, 2), _num(ti, 2), _num(g.f1_comb[k, t]), _num(g.mf1_od[k, t]), _num(g.mf1_de[k, t])]
+    rows = [[format_number(tc, 2), format_number(ti, 2), format_number(g.f1_comb[k, t]), format_number(g.mf1_od[k, t]), format_number(g.mf1_de[k, t])]
             for t, ti in enumerate(g.t_iou) for k, tc in enumerate(g.t_c)]
-    _write_csv(out / F1_CSV, ["t_c", "t_iou", "f1_comb", "mf1_od", "mf1_de"], rows)
-    _save(f1_figure(ev, title), out / F1_PNG)
+    write_csv(out / F1_CSV, ["t_c", "t_iou", "f1_comb", "mf1_od", "mf1_de"], rows)
+    save_png(f1_figure(ev, title), out / F1_PNG)
 
 
 def write_depth_error(ev: Evaluation, out: Path, title: str) -> None:
     order = np.lexsort((ev.pred_m, ev.true_m))
     true, pred = ev.true_m[order], ev.pred_m[order]
-    _write_csv(out / ERROR_CSV, ["range_m", "depth_m", "error_m"],
-               [[_num(t, 3), _num(p, 3), _num(p - t, 3)] for t, p in zip(true, pred)])
+    write_csv(out / ERROR_CSV, ["range_m", "depth_m", "error_m"],
+               [[format_number(t, 3), format_number(p, 3), format_number(p - t, 3)] for t, p in zip(true, pred)])
     fig, ax = plt.subplots(figsize=(7, 4))
     if len(true):
         ax.scatter(true, pred - true, s=6, alpha=0.4, label="matched detections")
@@ -104,13 +106,13 @@ def write_depth_error(ev: Evaluation, out: Path, title: str) -> None:
     ax.set_ylabel("predicted - true depth [m]")
     ax.set_title(f"{title}: depth error at the Fitness operating point")
     fig.tight_layout()
-    _save(fig, out / ERROR_PNG)
+    save_png(fig, out / ERROR_PNG)
 
 
 def write_confusion(ev: Evaluation, out: Path) -> None:
     """One row per matched pair, as DVC's confusion template wants; sorted for stable bytes."""
     pairs = sorted(zip(bin_index(ev.true_m).tolist(), bin_index(ev.pred_m).tolist()))
-    _write_csv(out / CONFUSION_CSV, ["actual", "predicted"], [[LABELS[a], LABELS[p]] for a, p in pairs])
+    write_csv(out / CONFUSION_CSV, ["actual", "predicted"], [[LABELS[a], LABELS[p]] for a, p in pairs])
 
 
 def write_plots(ev: Evaluation, out_dir: str | Path, title: str) -> list[Path]:
@@ -120,54 +122,3 @@ def write_plots(ev: Evaluation, out_dir: str | Path, title: str) -> list[Path]:
     write_depth_error(ev, out, title)
     write_confusion(ev, out)
     return [out / name for name in PLOT_FILES]
-
-
-# ---------------------------------------------------------------- the per-range figure (stage tables)
-
-PER_RANGE_CSV, PER_RANGE_PNG = "per_range.csv", "per_range.png"
-
-
-def write_per_range(metrics: dict[str, dict], variants: list[str], out_dir: str | Path) -> list[Path]:
-    """MALE and detection recall per 100 m bin of the true range for every variant (``per_bin`` of
-    results/metrics/<variant>.json), with the 95 % flight-bootstrap intervals: one CSV (DVC plot), one PNG."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for v in variants:
-        for b, label in enumerate(LABELS):
-            r = ((metrics.get(v) or {}).get("per_bin") or {}).get(label)
-            if r is None:
-                continue
-            rows.append([v, label, int(b * BIN_WIDTH_M)] + [
-                "" if r.get(k) is None else _num(r[k], 4)
-                for k in ("male", "male_lo", "male_hi", "recall", "recall_lo", "recall_hi")]
-                + [r["pairs"], r["truths"]])
-    _write_csv(out / PER_RANGE_CSV, ["variant", "bin", "bin_m", "male_m", "male_lo_m", "male_hi_m", "recall",
-                                     "recall_lo", "recall_hi", "pairs", "truths"], rows)
-    fig, (ax_male, ax_rec) = plt.subplots(1, 2, figsize=(12, 4.5))
-    drawn = [v for v in variants if (metrics.get(v) or {}).get("per_bin")]
-    for i, v in enumerate(drawn):
-        per = metrics[v]["per_bin"]
-        x = np.arange(NUM_CLASSES) * BIN_WIDTH_M + BIN_WIDTH_M / 2 + (i - len(drawn) / 2) * 3.0   # side by side
-        for ax, key in ((ax_male, "male"), (ax_rec, "recall")):
-            def col(name: str) -> np.ndarray:
-                return np.array([np.nan if (per.get(lab) or {}).get(name) is None else per[lab][name]
-                                 for lab in LABELS], np.float64)
-
-            y, lo, hi = col(key), col(f"{key}_lo"), col(f"{key}_hi")
-            err = np.vstack([np.nan_to_num(y - lo), np.nan_to_num(hi - y)])
-            ax.errorbar(x, y, yerr=err, fmt="o-", ms=3, lw=1, capsize=2, color=f"C{i % 10}", label=v)
-    ax_male.set_ylabel("MALE [m]")
-    ax_rec.set_ylabel("detection recall")
-    ax_rec.set_ylim(0, 1.05)
-    for ax, title in ((ax_male, "MALE per 100 m bin"), (ax_rec, "recall per 100 m bin")):
-        ax.set_xlabel("true range [m] (last bin: >= 700 m)")
-        ax.set_xticks(np.arange(NUM_CLASSES + 1) * BIN_WIDTH_M)
-        ax.set_title(f"{title} (95 % flight-bootstrap intervals)")
-    if drawn:
-        ax_rec.legend(fontsize=6, ncol=2, loc="lower left")
-    else:
-        ax_male.text(0.5, 0.5, "no variant evaluated", ha="center", transform=ax_male.transAxes)
-    fig.tight_layout()
-    _save(fig, out / PER_RANGE_PNG)
-    return [out / PER_RANGE_CSV, out / PER_RANGE_PNG]

@@ -1,4 +1,4 @@
-# The paper's findings that REPORT.md checks against this run (pipeline/claims.py), with the paper's own numbers
+# The paper's findings that REPORT.md checks against this run (pipeline/reporting/claims.py), with the paper's own numbers
 # (its tables 00_results, 01_results_interpolation and 02_performance, AOT test split).
 #
 # Subjects are variant names of params.yaml `variants`; `<variant>@<interpolation>` is that variant's depth

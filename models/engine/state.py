@@ -1,0 +1,104 @@
+"""What a training carries from epoch to epoch (``TrainState``) and its checkpoint: the resume step (an unfinished
+checkpoint of the same identity, models.engine.identity) and the save step (``last.pt`` after every epoch; its
+keys: docs/CONTRACTS.md)."""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from models.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
+from models.device import Precision, to_device
+from models.engine.config import TrainConfig
+from models.engine.distributed import World, same_on_all_ranks
+from models.engine.ema import ModelEMA, unwrap
+from models.engine.identity import differences
+from models.engine.schedule import freeze_for, param_groups
+
+
+@dataclass
+class TrainState:
+    model: nn.Module                  # on the training device, never DDP-wrapped (the loop wraps it)
+    optimizer: torch.optim.Optimizer
+    ema: ModelEMA
+    precision: Precision
+    identity: dict[str, Any]          # saved as the checkpoint's ``fingerprint``
+    init_report: Mapping[str, Any] | None = None  # what the initial weights loaded (models.train.initialise)
+    epoch: int = 0                    # epochs done
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+
+def new_state(model: nn.Module, cfg: TrainConfig, device: torch.device, precision: Precision,
+              identity: dict[str, Any], init_report: Mapping[str, Any] | None) -> TrainState:
+    """Epoch 0: the model moved to the device and frozen as ``cfg.trainable`` says, SGD (nesterov), its EMA."""
+    model = to_device(model, device, cfg.channels_last)
+    freeze_for(model, cfg.trainable)
+    optimizer = torch.optim.SGD(param_groups(model, cfg.weight_decay), lr=0.0, momentum=cfg.momentum,
+                                nesterov=True)
+    return TrainState(model, optimizer, ModelEMA(model, cfg.ema_decay), precision, identity, init_report)
+
+
+def resume(state: TrainState, ckpt_path: Path, cfg: TrainConfig, world: World) -> None:
+    """Load an unfinished checkpoint of the same identity into ``state``; a finished or different one is left to
+    be replaced (DVC only re-runs a stage when its inputs changed)."""
+    if not ckpt_path.exists():
+        return
+    ckpt = load_checkpoint(ckpt_path)  # on the CPU: a checkpoint of any device resumes on this one
+    changed = differences(ckpt.get("fingerprint"), state.identity)
+    if not changed and ckpt["epoch"] < cfg.epochs:
+        state.model.load_state_dict(ckpt["model"])
+        state.ema.ema.load_state_dict(ckpt["ema"])
+        state.ema.updates = int(ckpt["ema_updates"])
+        state.optimizer.load_state_dict(ckpt["optimizer"])  # moves its state to the parameters' device
+        state.precision.load_state_dict(ckpt.get("scaler"))
+        _set_rng_state(ckpt["rng"])
+        state.epoch, state.history = int(ckpt["epoch"]), list(ckpt["history"])
+        state.init_report = ckpt.get("init")
+        if world.is_main:
+            print(f"resuming {ckpt_path} after epoch {state.epoch}/{cfg.epochs}")
+    elif changed and world.is_main:
+        print(f"not resuming {ckpt_path}: made with other inputs ({', '.join(changed)} differ); starting over")
+
+
+def check_same_start(state: TrainState, ckpt_path: Path, world: World) -> None:
+    """Every rank must start at the same epoch, or the collectives would pair up different steps. A ValueError: a
+    set-up problem (stages.train says it in one line), typically nodes that do not all hold rank 0's checkpoint."""
+    if not same_on_all_ranks(state.epoch, world):
+        raise ValueError(f"rank {world.rank}: the ranks resume {ckpt_path} at different epochs (this one: "
+                         f"{state.epoch}); every node needs rank 0's checkpoint: share {ckpt_path.parent} or copy "
+                         f"{CHECKPOINT_NAME} to each node")
+
+
+def save(state: TrainState, ckpt_path: Path, iters_per_epoch: int) -> None:
+    """The checkpoint after ``state.epoch`` epochs (rank 0 only)."""
+    save_checkpoint(ckpt_path, {
+        "fingerprint": state.identity, "epoch": state.epoch, "iteration": state.epoch * iters_per_epoch,
+        "model": _cpu(state.model.state_dict()), "ema": _cpu(state.ema.ema.state_dict()),
+        "ema_updates": state.ema.updates, "optimizer": state.optimizer.state_dict(),
+        "scaler": state.precision.state_dict(), "rng": _rng_state(), "history": state.history,
+        "network": asdict(unwrap(state.model).config), "init": dict(state.init_report or {}),
+    })
+
+
+def _cpu(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """State moved to the CPU before saving: the checkpoint loads on a machine without the training device."""
+    return {k: v.detach().cpu() for k, v in state.items()}
+
+
+def _rng_state() -> dict[str, Any]:
+    return {"torch": torch.get_rng_state(), "python": random.getstate()}
+
+
+def _set_rng_state(state: Mapping[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    random.setstate(_as_tuple(state["python"]))
+
+
+def _as_tuple(x):
+    return tuple(_as_tuple(v) for v in x) if isinstance(x, (list, tuple)) else x

@@ -1,0 +1,200 @@
+"""The paper's tables 00 (results) and 01 (interpolation, with the bin-entropy table beside it) from the metrics
+JSONs, and ``build_tables``: all three (table 02 is ``pipeline.reporting.runtime_table``'s) from one ``TableInputs``.
+
+Rows come from the variant registry (params.yaml ``variants``): a layout naming a variant the registry lacks is an
+error, and a registered variant the paper's layout does not place gets a row of its own in a last section.
+Each value carries its 95 % flight-bootstrap interval (``results/metrics/*.json`` ``<metric>_lo``/``_hi``).
+
+Bold: the best Fitness, mAP and MALE over all rows (interpolation table: best MALE), where distinguishable from
+the runner-up (``distinguishable``: the paired resamples of ``results/bootstrap``; see
+``pipeline.reporting.table.bold_best``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from pipeline.core.errors import AOTFormatError
+from pipeline.interpolation import DISPLAY_NAMES
+from pipeline.reporting.claims import RunResults, difference, resamples
+from pipeline.reporting.render import latex_escape
+from pipeline.reporting.runtime_table import RuntimeRow, check_runtime_files, runtime_table
+from pipeline.reporting.table import Cell, Row, Table, bold_best
+
+# The paper's rows of the interpolation table after "None (baseline)", in its order (pipeline.interpolation names).
+INTERPOLATION_ROWS = ("equiangular", "parabola", "sinfit", "maxfit", "sinatanfit")
+
+# ---------------------------------------------------------------- table 00: results
+
+RESULTS_LAYOUT = (
+    (("2D Only", (("", "", "2d_only"),)),),
+    (("Direct", (("SL1", "SL1", "direct_sl1"), ("MSE", "MSE", "direct_mse"),
+                 (r"berHu \cite{laina2016deeper}", "berHu", "direct_berhu"))),
+     ("Inverse", (("SL1", "SL1", "inverse_sl1"), ("MSE", "MSE", "inverse_mse"))),
+     ("Log", (("SL1", "SL1", "log_sl1"), ("MSE", "MSE", "log_mse"))),
+     ("Sigmoid", (("SL1 (Ours)", "SL1 (Ours)", "sigmoid_sl1"), ("MSE (Ours)", "MSE (Ours)", "sigmoid_mse"))),
+     ("ReLU-like", (("SL1 (Ours)", "SL1 (Ours)", "relu_sl1"), ("MSE (Ours)", "MSE (Ours)", "relu_mse")))),
+    (("Classification", (("CE", "CE", "cls_ce"), ("SA/SL1 (Ours)", "SA/SL1 (Ours)", "cls_sa_sl1"),
+                         ("SA/MSE (Ours)", "SA/MSE (Ours)", "cls_sa_mse"))),),
+    (("Ordinal Regression", (("", "", "ordinal"),)),),
+)
+
+
+def _split_of(metrics: dict[str, dict]) -> str:
+    splits = sorted({m.get("split") for m in metrics.values() if m.get("split")})
+    return ", ".join(splits) or "test"
+
+
+def check_layout(layout_variants: list[str], variants: dict[str, Any] | None, what: str) -> None:
+    """A layout may only name registered variants (a renamed variant must fail, not print --)."""
+    if variants is None:
+        return
+    unknown = [v for v in layout_variants if v not in variants]
+    if unknown:
+        raise AOTFormatError(f"{what} names variant(s) {unknown} that params.yaml 'variants' does not register "
+                             f"(registered: {', '.join(variants)})", file="params.yaml")
+
+
+def _ci_cell(m: dict, key: str, kind: str) -> Cell:
+    return Cell(m.get(key), kind, lo=m.get(f"{key}_lo"), hi=m.get(f"{key}_hi"))
+
+
+def results_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics",
+                  variants: dict[str, Any] | None = None, distinct=None) -> Table:
+    """``variants``: the registry (rows for registered variants outside the paper's layout; layout checked);
+    ``distinct(metric, a, b)``: whether variant a's and b's values differ distinguishably (None: unknown)."""
+    layout_variants = [v for s in RESULTS_LAYOUT for _, rows in s for *_, v in rows]
+    check_layout(layout_variants, variants, "the results table's layout (pipeline/reporting/paper_tables.py)")
+    extra = [v for v in (variants or {}) if v not in layout_variants]
+    layout = RESULTS_LAYOUT + ((("Other", tuple((v, v, v) for v in extra)),),) if extra else RESULTS_LAYOUT
+    sections = []
+    for section in layout:
+        groups = []
+        for method, rows in section:
+            out = []
+            for i, (loss_tex, loss, variant) in enumerate(rows):
+                m = metrics.get(variant, {})
+                cells = (_ci_cell(m, "fitness", "percent"), _ci_cell(m, "map", "percent"),
+                         _ci_cell(m, "male", "meter"))
+                out.append(Row((method if i == 0 else "", latex_escape(loss_tex) if method == "Other" else loss_tex),
+                               (method, loss), cells, f"{metrics_dir}/{variant}.json", variant, variant))
+            groups.append(tuple(out))
+        sections.append(tuple(groups))
+    split = _split_of({v: metrics[v] for v in layout_variants + extra if v in metrics})
+    table = Table(
+        name="00_results",
+        caption=(rf"Experiment results obtained on the \emph{{{split}}} set. Object detection and depth estimation "
+                 r"are jointly evaluated on the proposed Fitness score. 2D mAP and mean absolute localization error "
+                 r"(MALE) individually evaluate object detection and depth estimation, respectively."),
+        label="tab:results",
+        header=("Method", "Loss function", "Fitness", "2D mAP", "MALE"),
+        csv_header=("method", "loss_function", "variant", "fitness_percent", "map_percent", "male_m"),
+        align="l l c c c",
+        sections=tuple(sections),
+        keys="fitness, map, male (and their _lo, _hi)",
+        intervals=True,
+    )
+    for column, (metric, mode) in enumerate((("fitness", "max"), ("map", "max"), ("male", "min"))):
+        decide = None if distinct is None else (lambda a, b, metric=metric: distinct(metric, a.subject, b.subject))
+        table = bold_best(table, column, mode, distinct=decide)
+    return table
+
+
+# ---------------------------------------------------------------- table 01: interpolation
+
+def interpolation_table(metrics: dict[str, dict], variant: str = "cls_sa_sl1",
+                        metrics_dir: str = "results/metrics", distinct=None) -> Table:
+    m = metrics.get(variant, {})
+    source = f"{metrics_dir}/{variant}.json"
+    rows = [Row(("None (baseline)",), ("None (baseline)",), (_ci_cell(m, "male", "meter"),), source, variant,
+                variant)]
+    for name in INTERPOLATION_ROWS:
+        label = DISPLAY_NAMES[name]
+        r = (m.get("interpolation") or {}).get(name, {})
+        rows.append(Row((label,), (label,), (_ci_cell(r, "male", "meter"),), source, f"{variant}+{name}",
+                        f"{variant}@{name}"))
+    table = Table(
+        name="01_results_interpolation",
+        caption=("Results of the different bin interpolation functions evaluated on mean absolute localization "
+                 "error (MALE)."),
+        label="tab:interpolation",
+        header=("Function", "MALE"),
+        csv_header=("function", "variant", "male_m"),
+        align="l c",
+        sections=((tuple(rows),),),
+        keys="male (baseline), interpolation.<function>.male (and their _lo, _hi)",
+        intervals=True,
+    )
+    decide = None if distinct is None else (lambda a, b: distinct("male", a.subject, b.subject))
+    return replace(bold_best(table, 0, "min", distinct=decide), companion=bin_entropy_table(metrics, metrics_dir))
+
+
+# The bin models whose probabilities the entropy table reads: the classification rows of table 00, and ordinal.
+BIN_MODEL_ROWS = (("CE", "cls_ce"), ("SA/SL1", "cls_sa_sl1"), ("SA/MSE", "cls_sa_mse"), ("Ordinal", "ordinal"))
+
+
+def bin_entropy_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics") -> Table:
+    """Mean entropy of each bin model's depth_probs (metrics ``bin_entropy``, ``bin_entropy_fraction``: on the
+    detections MALE is computed on, at the Fitness operating point). Not one of the paper's tables: Markdown and
+    CSV only, beside table 01, since a peaked distribution is what leaves interpolation nothing to move."""
+    rows = []
+    for label, variant in BIN_MODEL_ROWS:
+        m = metrics.get(variant, {})
+        cells = (Cell(m.get("bin_entropy"), "num", decimals=3), Cell(m.get("bin_entropy_fraction"), "percent"))
+        rows.append(Row((label,), (label,), cells, f"{metrics_dir}/{variant}.json", variant, variant))
+    return Table(
+        name="01_bin_entropy",
+        caption="Mean entropy of the bin probabilities (nats; and as a share of ln K, K = 8: 100 % is uniform).",
+        label="tab:bin_entropy",
+        header=("Model", "Mean entropy [nats]", "Share of ln K"),
+        csv_header=("model", "variant", "entropy_nats", "entropy_share_of_ln_k_percent"),
+        align="l c c",
+        sections=((tuple(rows),),),
+        keys="bin_entropy, bin_entropy_fraction",
+    )
+
+
+# ---------------------------------------------------------------- all three
+
+@dataclass(frozen=True)
+class TableInputs:
+    metrics: dict[str, dict] = field(default_factory=dict)
+    runtime: dict[str, dict] = field(default_factory=dict)
+    metrics_dir: str = "results/metrics"
+    runtime_dir: str = "results/runtime"
+    interpolation_variant: str = "cls_sa_sl1"
+    sinfit_runtime: str = "cls_sa_sl1_sinfit"
+    variants: dict[str, Any] | None = None        # the params.yaml registry (None: the layout is not checked)
+    bootstrap: dict[str, dict] = field(default_factory=dict)   # results/bootstrap/<variant>.json
+    runtime_rows: tuple[RuntimeRow, ...] = ()     # table 02's rows: params.yaml runtime.models (runtime_rows)
+
+
+def distinguishable(bootstrap: dict[str, dict], metrics: dict[str, dict]):
+    """``distinct(metric, a, b)`` for the bold rule: None when either has no resamples."""
+    run = RunResults(metrics=metrics, bootstrap=bootstrap)
+
+    def distinct(metric: str, a: str, b: str) -> bool | None:
+        if resamples(run, a, metric) is None or resamples(run, b, metric) is None:
+            return None
+        return difference(run, a, b, metric).distinguishable
+
+    return distinct
+
+
+def build_tables(inputs: TableInputs) -> list[Table]:
+    """Tables 00, 01 and 02. Table 02's rows are ``inputs.runtime_rows``: a runtime JSON missing for one of them,
+    or one that none of them declares, is an error naming the file."""
+    if inputs.variants is not None:
+        check_layout([inputs.interpolation_variant], inputs.variants, "tables.interpolation_variant")
+    sinfit = [r.name for r in inputs.runtime_rows if r.interpolation == "sinfit"]
+    if inputs.sinfit_runtime not in sinfit:   # the rows come from runtime.models; this name must agree with them
+        raise AOTFormatError(f"tables.sinfit_runtime {inputs.sinfit_runtime!r} is not a row of runtime.models with "
+                             f"interpolation sinfit ({', '.join(sinfit) or 'none'})", file="params.yaml")
+    check_runtime_files(inputs.runtime_rows, inputs.runtime, inputs.runtime_dir)
+    distinct = distinguishable(inputs.bootstrap, inputs.metrics) if inputs.bootstrap else None
+    return [
+        results_table(inputs.metrics, inputs.metrics_dir, inputs.variants, distinct),
+        interpolation_table(inputs.metrics, inputs.interpolation_variant, inputs.metrics_dir, distinct),
+        runtime_table(inputs.runtime, inputs.runtime_rows, inputs.runtime_dir),
+    ]

@@ -1,0 +1,176 @@
+"""Table 02 (runtime): its rows from params.yaml ``runtime.models`` (``runtime_rows``), in their order, labelled as
+the paper does where it has the (variant, interpolation); the runtime JSONs checked against those rows (a JSON
+missing for a row, or one no row declares, is an error naming the file); and where each row was measured.
+
+Bold: the best inference and post-processing among the depth models (the paper does not bold the 2D-only
+reference), by ``pipeline.reporting.table.bold_best``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from pipeline.core.errors import AOTFormatError
+from pipeline.interpolation import DISPLAY_NAMES, INTERPOLATIONS
+from pipeline.core.params import ParamsError
+from pipeline.reporting.render import latex_escape, plain_text
+from pipeline.reporting.table import Cell, Row, Table, bold_best
+from pipeline.core.variants import is_2d_only
+
+# The paper's labels of table 02's rows by (trained variant, bin interpolation); a row params.yaml
+# ``runtime.models`` declares outside these is labelled by ``runtime_label``'s fallback.
+RUNTIME_LABELS = {
+    ("2d_only", "none"): "2D Only",
+    ("sigmoid_sl1", "none"): r"Sigmoid \& Smooth L1",
+    ("cls_sa_sl1", "none"): "SA/SL1",
+    ("cls_sa_sl1", "sinfit"): r"SA/SL1 \& SinFit",
+    ("ordinal", "none"): "Ordinal Regression",
+}
+RUNTIME_ROW_KEYS = ("variant", "interpolation")
+# Where table 02's rows live in params.yaml (dotted: a bare module-like name string would read as an import of
+# the models package to tests/test_layering.py).
+RUNTIME_ROWS_PARAM = "runtime.models"
+# What a runtime JSON records about where it was measured (REPORT.md's "Where each runtime row was measured").
+MEASUREMENT_KEYS = ("variant", "device", "precision", "input_size", "machine", "threads", "torch")
+
+
+@dataclass(frozen=True)
+class RuntimeRow:
+    """One row of table 02: params.yaml ``runtime.models`` ``name: {variant, interpolation}``."""
+
+    name: str               # results/runtime/<name>.json
+    variant: str            # the trained variant timed
+    interpolation: str      # pipeline.interpolation name ("none": the bin centre)
+    two_d: bool             # the registry's 2D-only rule (pipeline.core.variants.is_2d_only)
+
+
+def runtime_label(variant: str, interpolation: str) -> str:
+    """The row's LaTeX label: the paper's where it has the (variant, interpolation), else the variant's name and
+    the interpolation's display name (e.g. ``direct\\_sl1 \\& SinFit``)."""
+    known = RUNTIME_LABELS.get((variant, interpolation))
+    if known is not None:
+        return known
+    text = latex_escape(variant)
+    return text if interpolation == "none" else rf"{text} \& {DISPLAY_NAMES[interpolation]}"
+
+
+def runtime_rows(section: Any, variants: dict[str, Any], file: str = "params.yaml") -> tuple[RuntimeRow, ...]:
+    """Table 02's rows from the params ``runtime`` section (only its ``models`` is read here; the other keys belong
+    to the runtime stage), in their order, each checked: a mapping with exactly ``variant`` (registered) and
+    ``interpolation`` (a pipeline.interpolation name)."""
+    if section is not None and not isinstance(section, dict):
+        raise ParamsError(f"{file}: runtime: expected a mapping, got {section!r}")
+    models = (section or {}).get(RUNTIME_ROWS_PARAM.split(".")[1])
+    if not isinstance(models, dict) or not models:
+        raise ParamsError(f"{file}: runtime.models: expected a mapping of table 02's rows "
+                          f"(name: {{variant, interpolation}}), got {models!r}")
+    rows = []
+    for name, spec in models.items():
+        where = f"runtime.models.{name}"
+        if not isinstance(spec, dict):
+            raise ParamsError(f"{file}: {where}: expected {{variant, interpolation}}, got {spec!r}")
+        unknown = sorted(set(spec) - set(RUNTIME_ROW_KEYS))
+        missing = [k for k in RUNTIME_ROW_KEYS if k not in spec]
+        if unknown or missing:
+            raise ParamsError(f"{file}: {where}: unknown key(s) {unknown}, missing key(s) {missing} "
+                              f"(known: {list(RUNTIME_ROW_KEYS)})")
+        variant, interpolation = spec["variant"], spec["interpolation"]
+        if not isinstance(variant, str) or variant not in (variants or {}):
+            raise ParamsError(f"{file}: {where}.variant: {variant!r} is not a variant of params 'variants' "
+                              f"(registered: {', '.join(variants or {})})")
+        if interpolation not in INTERPOLATIONS:
+            raise ParamsError(f"{file}: {where}.interpolation: expected one of {list(INTERPOLATIONS)}, "
+                              f"got {interpolation!r}")
+        rows.append(RuntimeRow(str(name), variant, interpolation, is_2d_only(variants, variant, file=file)))
+    return tuple(rows)
+
+
+def check_runtime_files(rows: tuple[RuntimeRow, ...], runtime: dict[str, dict],
+                        runtime_dir: str = "results/runtime") -> None:
+    """Every declared row has its JSON and every JSON is a declared row (a renamed row must fail, not print --
+    or vanish); a JSON's own ``name``/``variant`` must be its row's."""
+    declared = {r.name: r for r in rows}
+    for name in declared:
+        if name not in runtime:
+            raise AOTFormatError(f"no runtime measurement for table 02's row {name!r} (params.yaml runtime.models; "
+                                 f"run runtime@{name})", file=f"{runtime_dir}/{name}.json")
+    for name, r in runtime.items():
+        if name not in declared:
+            raise AOTFormatError(f"not a row of table 02: params.yaml runtime.models declares "
+                                 f"{', '.join(declared)} (a renamed or removed row? delete the file)",
+                                 file=f"{runtime_dir}/{name}.json")
+        for key, want in (("name", name), ("variant", declared[name].variant)):
+            if r.get(key) is not None and r[key] != want:
+                raise AOTFormatError(f"{key} {r[key]!r}, but params.yaml runtime.models.{name} says {want!r} "
+                                     f"(stale measurement: rerun runtime@{name})", file=f"{runtime_dir}/{name}.json")
+
+
+def measurement_conditions(runtime: dict[str, dict]) -> str:
+    """The caption's sentence: input size, precision, device and GFLOPs convention as recorded by the benchmark
+    (all runs agree or are listed)."""
+    def values(key: str, fmt=str) -> str:
+        found = sorted({fmt(r[key]) for r in runtime.values() if r.get(key) is not None})
+        return "; ".join(found) or "unknown"
+
+    def size(v) -> str:
+        h, w = (v, v) if isinstance(v, (int, float)) else (list(v) * 2)[:2]
+        return rf"${int(h)} \times {int(w)}$ px"
+
+    esc = lambda key: latex_escape(values(key))  # noqa: E731
+    return (rf"Results measured with {values('input_size', size)} image resolution, batch size 1 and "
+            rf"{esc('precision')} using PyTorch on {esc('device')}. GFLOPs: {esc('gflops_convention')}.")
+
+
+def where_measured(runtime: dict[str, dict]) -> list[str]:
+    """REPORT.md's Markdown table of where each runtime row was timed, from its own JSON (older files may lack the
+    newer keys: shown as --)."""
+    if not runtime:
+        return ["(no results/runtime/*.json)"]
+    lines = ["| name | " + " | ".join(MEASUREMENT_KEYS) + " | source |",
+             "| :--- | " + " | ".join(":---" for _ in MEASUREMENT_KEYS) + " | :--- |"]
+    for name, r in runtime.items():
+        cells = ["--" if r.get(k) is None else str(r.get(k)).replace("|", "/") for k in MEASUREMENT_KEYS]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | `results/runtime/{name}.json` |")
+    return lines
+
+
+def _gflops_decimals(runtime: dict[str, dict]) -> int:
+    vals = [r["gflops"] for r in runtime.values() if r.get("gflops") is not None]
+    return 1 if vals and min(vals) >= 10 else 2
+
+
+def runtime_table(runtime: dict[str, dict], rows: tuple[RuntimeRow, ...],
+                  runtime_dir: str = "results/runtime") -> Table:
+    """``rows``: params.yaml ``runtime.models`` (``runtime_rows``), in their order; consecutive 2D-only rows and
+    consecutive depth rows form the sections (the paper: 2D Only, then the depth models)."""
+    if not rows:
+        raise AOTFormatError("table 02 has no rows: params.yaml runtime.models declares none", file="params.yaml")
+    dec = _gflops_decimals(runtime)
+    sections: list[tuple[tuple[Row, ...], ...]] = []
+    current: list[Row] = []
+    for i, spec in enumerate(rows):
+        if current and spec.two_d != rows[i - 1].two_d:
+            sections.append((tuple(current),))
+            current = []
+        r = runtime.get(spec.name, {})
+        label = runtime_label(spec.variant, spec.interpolation)
+        cells = (Cell(r.get("parameters"), "int"), Cell(r.get("gflops"), "num", dec),
+                 Cell(r.get("inference_ms"), "ms"), Cell(r.get("postprocess_ms"), "ms"))
+        current.append(Row((label,), (plain_text(label),), cells, f"{runtime_dir}/{spec.name}.json", spec.name,
+                           two_d=spec.two_d))
+    sections.append((tuple(current),))
+    table = Table(
+        name="02_performance",
+        caption=("Inference benchmark results on representative models for regression, classification, "
+                 "classification with bin interpolation, and ordinal regression. " + measurement_conditions(runtime)),
+        label="tab:performance",
+        header=("Method", "Parameters", "GFLOPs", "Inference", "Postprocessing"),
+        csv_header=("method", "variant", "parameters", "gflops", "inference_ms", "postprocess_ms"),
+        align="l c c c c",
+        sections=tuple(sections),
+        keys="parameters, gflops, inference_ms, postprocess_ms",
+    )
+    depth_model = lambda row: not row.two_d  # noqa: E731  (the registry's rule, through the row's variant)
+    table = bold_best(table, 2, "min", depth_model)
+    return bold_best(table, 3, "min", depth_model)
