@@ -123,6 +123,7 @@ stages:
       - stages/common.py
       - pipeline/__init__.py
       - pipeline/core
+      - pipeline/curation/splits_file.py
       - pipeline/curation/__init__.py
       - pipeline/curation/schemas.py
       - pipeline/aot
@@ -183,6 +184,7 @@ stages:
       - stages/common.py
       - pipeline/__init__.py
       - pipeline/core
+      - pipeline/curation/splits_file.py
       - pipeline/aot
       - pipeline/curation/__init__.py
       - pipeline/curation/schemas.py
@@ -287,6 +289,7 @@ stages:
       - stages/common.py
       - pipeline/__init__.py
       - pipeline/core
+      - pipeline/curation/splits_file.py
       - pipeline/export
       - pipeline/aot
       - pipeline/curation/__init__.py
@@ -320,6 +323,8 @@ stages:
         - stages/common.py
         - pipeline/__init__.py
         - pipeline/core
+        - pipeline/curation/__init__.py
+        - pipeline/curation/splits_file.py
         - pipeline/shards          # decodes the training images
         - pipeline/aot
         - pipeline/depthbins.py    # bin targets and decoding
@@ -432,6 +437,7 @@ stages:
         - stages/__init__.py
         - stages/common.py
         - pipeline/core
+        - pipeline/curation/splits_file.py
         - pipeline/aot
         - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
         - pipeline/export/__init__.py      # COCO results JSON as predictions (a detector's results.json)
@@ -490,6 +496,8 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - pipeline/core
+      - pipeline/curation/__init__.py
+      - pipeline/curation/splits_file.py
       - pipeline/depthbins.py
       - pipeline/interpolation.py
       - pipeline/metrics                 # the bootstrap's interval rule (pipeline/reporting/comparisons.py)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 
 from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES, read_table, write_metrics
-from pipeline.curation.split import assign_splits, split_options, write_splits_csv
+from pipeline.curation.split import assign_splits, split_options
+from pipeline.curation.splits_file import write_splits_csv
 from pipeline.core.params import section
 from stages.common import add_paths, run_stage, stage_parser
 

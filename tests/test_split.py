@@ -15,7 +15,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.curation.split import SPLITS, assign_splits, split_sizes, write_splits_csv
+from pipeline.curation.split import SPLITS, assign_splits, split_sizes
+from pipeline.curation.splits_file import write_splits_csv
 from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES
 from pipeline.core.errors import AOTFormatError
 

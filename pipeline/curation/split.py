@@ -217,13 +217,3 @@ def _pinned_split_of(pinned: str | Path, flights: list[Flight], ids: list[str]) 
             raise AOTFormatError(f"flight {fid} is split across splits ({where}); every part of one flight id "
                                  "must get the same split", file=str(pinned), record=f"flight_id {fid}")
     return np.array([SPLITS.index(next(iter(by_id[fid].values()))) for fid in ids], dtype=np.int64)
-
-
-def write_splits_csv(path: str | Path, assignment: dict[Flight, str]) -> None:
-    """``part,flight_id,split`` sorted by flight, LF line ends: small, stable, diffable."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        fh.write("part,flight_id,split\n")
-        for (part, fid), split in sorted(assignment.items()):
-            fh.write(f"{part},{fid},{split}\n")

@@ -24,7 +24,7 @@ from pipeline.aot.classes import CLASS_INDEX, CLASSES
 from pipeline.aot.layout import sample_key
 from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES
 from pipeline.core.errors import AOTFormatError
-from pipeline.metrics.groundtruth import read_split_flights
+from pipeline.curation.splits_file import read_split_flights
 
 SPLITS = ("train", "val", "test")
 CATEGORY_IDS = {name: i + 1 for i, name in enumerate(CLASSES)}

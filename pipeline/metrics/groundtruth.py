@@ -6,7 +6,6 @@ frame is a false positive, and COCO needs the frame as an image for that.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import pyarrow.parquet as pq
 from pipeline.aot.classes import CLASS_INDEX
 from pipeline.aot.layout import sample_key
 from pipeline.core.errors import AOTFormatError
+from pipeline.curation.splits_file import read_split_flights
 
 FRAME_COLUMNS = ("part", "flight_id", "frame", "width", "height")
 OBJECT_COLUMNS = ("part", "flight_id", "frame", "class", "x", "y", "w", "h", "range_m")
@@ -37,23 +37,6 @@ class GroundTruth:
     @property
     def key_index(self) -> dict[str, int]:
         return {k: i for i, k in enumerate(self.keys)}
-
-
-def read_split_flights(splits_csv: str | Path, split: str) -> set[tuple[str, str]]:
-    """The (part, flight_id) pairs of one split from ``splits.csv``."""
-    path = str(splits_csv)
-    try:
-        with open(splits_csv, newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-    except FileNotFoundError:
-        raise AOTFormatError("file not found", file=path) from None
-    if rows and not {"part", "flight_id", "split"} <= set(rows[0]):
-        raise AOTFormatError("needs columns part, flight_id, split", file=path, record="header")
-    flights = {(r["part"], r["flight_id"]) for r in rows if r["split"] == split}
-    if not flights:
-        known = sorted({r["split"] for r in rows})
-        raise AOTFormatError(f"no flight in split {split!r} (splits present: {', '.join(known) or 'none'})", file=path)
-    return flights
 
 
 def _read_columns(path: Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
