@@ -610,3 +610,14 @@ def test_foreach_stages_expand_per_row_with_key_item_and_params():
 def test_a_stage_cmd_that_is_not_a_stage_module_is_refused():
     with pytest.raises(AssertionError, match="stage odd: cmd 'bash run.sh'"):
         stage_module(Stage("odd", "bash run.sh", (), ()))
+
+
+def test_python_bytecode_is_no_part_of_a_folder_dependency():
+    # where PYTHONDONTWRITEBYTECODE is unset, a stage's imports write __pycache__/ into the folders (pipeline/core,
+    # models/network, ...) that other stages depend on: DVC must not hash it, or a first run would leave stale stages
+    from dvc.repo import Repo
+
+    ignore = Repo(str(ROOT)).dvcignore
+    assert ignore.is_ignored_file(str(ROOT / "pipeline" / "core" / "__pycache__" / "params.cpython-311.pyc"))
+    assert ignore.is_ignored_file(str(ROOT / "models" / "network" / "head.pyc"))
+    assert not ignore.is_ignored_file(str(ROOT / "pipeline" / "core" / "params.py"))

@@ -295,3 +295,60 @@ def test_the_floor_checks_see_a_back_arrow_and_a_loop(tmp_path):
     graph = import_graph(tmp_path)
     assert back_arrows(graph) == {("pipeline.core.errors", "pipeline.curation.rules")}
     assert cycles(graph) == [["pipeline.curation.rules", "pipeline.curation.split"]]
+
+
+# ---------------------------------------------------------------- names come from where they are defined
+
+def _module_file(module: str, root: Path = ROOT) -> Path | None:
+    path = root.joinpath(*module.split("."))
+    if path.with_suffix(".py").is_file():
+        return path.with_suffix(".py")
+    return path / "__init__.py" if (path / "__init__.py").is_file() else None
+
+
+def defined_names(path: Path) -> set[str]:
+    """The names a module binds itself at its top level (functions, classes, assignments), not those it imports."""
+    names, todo = set(), list(ast.parse(path.read_text(encoding="utf-8")).body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            for target in node.targets if isinstance(node, ast.Assign) else [node.target]:
+                names |= {n.id for n in ast.walk(target) if isinstance(n, ast.Name)}
+        elif isinstance(node, (ast.If, ast.Try, ast.With)):   # a top-level block still binds module names
+            todo += [*node.body, *getattr(node, "orelse", []), *getattr(node, "finalbody", []),
+                     *(h for handler in getattr(node, "handlers", []) for h in handler.body)]
+    return names
+
+
+def imports_of_names_not_defined(path: Path, root: Path = ROOT) -> list[str]:
+    """``file:line: from M import N`` where project module M only hands N on (a package's ``__init__`` face may)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if not (isinstance(node, ast.ImportFrom) and node.module and not node.level
+                and node.module.split(".")[0] in ("pipeline", "models", "stages", "tests", "bench")):
+            continue
+        source = _module_file(node.module, root)
+        if source is None or source.name == "__init__.py":
+            continue
+        defined = defined_names(source)
+        found += [f"{path.relative_to(root).as_posix()}:{node.lineno}: from {node.module} import {a.name}"
+                  for a in node.names if a.name != "*" and a.name not in defined
+                  and _module_file(f"{node.module}.{a.name}", root) is None]
+    return found
+
+
+def test_every_name_is_imported_from_the_module_that_defines_it():
+    files = [f for folder in ("pipeline", "models", "stages", "tests", "bench") for f in python_files(folder)]
+    found = [hit for f in files for hit in imports_of_names_not_defined(f)]
+    assert not found, "import these names from the module that defines them:\n" + "\n".join(found)
+
+
+def test_the_definition_check_sees_a_name_handed_on(tmp_path):
+    (tmp_path / "pipeline").mkdir()
+    (tmp_path / "pipeline" / "a.py").write_text("from pipeline.b import X\nY = 1\ndef f():\n    pass\n")
+    (tmp_path / "pipeline" / "b.py").write_text("X = 2\n")
+    user = tmp_path / "user.py"
+    user.write_text("from pipeline.a import X, Y, f\nfrom pipeline.b import X\n")
+    assert imports_of_names_not_defined(user, tmp_path) == ["user.py:1: from pipeline.a import X"]

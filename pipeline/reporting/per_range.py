@@ -5,10 +5,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+import matplotlib
 
-from pipeline.depthbins import BIN_WIDTH_M, LABELS, NUM_CLASSES
-from pipeline.metrics.plots import format_number, plt, save_png, write_csv
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from pipeline.depthbins import BIN_WIDTH_M, LABELS, NUM_CLASSES  # noqa: E402
+from pipeline.metrics.plots import format_number, save_png, write_csv  # noqa: E402
 
 PER_RANGE_CSV, PER_RANGE_PNG = "per_range.csv", "per_range.png"
 
