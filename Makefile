@@ -48,6 +48,7 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.bench_inference
 	$(BIN)/python -m bench.bench_reference --channels-last
 	$(BIN)/python -m bench.bench_decode
+	$(BIN)/python -m bench.bench_coverage
 
 # The reference of bench_reference (Megvii's YOLOX 0.3.0), bench-only and never in $(VENV): its source package is
 # unpacked, not installed, because its setup.py always compiles a C++ COCO-eval op that training never uses (and

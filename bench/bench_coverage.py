@@ -1,0 +1,244 @@
+"""Coverage of the flight bootstrap's 95 % intervals against a KNOWN truth (issue 25, item 2: measure first).
+
+Run: python -m bench.bench_coverage [--flights 4 12 24] [--datasets 100] [--samples 500] [--seed 0] [--json OUT]
+
+A seeded generator draws evaluation splits from one population: flights with one planned object (a range of
+50-1000 m that drifts over the flight, Helicopter or Airplane as in AOT) and a few unplanned ones (AOT's class mix,
+no range), each seen over a run of frames. Every flight has its own detection-rate shift and depth-bias shift, so
+frames of one flight are correlated (why the bootstrap resamples flights). A detector finds an object with a
+probability that falls with range, scores it, gets its class right 9 times in 10 and an IoU drawn per detection
+(its matches on the t_IoU grid follow), predicts a depth with the flight's bias plus noise, and adds low-scored
+false positives. The population truth of each metric (Fitness at the population's own best operating point, MALE
+at that point, mAP) is the point estimate on one very large split (--population flights).
+
+For each n in --flights, --datasets splits are drawn and the real ``run_bootstrap`` runs on each; the table gives
+how often the 95 % interval of Fitness, MALE and mAP covers the truth (with its binomial standard error), the mean
+(point estimate - truth), and, for two EQUAL variants (same flights and flight effects, independent detection
+noise, the same draws), how often the paired difference's interval excludes 0 (``Difference.distinguishable``,
+the tables stage's rule): a false positive.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.aot.classes import CLASSES, CLASS_INDEX
+from pipeline.metrics.ap import ap_inputs, average_precision, mean_ap
+from pipeline.metrics.bootstrap import LEVEL, run_bootstrap
+from pipeline.metrics.fitness import TC_GRID, fitness_grid
+from pipeline.metrics.male import depth_pairs, male
+from pipeline.metrics.matching import IOU_THRESHOLDS
+from pipeline.reporting.comparisons import paired
+
+METRICS = ("fitness", "male", "map")
+C = len(CLASSES)
+# AOT's labelled entities per class (docs/AOT.md): Helicopter 1.22 M, Airplane 0.79 M, Airborne 0.54 M, Bird 0.31 M,
+# Flock 16 k, Drone 4 k; the planned (ranged) object is a Helicopter or an Airplane.
+MIX = {"Airborne": 0.54, "Airplane": 0.79, "Bird": 0.31, "Drone": 0.004, "Flock": 0.016, "Helicopter": 1.22}
+MIX_P = np.array([MIX[c] for c in CLASSES]) / sum(MIX.values())
+PLANNED = (CLASS_INDEX["Helicopter"], CLASS_INDEX["Airplane"])
+# Detection logit per class: the small-box classes are found less often.
+BASE_LOGIT = {"Airborne": 0.0, "Airplane": 1.5, "Bird": -0.5, "Drone": 0.5, "Flock": -0.5, "Helicopter": 1.5}
+BASE = np.array([BASE_LOGIT[c] for c in CLASSES])
+
+
+@dataclass(frozen=True)
+class Split:
+    """The ground truth of one split and its flights' effects (shared by every variant evaluated on it)."""
+
+    keys: tuple[str, ...]         # one per frame: part1_<flight>_<frame>
+    gt_frame: np.ndarray          # (M,) frame index of every object instance
+    gt_labels: np.ndarray         # (M,)
+    gt_range: np.ndarray          # (M,) metres, NaN for unplanned objects
+    gt_flight: np.ndarray         # (M,) flight index
+    det_shift: np.ndarray         # (F,) detection-logit shift per flight
+    depth_bias: np.ndarray        # (F,) relative depth bias per flight
+    frame_flight: np.ndarray      # (frames,) flight index of every frame
+
+
+@dataclass(frozen=True)
+class Detections:
+    labels: np.ndarray
+    scores: np.ndarray
+    depth: np.ndarray
+    frame: np.ndarray
+    match: np.ndarray             # (N, T) object index per t_IoU of IOU_THRESHOLDS, -1 unmatched
+
+
+def draw_split(n_flights: int, rng: np.random.Generator) -> Split:
+    keys, frame_flight, gf, gl, gr = [], [], [], [], []
+    for f in range(n_flights):
+        n_frames = int(rng.integers(15, 41))
+        first = len(keys)
+        name = f"{f:08x}{int(rng.integers(0, 2**32)):08x}"
+        keys += [f"part1_{name}_{i:06d}" for i in range(n_frames)]
+        frame_flight += [f] * n_frames
+        objects = [(int(rng.choice(PLANNED)), True)]
+        objects += [(int(rng.choice(C, p=MIX_P)), False) for _ in range(int(rng.poisson(1.0)))]
+        for label, planned in objects:
+            length = int(rng.integers(5, n_frames + 1))
+            start = int(rng.integers(0, n_frames - length + 1))
+            if planned:   # a range that drifts linearly over the object's frames
+                r0 = rng.uniform(50, 1000)
+                r1 = np.clip(r0 + rng.uniform(-300, 300), 50, 1000)
+                gr.append(np.linspace(r0, r1, length))
+            else:
+                gr.append(np.full(length, np.nan))
+            gf.append(first + start + np.arange(length))
+            gl.append(np.full(length, label))
+    return Split(tuple(keys), np.concatenate(gf), np.concatenate(gl).astype(np.int64), np.concatenate(gr),
+                 np.array(frame_flight, np.int64)[np.concatenate(gf)], rng.normal(0.0, 0.7, n_flights),
+                 rng.normal(0.0, 0.1, n_flights), np.array(frame_flight, np.int64))
+
+
+def detect(split: Split, rng: np.random.Generator) -> Detections:
+    """One detector's output on ``split``; two calls with independent ``rng`` are two EQUAL variants."""
+    m = len(split.gt_labels)
+    distance = np.where(np.isfinite(split.gt_range), split.gt_range, 500.0) / 1000.0
+    logit = BASE[split.gt_labels] + split.det_shift[split.gt_flight] - 1.5 * distance
+    found = rng.random(m) < 1.0 / (1.0 + np.exp(-logit))
+    obj = np.flatnonzero(found)
+    right_class = rng.random(len(obj)) < 0.9
+    labels = np.where(right_class, split.gt_labels[obj], rng.choice(C, size=len(obj), p=MIX_P))
+    right_class = labels == split.gt_labels[obj]
+    iou = rng.beta(8.0, 3.0, len(obj))
+    match = np.where(right_class[:, None] & (iou[:, None] >= IOU_THRESHOLDS[None, :] - 1e-9), obj[:, None], -1)
+    truth = np.where(np.isfinite(split.gt_range[obj]), split.gt_range[obj], rng.uniform(50, 1000, len(obj)))
+    rel = 1.0 + split.depth_bias[split.gt_flight[obj]] + rng.normal(0.0, 0.15, len(obj))
+    depth = np.maximum(truth * rel, 1.0)
+    # false positives: a few per frame, low scores, anywhere in the class mix
+    n_fp = rng.poisson(0.4, len(split.keys))
+    fp_frame = np.repeat(np.arange(len(split.keys)), n_fp)
+    n = len(fp_frame)
+    return Detections(
+        labels=np.concatenate([labels, rng.choice(C, size=n, p=MIX_P)]).astype(np.int64),
+        scores=np.concatenate([rng.beta(5.0, 2.0, len(obj)), rng.beta(2.0, 5.0, n)]),
+        depth=np.concatenate([depth, rng.uniform(50, 1000, n)]),
+        frame=np.concatenate([split.gt_frame[obj], fp_frame]).astype(np.int64),
+        match=np.concatenate([match, np.full((n, len(IOU_THRESHOLDS)), -1)]).astype(np.int64))
+
+
+def _ap_inputs(split: Split, det: Detections):
+    return ap_inputs(split.gt_labels, split.gt_frame, det.labels, det.frame, det.scores, det.match, C)
+
+
+def point_scores(split: Split, det: Detections) -> dict[str, float]:
+    """The metrics on the whole split, as evaluate@ computes them: Fitness at its best point, MALE there, mAP."""
+    grid = fitness_grid(split.gt_labels, split.gt_range, det.labels, det.scores, det.depth, det.match,
+                        IOU_THRESHOLDS, C, TC_GRID)
+    k, t = grid.best
+    err = male(*depth_pairs(split.gt_range, det.depth, det.scores, det.match[:, t], grid.t_c[k]))
+    ap = mean_ap(average_precision(_ap_inputs(split, det), np.ones(len(split.keys))), IOU_THRESHOLDS)["map"]
+    return {"fitness": float(grid.fitness), "male": float(err), "map": float(ap)}
+
+
+def population_truth(flights: int, seed: int) -> dict[str, float]:
+    """Each metric's value on one very large split of the same population."""
+    rng = np.random.default_rng([seed, 1])
+    split = draw_split(flights, rng)
+    return point_scores(split, detect(split, rng))
+
+
+def bootstrap(split: Split, det: Detections, samples: int, seed: int):
+    return run_bootstrap(gt_labels=split.gt_labels, gt_range=split.gt_range, gt_frame=split.gt_frame,
+                         keys=split.keys, det_labels=det.labels, det_scores=det.scores, det_depth=det.depth,
+                         det_frame=det.frame, det_match=det.match, t_c=TC_GRID, num_classes=C, samples=samples,
+                         seed=seed, ap=_ap_inputs(split, det), ap_thresholds=IOU_THRESHOLDS)
+
+
+def one_dataset(n_flights: int, index: int, samples: int, seed: int) -> dict[str, dict]:
+    """Per metric: the point, its interval and the paired difference with an equal variant (same draws)."""
+    rng = np.random.default_rng([seed, 2, n_flights, index])
+    split = draw_split(n_flights, rng)
+    a, b = detect(split, rng), detect(split, rng)
+    point_a, point_b = point_scores(split, a), point_scores(split, b)
+    boot_a, boot_b = bootstrap(split, a, samples, index), bootstrap(split, b, samples, index)
+    iv = boot_a.intervals()
+    out = {}
+    for m in METRICS:
+        d = paired(boot_a.values[m], boot_b.values[m], point_a[m], point_b[m])
+        out[m] = {"point": point_a[m], "lo": iv[m]["lo"], "hi": iv[m]["hi"],
+                  "resample_mean": float(np.nanmean(boot_a.values[m])), "distinguishable": d.distinguishable}
+    return out
+
+
+def covers(lo: float | None, hi: float | None, truth: float) -> bool:
+    return lo is not None and lo <= truth <= hi
+
+
+def rate(hits: int, n: int) -> dict[str, float | int]:
+    """A share with its binomial standard error."""
+    p = hits / n if n else float("nan")
+    return {"hits": hits, "n": n, "rate": p, "se": float(np.sqrt(p * (1 - p) / n)) if n else float("nan")}
+
+
+def summarise(records: list[dict[str, dict]], truth: dict[str, float]) -> dict[str, dict]:
+    """Per metric: coverage of the truth, false positives of the paired test, mean bias and interval width."""
+    out = {}
+    for m in METRICS:
+        rows = [r[m] for r in records]
+        out[m] = {
+            "coverage": rate(sum(covers(r["lo"], r["hi"], truth[m]) for r in rows), len(rows)),
+            "miss_low": rate(sum(r["lo"] is not None and r["hi"] < truth[m] for r in rows), len(rows)),
+            "miss_high": rate(sum(r["lo"] is not None and r["lo"] > truth[m] for r in rows), len(rows)),
+            "paired_false_positive": rate(sum(bool(r["distinguishable"]) for r in rows), len(rows)),
+            "bias": float(np.mean([r["point"] - truth[m] for r in rows])),
+            "resample_minus_point": float(np.mean([r["resample_mean"] - r["point"] for r in rows])),
+            "width": float(np.mean([r["hi"] - r["lo"] for r in rows if r["lo"] is not None])),
+        }
+    return out
+
+
+def table(results: dict[int, dict], truth: dict[str, float]) -> str:
+    scale = {"fitness": 100.0, "male": 1.0, "map": 100.0}
+    unit = {"fitness": "pp", "male": "m", "map": "pp"}
+    lines = [f"truth: Fitness {100 * truth['fitness']:.2f} %, MALE {truth['male']:.1f} m, mAP {100 * truth['map']:.2f} %",
+             f"{'flights':>7} {'metric':>7} {'coverage':>14} {'miss low':>9} {'high':>6} {'bias':>12} "
+             f"{'boot-point':>12} {'width':>10} {'paired FP':>14}"]
+    for n, res in results.items():
+        for m in METRICS:
+            r, s, u = res[m], scale[m], unit[m]
+            cov, fp = r["coverage"], r["paired_false_positive"]
+            lines.append(f"{n:>7} {m:>7} {100 * cov['rate']:6.1f} ± {100 * cov['se']:4.1f} % "
+                         f"{100 * r['miss_low']['rate']:8.1f}% {100 * r['miss_high']['rate']:5.1f}% "
+                         f"{s * r['bias']:+9.2f} {u:<2} {s * r['resample_minus_point']:+9.2f} {u:<2} "
+                         f"{s * r['width']:7.2f} {u:<2} {100 * fp['rate']:6.1f} ± {100 * fp['se']:4.1f} %")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    from tqdm import tqdm
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--flights", type=int, nargs="+", default=[4, 12, 24], help="flights per split")
+    ap.add_argument("--datasets", type=int, default=100, help="splits drawn per flight count")
+    ap.add_argument("--samples", type=int, default=500, help="bootstrap resamples per split")
+    ap.add_argument("--population", type=int, default=2000, help="flights of the split that gives the truth")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", help="write the figures here")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    truth = population_truth(args.population, args.seed)
+    results = {}
+    for n in args.flights:
+        records = [one_dataset(n, i, args.samples, args.seed)
+                   for i in tqdm(range(args.datasets), desc=f"{n} flights", leave=False)]
+        results[n] = summarise(records, truth)
+    print(f"{args.datasets} splits per flight count, {args.samples} resamples, {LEVEL:.0%} intervals, seed "
+          f"{args.seed}, truth from {args.population} flights ({time.perf_counter() - t0:.0f} s)")
+    print("miss low / high: the interval lies wholly below / above the truth; bias: mean (point - truth); "
+          "boot-point: mean (resample mean - point); paired FP: equal variants called distinguishable")
+    print(table(results, truth))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"args": vars(args), "level": LEVEL, "truth": truth,
+                       "results": {str(n): r for n, r in results.items()}}, fh, indent=1, sort_keys=True)
+
+
+if __name__ == "__main__":
+    main()
