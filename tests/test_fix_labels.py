@@ -216,14 +216,19 @@ def ranges_table(rows: list[dict]) -> pa.Table:
                                  for r in rows if r["range_m"] is not None], schema=RANGES)
 
 
-def test_a_glitch_run_that_the_selection_cuts_is_found_on_the_full_track():
-    # 24 glitch frames (40..63) in a 600 m approach; the selection kept only every third of them (the encounters
-    # split at the ~1 km ranges): 8 selected glitch frames hold fewer than 20 fast steps, the full track 25
+def cut_glitch_track() -> tuple[list[float], list[dict], list[dict]]:
+    """(ranges, full track, selected rows): 24 glitch frames (40..63) in a 600 m approach, of which the selection
+    kept only every third (the encounters split at the ~1 km ranges)."""
     ranges = [600.0 - 3.0 * i for i in range(100)]
     for i in range(40, 64):
         ranges[i] = 1.0 + i % 3 if i % 2 else 1200.0 + i
     full = series(ranges)
-    selected = [r for r in full if not 40 <= r["frame"] <= 63 or r["frame"] % 3 == 0]
+    return ranges, full, [r for r in full if not 40 <= r["frame"] <= 63 or r["frame"] % 3 == 0]
+
+
+def test_a_glitch_run_that_the_selection_cuts_is_found_on_the_full_track():
+    # 8 selected glitch frames hold fewer than 20 fast steps, the full track 25
+    ranges, full, selected = cut_glitch_track()
     objects, frames = tables([dict(r) for r in selected])
     assert glitch_rows(apply_rules(objects, frames, **PARAMS)[1]) == []   # the selected rows alone: no run
     fixed, audit = apply_rules(objects, frames, **PARAMS, ranges=ranges_table(full))
@@ -238,11 +243,7 @@ def test_a_glitch_run_that_the_selection_cuts_is_found_on_the_full_track():
 def test_the_ranges_file_is_read_with_its_keys_as_codes_and_gives_the_same_runs(tmp_path):
     from pipeline.curation.ranges import read_ranges
 
-    ranges = [600.0 - 3.0 * i for i in range(100)]
-    for i in range(40, 64):
-        ranges[i] = 1.0 + i % 3 if i % 2 else 1200.0 + i
-    full = series(ranges)
-    selected = [r for r in full if not 40 <= r["frame"] <= 63 or r["frame"] % 3 == 0]
+    ranges, full, selected = cut_glitch_track()
     objects, frames = tables([dict(r) for r in selected])
     path = tmp_path / "ranges.parquet"
     pq.write_table(ranges_table(full), path)

@@ -4,7 +4,6 @@ irregular frame times: every record accounted for, params read strictly, time ta
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np

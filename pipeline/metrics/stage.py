@@ -32,7 +32,6 @@ from pipeline.metrics.predicted import predicted_groundtruth
 from pipeline.metrics.male import male
 from pipeline.metrics.plots import write_plots
 from pipeline.predictions import read_predictions
-from pipeline.shards.manifest import read_manifest
 
 # map(50)_class_agnostic: every truth and detection as one class (pipeline.metrics.by_class);
 # bin_entropy(_fraction): mean entropy of depth_probs in nats (and / ln K) on MALE's detections, null without them
