@@ -202,7 +202,7 @@ stages:
       - data/curated/objects.parquet
       - data/curated/splits.csv
       - data/curated/label_fixes.parquet
-      - results/predictions               # every variant's val/test detections (predict@<variant>)
+      - results/predictions               # every variant x seed val/test detections (suspects.seed is read)
     params:
       - suspects
       - download.source                   # the camera when suspects.hfov_deg is null
@@ -275,6 +275,7 @@ stages:
       - subsample
       - split
       - shard
+      - train.input_size                  # whether the network sees the frame at native scale
     outs:
       - results/figures
       - results/datasheet.md:
@@ -310,14 +311,16 @@ stages:
       - export
     outs:
       - data/exports
-  train:
-    foreach: ${variants}
+  detector:                             # the 2D-only detector (variant 2d_only), one training per seed
+    foreach: ${seeds}
     do:
       cmd: >-
-        ${train.launcher} -m stages.train --variant ${key} --shards data/shards/train --curated data/curated
-        --checkpoints results/checkpoints/${key} --curves results/curves/${key}
+        ${train.launcher} -m stages.train --variant 2d_only --seed ${item} --shards data/shards/train
+        --curated data/curated --checkpoints results/checkpoints/2d_only/seed${item}
+        --curves results/curves/2d_only/seed${item}
       deps:
         - stages/train.py
+        - stages/predict.py                 # predict's settings (shared with train@ and features@)
         - models
         - stages/__init__.py
         - stages/common.py
@@ -332,6 +335,7 @@ stages:
         - pipeline/metrics/evaluate.py      # evaluation modules it imports, by file, so that a change of the
         - pipeline/metrics/ap.py            # report-only modules (stage.py, the CLI) re-runs no training
         - pipeline/metrics/bootstrap.py
+        - pipeline/metrics/hierarchical.py
         - pipeline/metrics/coco.py
         - pipeline/metrics/detections.py
         - pipeline/metrics/entropy.py
@@ -347,53 +351,112 @@ stages:
         - data/curated/frames.parquet       # ... and their labels
         - data/curated/objects.parquet
         - data/curated/splits.csv
-        - ${item.train_dep}                 # the init checkpoint folder of depth variants (2d_only: the manifest)
       params:
         - train
-        - variants.${key}
+        - predict
+        - variants.2d_only
+        - depth_variants                    # the registry's check (pipeline/core/variants.py)
       outs:
-        - results/checkpoints/${key}:
+        - results/checkpoints/2d_only/seed${item}:
             persist: true                   # an interrupted run resumes from last.pt
       metrics:
-        - results/curves/${key}/metrics.json:   # dvclive: the last epoch's losses, lr, val metrics (dvc exp show)
+        - results/curves/2d_only/seed${item}/metrics.json:   # dvclive: the last epoch's losses, lr, val metrics
             cache: false
       plots:
-        - results/curves/${key}/plots/metrics:  # dvclive: one TSV per curve, x = epoch
+        - results/curves/2d_only/seed${item}/plots/metrics:  # dvclive: one TSV per curve, x = epoch
             cache: false
             x: step
-  predict:
-    foreach: ${variants}
+  features:                             # the frozen detector of one seed, run once for its 15 depth heads
+    foreach: ${seeds}
     do:
       cmd: >-
-        python -m stages.predict --variant ${key} --shards data/shards --checkpoints results/checkpoints/${key}
-        --out results/predictions/${key}
+        python -m stages.features --seed ${item} --checkpoints results/checkpoints/2d_only/seed${item}
+        --shards data/shards --out data/features/seed${item} --predictions-out results/predictions/2d_only/seed${item}
       deps:
+        - stages/features.py
         - stages/predict.py
         - models
-        - pipeline/core
-        - pipeline/predictions.py
         - stages/__init__.py
         - stages/common.py
         - pipeline/__init__.py
-        - pipeline/shards          # reads the val/test shards
+        - pipeline/core
+        - pipeline/curation/__init__.py
+        - pipeline/curation/splits_file.py
+        - pipeline/metrics                  # the cached validation (models/engine/frozen.py)
+        - pipeline/shards
         - pipeline/aot
-        - pipeline/depthbins.py    # bin targets and decoding
-        - results/checkpoints/${key}
+        - pipeline/depthbins.py
+        - pipeline/predictions.py
+        - pipeline/interpolation.py
+        - results/checkpoints/2d_only/seed${item}
+        - data/shards/train/manifest.json
         - data/shards/val/manifest.json
         - data/shards/test/manifest.json
       params:
-        - train.input_size
-        - train.resize
+        - train
         - predict
-        - variants.${key}
+        - variants                          # which variants train with the detector frozen, and their schedule
+        - depth_variants
       outs:
-        - results/predictions/${key}
+        - data/features/seed${item}:        # stem features + SimOTA assignments: regenerated, never cached
+            cache: false
+        - results/predictions/2d_only/seed${item}
+  train:                                # each depth variant x seed: its head from the cache (or, jointly trained
+    matrix:                             # in profiles/paper.yaml, the whole network), then its test predictions
+      variant: ${depth_variants}
+      seed: ${seeds}
+    cmd: >-
+      ${train.launcher} -m stages.train --variant ${item.variant} --seed ${item.seed} --shards data/shards/train
+      --curated data/curated --checkpoints results/checkpoints/${item.variant}/seed${item.seed}
+      --curves results/curves/${item.variant}/seed${item.seed} --features data/features/seed${item.seed}
+      --predictions-out results/predictions/${item.variant}/seed${item.seed}
+    deps:
+      - stages/train.py
+      - stages/predict.py
+      - models
+      - stages/__init__.py
+      - stages/common.py
+      - pipeline/__init__.py
+      - pipeline/core
+      - pipeline/curation/__init__.py
+      - pipeline/curation/splits_file.py
+      - pipeline/shards
+      - pipeline/aot
+      - pipeline/depthbins.py
+      - pipeline/metrics                    # validation after epochs (models/engine/validation.py)
+      - pipeline/predictions.py
+      - pipeline/interpolation.py
+      - data/features/seed${item.seed}
+      - results/checkpoints/2d_only/seed${item.seed}   # the init (and the frozen detector) of this seed
+      - data/shards/train/manifest.json
+      - data/shards/val/manifest.json
+      - data/shards/test/manifest.json
+      - data/curated/frames.parquet
+      - data/curated/objects.parquet
+      - data/curated/splits.csv
+    params:
+      - train
+      - predict
+      - variants.${item.variant}
+      - depth_variants
+    outs:
+      - results/checkpoints/${item.variant}/seed${item.seed}:
+          persist: true
+      - results/predictions/${item.variant}/seed${item.seed}
+    metrics:
+      - results/curves/${item.variant}/seed${item.seed}/metrics.json:
+          cache: false
+    plots:
+      - results/curves/${item.variant}/seed${item.seed}/plots/metrics:
+          cache: false
+          x: step
   runtime:
     foreach: ${runtime.models}          # the paper's representative rows of table 02
     do:
       cmd: >-
         python -m stages.runtime --variant ${item.variant} --interpolation ${item.interpolation} --name ${key}
-        --shards data/shards/test --checkpoints results/checkpoints/${item.variant} --out results/runtime/${key}.json
+        --shards data/shards/test --checkpoints results/checkpoints/${item.variant}/seed${runtime.seed}
+        --out results/runtime/${key}.json
       deps:
         - stages/runtime.py
         - models
@@ -406,7 +469,7 @@ stages:
         - pipeline/aot
         - pipeline/depthbins.py    # bin targets and decoding
         - pipeline/predictions.py
-        - results/checkpoints/${item.variant}
+        - results/checkpoints/${item.variant}/seed${runtime.seed}
         - data/shards/test/manifest.json
       params:
         - train.input_size
@@ -414,81 +477,64 @@ stages:
         - predict
         - runtime.runs
         - runtime.warmup
+        - runtime.seed
         - variants.${item.variant}          # the variant timed (its depth head and codec)
+        - depth_variants
         - runtime.device
         - runtime.precision
       outs:
         - results/runtime/${key}.json:
             cache: false
-  evaluate:
-    foreach: ${variants}
-    do:
-      cmd: >-
-        python -m stages.evaluate --variant ${key} --curated data/curated --predictions results/predictions
-        --shards data/shards --metrics-out results/metrics --plots-out results/plots --bootstrap-out results/bootstrap
-      deps:
-        - stages/evaluate.py
-        - pipeline/metrics
-        - pipeline/plot_templates
-        - pipeline/interpolation.py
-        - pipeline/depthbins.py
-        - pipeline/predictions.py
-        - pipeline/__init__.py
-        - stages/__init__.py
-        - stages/common.py
-        - pipeline/core
-        - pipeline/curation/splits_file.py
-        - pipeline/aot
-        - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
-        - pipeline/export/__init__.py      # COCO results JSON as predictions (a detector's results.json)
-        - pipeline/export/coco_results.py
-        - pipeline/export/split_tables.py  # ... its image and category ids
-        - pipeline/curation/__init__.py
-        - pipeline/curation/schemas.py
-        - results/predictions/${key}
-        - data/curated/frames.parquet
-        - data/curated/objects.parquet
-        - data/curated/splits.csv
-        - data/shards/${evaluate.split}/manifest.json   # the predicted frames (quarantined ones left out)
-      params:
-        - evaluate
-        - variants
-      metrics:
-        - results/metrics/${key}.json:
-            cache: false
-      outs:
-        - results/plots/${key}/evaluation.json:    # everything `aotdepth evaluate --json` prints
-            cache: false
-        - results/bootstrap/${key}.json:          # every flight resample's values (paired comparisons)
-            cache: false
-      plots:
-        - results/plots/${key}/f1_comb.csv:
-            template: pipeline/plot_templates/heatmap.json
-            x: t_c
-            y: t_iou
-            title: F1_comb over (t_c, t_IoU)
-            cache: false
-        - results/plots/${key}/f1_comb.png:
-            cache: false
-        - results/plots/${key}/depth_error.csv:
-            template: scatter
-            x: range_m
-            y: error_m
-            title: depth error against true range (Fitness operating point)
-            cache: false
-        - results/plots/${key}/depth_error.png:
-            cache: false
-        - results/plots/${key}/depth_confusion.csv:
-            template: confusion
-            x: predicted
-            y: actual
-            title: depth-bin confusion (Fitness operating point)
-            cache: false
+  evaluate:                             # each variant x seed on the test split
+    matrix:
+      variant: ${variants}
+      seed: ${seeds}
+    cmd: >-
+      python -m stages.evaluate --variant ${item.variant} --seed ${item.seed} --curated data/curated
+      --predictions results/predictions --shards data/shards --metrics-out results/metrics --plots-out results/plots
+      --bootstrap-out results/bootstrap
+    deps:
+      - stages/evaluate.py
+      - pipeline/metrics
+      - pipeline/plot_templates
+      - pipeline/interpolation.py
+      - pipeline/depthbins.py
+      - pipeline/predictions.py
+      - pipeline/__init__.py
+      - stages/__init__.py
+      - stages/common.py
+      - pipeline/core
+      - pipeline/curation/splits_file.py
+      - pipeline/aot
+      - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
+      - pipeline/export/__init__.py      # COCO results JSON as predictions (a detector's results.json)
+      - pipeline/export/coco_results.py
+      - pipeline/export/split_tables.py  # ... its image and category ids
+      - pipeline/curation/__init__.py
+      - pipeline/curation/schemas.py
+      - results/predictions/${item.variant}/seed${item.seed}
+      - data/curated/frames.parquet
+      - data/curated/objects.parquet
+      - data/curated/splits.csv
+      - data/shards/${evaluate.split}/manifest.json   # the predicted frames (quarantined ones left out)
+    params:
+      - evaluate
+      - variants.${item.variant}
+      - seeds                               # a --seed outside them is refused
+    metrics:
+      - results/metrics/${item.variant}/seed${item.seed}.json:
+          cache: false
+    outs:
+      - results/plots/${item.variant}/seed${item.seed}:   # evaluation.json (`aotdepth evaluate --json`), the
+          cache: false                                   # F1_comb heat map, depth error and confusion (CSV, PNG)
+      - results/bootstrap/${item.variant}/seed${item.seed}.json:   # every flight resample's values (paired)
+          cache: false
   tables:
     cmd: >-
       python -m stages.tables --metrics results/metrics --bootstrap results/bootstrap --runtime results/runtime
       --curves results/curves --figures results/figures --datasheet results/datasheet.md
-      --tables-out results/tables --per-range-out results/per_range --report-out results/REPORT.md
+      --tables-out results/tables --per-range-out results/per_range --curves-out results/learning_curves
+      --report-out results/REPORT.md
     deps:
       - stages/tables.py
       - pipeline/reporting
@@ -506,7 +552,6 @@ stages:
       - results/bootstrap
       - results/runtime
       - results/curves                  # the training curves' section of REPORT.md
-      - bench/records/seeds.json        # tables.seeds_record: REPORT.md's seed variance
       - results/figures
       - results/datasheet.md
     params:
@@ -515,7 +560,8 @@ stages:
       - variants                  # the rows, and which variants trained with the detector frozen
       - profile
       - train.trainable
-      - train.seed                  # REPORT.md names the training seed
+      - seeds                       # the seed dimension: every variant's metrics of every seed
+      - depth_variants
       - runtime.models              # table 02's rows (name -> variant, interpolation)
     outs:
       - results/tables:
@@ -523,4 +569,6 @@ stages:
       - results/REPORT.md:
           cache: false
       - results/per_range:
+          cache: false
+      - results/learning_curves:        # val metrics against epoch, one line per seed, per variant
           cache: false

@@ -15,18 +15,21 @@ download:
     # degrees to the right) and re-records every 2nd of its flights from part1/part2 under the same flight id
     # (AOT: 716 of 1,531), so the default exercises the split by flight id across parts.
     parts: [part1, part2, part3]
-    flights: 24            # in all parts together (spread evenly): 19 flight ids; 887 train frames after subsample
-                           # and split
-    seconds: 60            # per flight, at 10 Hz (AOT's sequences are about 120 s)
+    flights: 84            # in all parts together (spread evenly): 70 flight ids, 66 with an encounter, split
+                           # 40/13/13 (the flight bootstrap needs many test flights; AOT's test split has ~150);
+                           # 1,126 train frames after subsample and split
+    seconds: 16            # per flight, at 10 Hz (AOT's sequences are about 120 s): more, shorter flights for about
+                           # the frame budget of 24 x 60 s, each still holding one encounter
     images: true           # false: labels only (ground truth + valid encounters, no PNGs; for benchmarks)
     # The default camera: AOT's pixel pitch (about 0.48 mrad/px, its 2448 x 2048 px over 67.8 x 56.8 deg) on a
-    # smaller 512 x 432 px frame, i.e. a 14.2 x 12.0 deg crop of AOT's field of view: objects have AOT-like pixel
-    # sizes (a 10 m aircraft at 700 m is about 30 px, still about 18 px at a 320 px letterboxed training input).
+    # smaller 320 x 268 px frame (AOT's aspect), i.e. an 8.9 x 7.4 deg crop of AOT's field of view: objects have
+    # AOT's pixel sizes (a 10 m aircraft at 700 m is about 30 px, a bird 4-6 px) and the frame IS the 320 px training
+    # input: the letterbox ratio is 1, nothing is downscaled. The datasheet says what the narrow view costs.
     # AOT's own camera: width 2448, height 2048, hfov_deg 67.8, vfov_deg 56.8.
-    width: 512             # frame width, px
-    height: 432            # frame height, px
-    hfov_deg: 14.18        # horizontal field of view, degrees (pinhole)
-    vfov_deg: 11.98        # vertical field of view, degrees
+    width: 320             # frame width, px
+    height: 268            # frame height, px
+    hfov_deg: 8.86         # horizontal field of view, degrees (pinhole)
+    vfov_deg: 7.43         # vertical field of view, degrees
     workers: 2             # processes building flights (the bytes do not depend on it)
   s3:                      # the real dataset (pipeline/sources/s3/); needs internet, no AWS account
     bucket: airborne-obj-detection-challenge-training
@@ -125,6 +128,7 @@ suspects:
   range_max_rate_mps: 100.0  # this speed x half the window's time span
   range_noise_m: 5.0       # + this much
   detector_variant: 2d_only  # detector_disagrees: cleanlab ObjectLab on this variant's val/test detections
+  seed: 0                  # the training seed whose predictions both model checks read
   detector_max_quality: 0.25   # a label with cleanlab swap or bad-location quality <= this is suspect
   detector_swap_min_score: 0.95  # detections above this score may contradict a label's class (cleanlab's default)
   detector_box_min_score: 0.5    # same-class detections above this score judge a label's box (cleanlab's default)
@@ -139,16 +143,16 @@ review:
   max_items: 300                  # items on the page (fixes first, then suspects by rank, flags, decisions);
                                   # the page says how many were left out
 
-# train@<variant> (models/train.py, models/engine/): YOLOX-Tiny as YOLOX trains it, sized for the 2-core CPU
-# default: 2d_only 3,548 images (frames 512 x 432 letterboxed to 320; 8.6 min at 7.0 images/s in channels_last on a
-# 2-core AMD EPYC, validation included), each depth variant one epoch of head-only steps (65 to 90 s with its
-# validation) from the 2d_only checkpoint. A variant's `train:` block overrides keys of this section.
+# detector@<seed> and train@<variant>-<seed> (models/train.py, models/engine/): YOLOX-Tiny as YOLOX trains it, sized
+# for the 2-core CPU default: 2d_only 2 epochs of the 1,126 train frames per seed (native 320 x 268 frames in the
+# 320 letterbox), each depth variant one epoch of head-only steps from its seed's 2d_only checkpoint, on the stem
+# features features@<seed> cached once. A variant's `train:` block overrides keys of this section.
 train:
-  input_size: 320            # square letterbox side (multiple of 32); synthetic frames 512 x 432 -> 320 x 270
-  epochs: 4                  # 887 synthetic train frames x 4 = 444 iterations of 8
+  input_size: 320            # square letterbox side (multiple of 32); synthetic frames 320 x 268: native scale
+  epochs: 2                  # 1,126 synthetic train frames x 2 = 282 iterations of 8
   batch: 8
   lr_per_image: 0.00015625   # YOLOX: 0.01 per 64 images
-  warmup_epochs: 1           # quadratic warm-up, then cosine to min_lr_ratio * lr
+  warmup_epochs: 0.5         # quadratic warm-up, then cosine to min_lr_ratio * lr
   min_lr_ratio: 0.05
   no_aug_epochs: 1           # final epochs: augmentation off, L1 box loss on, constant min lr
   weight_decay: 0.0005       # conv weights only (not BN, not biases)
@@ -159,7 +163,6 @@ train:
     translate: 0.1           # max shift, fraction of input_size
     brightness: 0.1          # max additive change, fraction of 255
     contrast: 0.2            # gain in [1 - c, 1 + c]
-  seed: 0
   workers: 0                 # data-loader worker processes per rank (0: none); results do not depend on it. On
                              # 2 cores, 0 is fastest (bench.bench_train: 3.93 images/s vs 3.17 with 2, bare step 4.49):
                              # the workers compete with torch's threads; on a GPU machine use 4-8 per GPU
@@ -175,23 +178,26 @@ train:
   dist_timeout_s: 600        # a DDP collective waiting longer than this fails the run (a dead rank never hangs it)
   val_split: val             # after epochs, rank 0 scores the EMA weights on this split (predict's defaults, IoU
                              # matching, the paper's grid; models/engine/validation.py): the val mAP/Fitness/MALE of
-                             # results/curves/<variant> (dvclive). null: no validation. Weights do not depend on it
+                             # results/curves/<variant>/seed<seed> (dvclive). null: no validation. Weights do not
+                             # depend on it
   val_every: 1               # validate after every N-th epoch (and always after the last)
 
-# predict@<variant> (models/predict.py): score = objectness x class probability; class-aware NMS.
+# Prediction (models/predict.py) in features@<seed> (2d_only) and train@<variant>-<seed> (each depth variant, from
+# the cached frames): score = objectness x class probability; class-aware NMS.
 predict:
   conf_threshold: 0.01
   nms_iou: 0.65
   max_detections: 100        # per frame (COCO maxDets)
   batch: 8
-  splits: [test]             # the splits written to results/predictions/<variant>/; the val scores of each variant
-                             # are in its training curves (train.val_split); add val here to evaluate on val
+  splits: [test]             # the splits written to results/predictions/<variant>/seed<seed>/; the val scores of
+                             # each variant are in its training curves (train.val_split); add val to evaluate on val
   device: auto               # auto | cpu | cuda | cuda:N (fp32 everywhere: evaluation does not depend on it)
 
 # runtime@<name> (models/runtime.py): batch 1, median after warm-up (CUDA events on a GPU).
 runtime:
   runs: 30
   warmup: 5
+  seed: 0                    # whose checkpoints are timed (a seed changes the weights, not the network's speed)
   device: auto               # auto | cpu | cuda | cuda:N
   precision: auto            # auto (fp16 on CUDA, fp32 on the CPU) | fp32 | fp16
   models:                    # table 02's rows: name -> trained variant + bin interpolation timed with it
@@ -201,14 +207,23 @@ runtime:
     cls_sa_sl1_sinfit: {variant: cls_sa_sl1, interpolation: sinfit}
     ordinal: {variant: ordinal, interpolation: none}
 
+# The training seeds: dvc.yaml's seed dimension. Every variant trains once per seed (detector@<seed>, then
+# train@<variant>-<seed> from that seed's detector), and every verdict of REPORT.md covers both the seeds and the
+# test flights (pipeline/metrics/hierarchical.py). A variant's init may name its seed's checkpoint as {seed}.
+seeds: [0, 1, 2]
+
+# The depth variants of the registry below, in its order (dvc.yaml's matrix of train@<variant>-<seed> needs them
+# as a list; pipeline/core/variants.py checks that it names exactly the registry's variants with a depth head).
+depth_variants: [direct_sl1, direct_mse, direct_berhu, inverse_sl1, inverse_mse, log_sl1, log_mse, sigmoid_sl1,
+                 sigmoid_mse, relu_sl1, relu_mse, cls_ce, cls_sa_sl1, cls_sa_mse, ordinal]
+
 # The variant registry (pipeline/core/variants.py). Each variant: depth (null: 2D only, else the depth codec spec of
-# models/depth/codec.py), w_de (L = L_OD + w_de * L_DE), init (a checkpoint to start from, or null), train_dep
-# (the path train@<variant> depends on for that init -- results/checkpoints/2d_only when init is the 2d_only
-# checkpoint; the train manifest otherwise), optional train overrides. Depth variants fine-tuned from 2d_only
-# use `train: *depth_finetune` (below).
+# models/depth/codec.py), w_de (L = L_OD + w_de * L_DE), init (null, or its seed's 2d_only checkpoint
+# results/checkpoints/2d_only/seed{seed}/last.pt: dvc.yaml trains it first), optional train overrides. Depth
+# variants fine-tuned from 2d_only use `train: *depth_finetune` (below).
 # How every depth variant fine-tunes from the 2d_only checkpoint on the CPU default: one epoch, the detector frozen
-# and only the shared depth head trained (trainable: depth_head), which costs about a third of a full training step
-# and leaves the 2D boxes identical to 2d_only's. The paper trains everything jointly (profiles/paper.yaml:
+# and only the shared depth head trained (trainable: depth_head) from the stem features that features@<seed>
+# cached once for all 15 heads; the 2D boxes stay identical to 2d_only's. The paper trains everything jointly (profiles/paper.yaml:
 # trainable: all); init from 2d_only plays the role of the paper's COCO weights.
 depth_finetune: &depth_finetune {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0, trainable: depth_head}
 
@@ -217,7 +232,6 @@ variants:
     depth: null
     w_de: 0.0
     init: null
-    train_dep: data/shards/train/manifest.json
   # The 15 depth variants: the depth rows of the paper's table 00_results (docs/PAPER.md "Depth variants"). `depth`
   # is read by models/depth/codec.py build_codec, which rejects unknown keys. All start from the trained 2D-only detector and fine-tune briefly.
   # w_de, per family -- figures are L_DE (and the per-object gradient |dL/draw|) at initialisation, for a depth
@@ -233,75 +247,63 @@ variants:
   direct_sl1:
     depth: {head: regression, encoding: direct, loss: sl1}
     w_de: 1.0
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   direct_mse:
     depth: {head: regression, encoding: direct, loss: mse}
     w_de: 0.002
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   direct_berhu:
     depth: {head: regression, encoding: direct, loss: berhu, c_fraction: 0.2}
     w_de: 0.4
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   inverse_sl1:
     depth: {head: regression, encoding: inverse, loss: sl1, scale_m: 100.0}
     w_de: 3.0                # chosen on val over two trainings of 2d_only: 3 -> val MALE 76.9 m, then 59.1 m; 30 ->
                              # 65.8 m, then 1,164 m (its head collapsed: 1 % of test ranges at the 10 km clamp)
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   inverse_mse:
     depth: {head: regression, encoding: inverse, loss: mse, scale_m: 100.0}
     w_de: 1.0
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   log_sl1:
     depth: {head: regression, encoding: log, loss: sl1}
     w_de: 1.0
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   log_mse:
     depth: {head: regression, encoding: log, loss: mse}
     w_de: 0.3
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   sigmoid_sl1:
     depth: {head: regression, encoding: sigmoid, loss: sl1, d_min: 0.0, d_max: 700.0}
     w_de: 1.0
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   sigmoid_mse:
     depth: {head: regression, encoding: sigmoid, loss: mse, d_min: 0.0, d_max: 700.0}
     w_de: 0.5
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   relu_sl1:
     depth: {head: regression, encoding: relu, loss: sl1, a: 100.0, b: 350.0}
     w_de: 1.0
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   relu_mse:
     depth: {head: regression, encoding: relu, loss: mse, a: 100.0, b: 350.0}
     w_de: 0.25
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   cls_ce:
     depth: {head: classification, encoding: bins, loss: ce}
     w_de: 0.5
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   # Soft-Argmax (softmax(beta * raw), beta = 3, as the paper writes it): its gradient vanishes on a one-hot
   # distribution, and the default init of the head's last conv gives one at the trained detector's foreground
@@ -310,20 +312,17 @@ variants:
   cls_sa_sl1:
     depth: {head: classification, encoding: bins, loss: sa_sl1, beta: 3.0}
     w_de: 5.0                # chosen on val: 1 -> val Fitness 13.5 %, 5 -> 14.8 % (and MALE 118 m vs 163 m constant)
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   cls_sa_mse:
     depth: {head: classification, encoding: bins, loss: sa_mse, beta: 3.0}
     w_de: 3.0                # chosen on val: 0.25 -> val Fitness 13.5 %, MALE above the constant's; 3 -> 14.9 %
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   ordinal:
     depth: {head: ordinal, encoding: bins, loss: ordinal}
     w_de: 0.25
-    init: results/checkpoints/2d_only/last.pt
-    train_dep: results/checkpoints/2d_only
+    init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
 
 # evaluate@<variant> (pipeline/metrics): COCO mAP@[.5:.95] and mAP@.5 (pycocotools: its own 10 IoU thresholds,
@@ -350,5 +349,3 @@ tables:
   interpolation_variant: cls_sa_sl1      # the model of table 01 (the paper's SA/SL1)
   sinfit_runtime: cls_sa_sl1_sinfit      # results/runtime/<name>.json of table 02's "SA/SL1 & SinFit" row
   latex_intervals: false   # true: also results/tables/<table>_pm.tex with the 95 % half-widths as \pm
-  seeds_record: bench/records/seeds.json  # the committed seed-variance record (python -m bench.bench_seeds), shown
-                           # beside this run in REPORT.md; null: none

@@ -29,8 +29,9 @@ import numpy as np
 
 from pipeline.aot.classes import CLASSES, CLASS_INDEX
 from pipeline.metrics.ap import ap_inputs, average_precision, mean_ap
-from pipeline.metrics.bootstrap import LEVEL, run_bootstrap
+from pipeline.metrics.bootstrap import LEVEL, METHOD, METHODS, interval, run_bootstrap
 from pipeline.metrics.fitness import TC_GRID, fitness_grid
+from pipeline.metrics.hierarchical import combine, paired_difference
 from pipeline.metrics.male import depth_pairs, male
 from pipeline.metrics.matching import IOU_THRESHOLDS
 from pipeline.reporting.comparisons import paired
@@ -96,11 +97,32 @@ def draw_split(n_flights: int, rng: np.random.Generator) -> Split:
                  rng.normal(0.0, 0.1, n_flights), np.array(frame_flight, np.int64))
 
 
-def detect(split: Split, rng: np.random.Generator) -> Detections:
-    """One detector's output on ``split``; two calls with independent ``rng`` are two EQUAL variants."""
+@dataclass(frozen=True)
+class SeedEffect:
+    """What one training seed changes: a detection-logit and a depth-bias shift for every flight, plus a
+    seed x flight interaction (per-flight logit shifts); ``depth_noise`` is the variant's (a better variant:
+    smaller)."""
+
+    logit: float = 0.0
+    depth_bias: float = 0.0
+    interaction: np.ndarray | None = None   # (F,)
+    depth_noise: float = 0.15
+
+
+def draw_seed(n_flights: int, rng: np.random.Generator, sd: float, depth_noise: float = 0.15) -> SeedEffect:
+    """A training seed of known spread: logit sd ``sd``, depth-bias sd ``sd / 10``, interaction sd ``sd / 2``."""
+    return SeedEffect(float(rng.normal(0, sd)), float(rng.normal(0, sd / 10)), rng.normal(0, sd / 2, n_flights),
+                      depth_noise)
+
+
+def detect(split: Split, rng: np.random.Generator, seed: SeedEffect | None = None) -> Detections:
+    """One detector's output on ``split``; two calls with independent ``rng`` are two EQUAL variants (the same
+    ``seed`` effect: the same training seed)."""
+    seed = SeedEffect() if seed is None else seed
     m = len(split.gt_labels)
     distance = np.where(np.isfinite(split.gt_range), split.gt_range, 500.0) / 1000.0
-    logit = BASE[split.gt_labels] + split.det_shift[split.gt_flight] - 1.5 * distance
+    inter = 0.0 if seed.interaction is None else seed.interaction[split.gt_flight]
+    logit = BASE[split.gt_labels] + split.det_shift[split.gt_flight] - 1.5 * distance + seed.logit + inter
     found = rng.random(m) < 1.0 / (1.0 + np.exp(-logit))
     obj = np.flatnonzero(found)
     right_class = rng.random(len(obj)) < 0.9
@@ -109,7 +131,8 @@ def detect(split: Split, rng: np.random.Generator) -> Detections:
     iou = rng.beta(8.0, 3.0, len(obj))
     match = np.where(right_class[:, None] & (iou[:, None] >= IOU_THRESHOLDS[None, :] - 1e-9), obj[:, None], -1)
     truth = np.where(np.isfinite(split.gt_range[obj]), split.gt_range[obj], rng.uniform(50, 1000, len(obj)))
-    rel = 1.0 + split.depth_bias[split.gt_flight[obj]] + rng.normal(0.0, 0.15, len(obj))
+    rel = 1.0 + split.depth_bias[split.gt_flight[obj]] + seed.depth_bias + rng.normal(0.0, seed.depth_noise,
+                                                                                       len(obj))
     depth = np.maximum(truth * rel, 1.0)
     # false positives: a few per frame, low scores, anywhere in the class mix
     n_fp = rng.poisson(0.4, len(split.keys))
@@ -151,19 +174,33 @@ def bootstrap(split: Split, det: Detections, samples: int, seed: int):
                          seed=seed, ap=_ap_inputs(split, det), ap_thresholds=IOU_THRESHOLDS)
 
 
+def _intervals(boot, metric: str) -> dict[str, tuple]:
+    """The metric's interval by every method of ``pipeline.metrics.bootstrap`` (centred on the full sample)."""
+    out = {}
+    for method in METHODS:
+        ci = interval(boot.values[metric], boot.point.get(metric), method, flights=len(boot.flights))
+        out[method] = (ci["lo"], ci["hi"])
+    return out
+
+
 def one_dataset(n_flights: int, index: int, samples: int, seed: int) -> dict[str, dict]:
-    """Per metric: the point, its interval and the paired difference with an equal variant (same draws)."""
+    """Per metric: the point, its interval by each method and the paired difference with an equal variant (same
+    draws): ``distinguishable`` by ``hierarchical.paired_difference`` (one seed: the basic interval),
+    ``distinguishable_percentile`` by the percentile rule of ``comparisons.paired``."""
     rng = np.random.default_rng([seed, 2, n_flights, index])
     split = draw_split(n_flights, rng)
     a, b = detect(split, rng), detect(split, rng)
     point_a, point_b = point_scores(split, a), point_scores(split, b)
     boot_a, boot_b = bootstrap(split, a, samples, index), bootstrap(split, b, samples, index)
-    iv = boot_a.intervals()
     out = {}
     for m in METRICS:
-        d = paired(boot_a.values[m], boot_b.values[m], point_a[m], point_b[m])
-        out[m] = {"point": point_a[m], "lo": iv[m]["lo"], "hi": iv[m]["hi"],
-                  "resample_mean": float(np.nanmean(boot_a.values[m])), "distinguishable": d.distinguishable}
+        old = paired(boot_a.values[m], boot_b.values[m], point_a[m], point_b[m])
+        new = paired_difference([point_a[m]], boot_a.values[m][None], [point_b[m]], boot_b.values[m][None],
+                                flights=n_flights)
+        out[m] = {"point": point_a[m], "intervals": _intervals(boot_a, m),
+                  "resample_mean": float(np.nanmean(boot_a.values[m])), "distinguishable": new["distinguishable"],
+                  "distinguishable_percentile": old.distinguishable}
+        out[m]["lo"], out[m]["hi"] = out[m]["intervals"][METHOD]
     return out
 
 
@@ -186,7 +223,11 @@ def summarise(records: list[dict[str, dict]], truth: dict[str, float]) -> dict[s
             "coverage": rate(sum(covers(r["lo"], r["hi"], truth[m]) for r in rows), len(rows)),
             "miss_low": rate(sum(r["lo"] is not None and r["hi"] < truth[m] for r in rows), len(rows)),
             "miss_high": rate(sum(r["lo"] is not None and r["lo"] > truth[m] for r in rows), len(rows)),
+            "coverage_by_method": {meth: rate(sum(covers(*r["intervals"][meth], truth[m]) for r in rows), len(rows))
+                                   for meth in METHODS} if rows and "intervals" in rows[0] else {},
             "paired_false_positive": rate(sum(bool(r["distinguishable"]) for r in rows), len(rows)),
+            "paired_false_positive_percentile": rate(sum(bool(r.get("distinguishable_percentile")) for r in rows),
+                                                     len(rows)),
             "bias": float(np.mean([r["point"] - truth[m] for r in rows])),
             "resample_minus_point": float(np.mean([r["resample_mean"] - r["point"] for r in rows])),
             "width": float(np.mean([r["hi"] - r["lo"] for r in rows if r["lo"] is not None])),
@@ -199,7 +240,7 @@ def table(results: dict[int, dict], truth: dict[str, float]) -> str:
     unit = {"fitness": "pp", "male": "m", "map": "pp"}
     lines = [f"truth: Fitness {100 * truth['fitness']:.2f} %, MALE {truth['male']:.1f} m, mAP {100 * truth['map']:.2f} %",
              f"{'flights':>7} {'metric':>7} {'coverage':>14} {'miss low':>9} {'high':>6} {'bias':>12} "
-             f"{'boot-point':>12} {'width':>10} {'paired FP':>14}"]
+             f"{'boot-point':>12} {'width':>10} {'paired FP':>14}  coverage by method; paired FP (percentile)"]
     for n, res in results.items():
         for m in METRICS:
             r, s, u = res[m], scale[m], unit[m]
@@ -207,7 +248,73 @@ def table(results: dict[int, dict], truth: dict[str, float]) -> str:
             lines.append(f"{n:>7} {m:>7} {100 * cov['rate']:6.1f} ± {100 * cov['se']:4.1f} % "
                          f"{100 * r['miss_low']['rate']:8.1f}% {100 * r['miss_high']['rate']:5.1f}% "
                          f"{s * r['bias']:+9.2f} {u:<2} {s * r['resample_minus_point']:+9.2f} {u:<2} "
-                         f"{s * r['width']:7.2f} {u:<2} {100 * fp['rate']:6.1f} ± {100 * fp['se']:4.1f} %")
+                         f"{s * r['width']:7.2f} {u:<2} {100 * fp['rate']:6.1f} ± {100 * fp['se']:4.1f} %  "
+                         + " ".join(f"{meth} {100 * c['rate']:.1f}" for meth, c in r["coverage_by_method"].items())
+                         + f"; {100 * r['paired_false_positive_percentile']['rate']:.1f}")
+    return "\n".join(lines)
+
+
+def seed_truth(flights: int, seeds: int, sd: float, seed: int, depth_noise: float = 0.15) -> dict[str, float]:
+    """The seed-level truth: each metric on one very large split, averaged over ``seeds`` training seeds."""
+    rng = np.random.default_rng([seed, 3])
+    split = draw_split(flights, rng)
+    rows = [point_scores(split, detect(split, rng, draw_seed(flights, rng, sd, depth_noise))) for _ in range(seeds)]
+    return {m: float(np.mean([r[m] for r in rows])) for m in METRICS}
+
+
+def one_seed_dataset(n_flights: int, index: int, samples: int, seed: int, *, seeds: int, sd: float,
+                     better_noise: float) -> dict[str, dict]:
+    """k seeds x one split: per metric, ``combine`` of variant a, and ``paired_difference`` of a with an equal
+    variant b (its own seed effects) and of a better variant c (depth noise ``better_noise``) with a."""
+    rng = np.random.default_rng([seed, 4, n_flights, index])
+    split = draw_split(n_flights, rng)
+    runs = {name: [] for name in "abc"}
+    for _ in range(seeds):
+        for name in "abc":
+            effect = draw_seed(n_flights, rng, sd, better_noise if name == "c" else 0.15)
+            det = detect(split, rng, effect)
+            runs[name].append((point_scores(split, det), bootstrap(split, det, samples, index)))
+
+    def pts(name, m):
+        return [p[m] for p, _ in runs[name]]
+
+    def drs(name, m):
+        return np.stack([b.values[m] for _, b in runs[name]])
+
+    out = {}
+    for m in METRICS:
+        c = combine(pts("a", m), drs("a", m), flights=n_flights)
+        eq = paired_difference(pts("a", m), drs("a", m), pts("b", m), drs("b", m), flights=n_flights)
+        better = paired_difference(pts("c", m), drs("c", m), pts("a", m), drs("a", m), flights=n_flights)
+        out[m] = {"point": c["mean"], "lo": c["low"], "hi": c["high"], "equal_distinguishable": eq["distinguishable"],
+                  "better_distinguishable": better["distinguishable"], "better_difference": better["mean"]}
+    return out
+
+
+def summarise_seeds(records: list[dict], truth: dict[str, float], truth_better: dict[str, float]) -> dict:
+    """Per metric: coverage of the seed-level truth, equal variants' false positives, the better one's power."""
+    out = {}
+    for m in METRICS:
+        rows = [r[m] for r in records]
+        n = len(rows)
+        out[m] = {"coverage": rate(sum(covers(r["lo"], r["hi"], truth[m]) for r in rows), n),
+                  "paired_false_positive": rate(sum(bool(r["equal_distinguishable"]) for r in rows), n),
+                  "power": rate(sum(bool(r["better_distinguishable"]) for r in rows), n),
+                  "true_difference": truth_better[m] - truth[m],
+                  "width": float(np.mean([r["hi"] - r["lo"] for r in rows if r["lo"] is not None]))}
+    return out
+
+
+def seed_table(res: dict, args) -> str:
+    scale = {"fitness": 100.0, "male": 1.0, "map": 100.0}
+    lines = [f"seed level: {args.seeds} seeds (logit sd {args.seed_sd}) x {args.seed_flights} flights, "
+             f"{args.seed_datasets} splits; better variant: depth noise {args.better_noise} (0.15)",
+             f"{'metric':>7} {'coverage':>14} {'equal FP':>14} {'power':>14} {'true diff':>10} {'width':>8}"]
+    for m, r in res.items():
+        cov, fp, pw = r["coverage"], r["paired_false_positive"], r["power"]
+        lines.append(f"{m:>7} {100 * cov['rate']:6.1f} ± {100 * cov['se']:4.1f} % {100 * fp['rate']:6.1f} ± "
+                     f"{100 * fp['se']:4.1f} % {100 * pw['rate']:6.1f} ± {100 * pw['se']:4.1f} % "
+                     f"{scale[m] * r['true_difference']:+10.2f} {scale[m] * r['width']:8.2f}")
     return "\n".join(lines)
 
 
@@ -221,7 +328,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--population", type=int, default=2000, help="flights of the split that gives the truth")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--seeds", type=int, default=3, help="seed level: training seeds per variant (0: skip it)")
+    ap.add_argument("--seed-sd", type=float, default=0.3, help="seed level: sd of a seed's detection-logit shift")
+    ap.add_argument("--seed-flights", type=int, default=12, help="seed level: flights per split")
+    ap.add_argument("--seed-datasets", type=int, default=None, help="seed level: splits (default --datasets)")
+    ap.add_argument("--truth-seeds", type=int, default=40, help="seed level: seeds averaged for the truth")
+    ap.add_argument("--better-noise", type=float, default=0.11,
+                    help="seed level: the better variant's relative depth noise (the others': 0.15)")
     args = ap.parse_args(argv)
+    args.seed_datasets = args.datasets if args.seed_datasets is None else args.seed_datasets
     t0 = time.perf_counter()
     truth = population_truth(args.population, args.seed)
     results = {}
@@ -234,10 +349,24 @@ def main(argv: list[str] | None = None) -> None:
     print("miss low / high: the interval lies wholly below / above the truth; bias: mean (point - truth); "
           "boot-point: mean (resample mean - point); paired FP: equal variants called distinguishable")
     print(table(results, truth))
+    seeds = None
+    if args.seeds > 0:
+        t1 = time.perf_counter()
+        s_truth = seed_truth(args.population, args.truth_seeds, args.seed_sd, args.seed)
+        s_better = seed_truth(args.population, args.truth_seeds, args.seed_sd, args.seed, args.better_noise)
+        records = [one_seed_dataset(args.seed_flights, i, args.samples, args.seed, seeds=args.seeds,
+                                    sd=args.seed_sd, better_noise=args.better_noise)
+                   for i in tqdm(range(args.seed_datasets), desc="seed level", leave=False)]
+        seeds = {"truth": s_truth, "truth_better": s_better, "results": summarise_seeds(records, s_truth, s_better)}
+        print(f"({time.perf_counter() - t1:.0f} s) coverage: combine()'s interval covers the mean over "
+              f"{args.truth_seeds} seeds on {args.population} flights; equal FP / power: paired_difference() "
+              "distinguishable for an equal / the better variant")
+        print(seed_table(seeds["results"], args))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"args": vars(args), "level": LEVEL, "truth": truth,
-                       "results": {str(n): r for n, r in results.items()}}, fh, indent=1, sort_keys=True)
+            json.dump({"args": vars(args), "level": LEVEL, "method": METHOD, "truth": truth,
+                       "results": {str(n): r for n, r in results.items()}, "seed_level": seeds}, fh, indent=1,
+                      sort_keys=True)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,8 @@ class RuntimeConfig:
     def from_params(cls, runtime: Mapping[str, Any] | None, *, file: str = "params.yaml") -> "RuntimeConfig":
         from pipeline.core.params import ParamsError, config_from_section
 
-        cfg = config_from_section(cls, runtime, "runtime", file=file, extra=("models",))
+        # models and seed are dvc.yaml's: the rows and whose checkpoints (results/checkpoints/<v>/seed<seed>)
+        cfg = config_from_section(cls, runtime, "runtime", file=file, extra=("models", "seed"))
         if cfg.runs < 1 or cfg.warmup < 0:
             raise ParamsError(f"{file}: runtime: runs must be >= 1 and warmup >= 0 (runs={cfg.runs}, "
                               f"warmup={cfg.warmup})")

@@ -9,6 +9,7 @@ with prediction).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import random
 from collections.abc import Mapping
@@ -56,14 +57,36 @@ def init_depth_head(model: nn.Module, codec) -> None:
     head.weight.mul_(codec.initial_weight_gain())
 
 
+def seeded_model(variant, seed: int, coco_weights: str | None = None, *, verbose: bool = True):
+    """(codec, model, init report): the variant's network built under ``seed``, its init loaded, a fresh depth
+    head started as ``init_depth_head`` says -- the same weights whichever way the run then trains."""
+    from models.variants import build_codec, build_model
+
+    torch.manual_seed(seed)
+    random.seed(seed)
+    codec = build_codec(variant)
+    model = build_model(variant, codec)
+    init_report = initialise(model, variant.init, coco_weights, verbose=verbose)
+    if codec is not None and not _depth_head_loaded(init_report):
+        init_depth_head(model, codec)
+    return codec, model, init_report
+
+
 def set_threads(world: World | None = None) -> int:
     """torch's threads: the machine's cores, shared by the ranks on it."""
     return set_cpu_threads((world or World()).local_size)
 
 
+def train_config(variant, seed: int | None = None) -> TrainConfig:
+    """The variant's TrainConfig; ``seed`` (the stage's ``--seed``) overrides its train.seed."""
+    cfg = TrainConfig.from_params(variant.train)
+    return cfg if seed is None else dataclasses.replace(cfg, seed=int(seed))
+
+
 def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coco_weights: str | None = None,
                   resume: bool = True, progress: bool = True, stop_after_epochs: int | None = None,
-                  curated: str | Path | None = None, curves_dir: str | Path | None = None) -> dict[str, Any]:
+                  curated: str | Path | None = None, curves_dir: str | Path | None = None,
+                  seed: int | None = None) -> dict[str, Any]:
     """Train one registry variant on a split's shards into ``out_dir`` (last.pt + train_summary.json).
 
     ``curated``: the curated labels folder; with ``train.val_split`` set, the EMA weights are scored on that
@@ -74,21 +97,14 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
     made here and torn down at the end; only rank 0 writes.
     """
     from models.data import shard_source
-    from models.variants import build_codec, build_model
 
-    cfg = TrainConfig.from_params(variant.train)
+    cfg = train_config(variant, seed)
     world = world_from_env()
     device = resolve_device(cfg.device, local_rank=world.local_rank)  # a bad device: one line, before any work
     set_threads(world)
     init_process_group(world, device, cfg.dist_timeout_s)
     try:
-        torch.manual_seed(cfg.seed)
-        random.seed(cfg.seed)
-        codec = build_codec(variant)
-        model = build_model(variant, codec)
-        init_report = initialise(model, variant.init, coco_weights, verbose=world.is_main)
-        if codec is not None and not _depth_head_loaded(init_report):
-            init_depth_head(model, codec)
+        codec, model, init_report = seeded_model(variant, cfg.seed, coco_weights, verbose=world.is_main)
         validate = None
         if curated is not None and world.is_main:
             from models.engine.validation import make_validator
@@ -107,3 +123,63 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
         return summary
     finally:
         destroy_process_group()
+
+
+def train_from_features(variant, features: str | Path, out_dir: str | Path, *, seed: int,
+                        shards: str | Path, curated: str | Path | None = None,
+                        curves_dir: str | Path | None = None, resume: bool = True, progress: bool = True,
+                        stop_after_epochs: int | None = None) -> dict[str, Any]:
+    """A frozen-detector variant's depth head trained from the feature cache of its seed (models.engine.frozen):
+    init from the cache's own 2d_only checkpoint, the head seeded as ``train_variant`` seeds it; ``shards``: the
+    folder of every split's shards (their manifests, the val ground truth). Writes last.pt (the full model) and
+    train_summary.json."""
+    from models.engine.features import FeatureCacheError
+    from models.engine.frozen import FeatureCache, cached_validator, fit_cached
+    from pipeline.core.hashing import sha256_file
+
+    cfg = train_config(variant, seed)
+    if cfg.trainable != "depth_head":
+        raise FeatureCacheError(f"{variant.name}: train.trainable is {cfg.trainable!r}; only a frozen-detector "
+                                f"variant (depth_head) trains from a feature cache (drop --features)")
+    cache = FeatureCache(features)
+    cache.check(cfg, variant=variant.name)
+    init = cache.manifest["checkpoint"]
+    if not Path(init["path"]).exists() or sha256_file(init["path"]) != init["sha256"]:
+        raise FeatureCacheError(f"{cache.folder}: made from {init['path']}, which is missing or has changed since; "
+                                f"rerun features@{seed}")
+    resolve_device(cfg.device)
+    set_threads()
+    variant = dataclasses.replace(variant, init=init["path"])
+    codec, model, init_report = seeded_model(variant, cfg.seed, verbose=progress)
+    validate = None if curated is None else cached_validator(cache, shards, curated, cfg, codec)
+    inputs = {"variant": variant.name, "depth": variant.depth, "init": init["path"], "init_sha256": init["sha256"],
+              "coco_weights": None, "coco_weights_sha256": None,
+              "train_manifest_sha256": cache.manifest["shards"]["train"], "features_sha256": cache.sha256}
+    options = FitOptions(codec=codec, w_de=variant.w_de, inputs=inputs, init_report=init_report, resume=resume,
+                         progress=progress, stop_after_epochs=stop_after_epochs, validate=validate,
+                         curves_dir=curves_dir)
+    summary = {"variant": variant.name, "world_size": 1, **fit_cached(model, cache, cfg, out_dir, options)}
+    Path(out_dir, "train_summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    return summary
+
+
+def predict_from_features(variant, features: str | Path, checkpoint: str | Path, out_dir: str | Path,
+                          cfg, splits: list[str]) -> dict[str, int]:
+    """``checkpoint``'s rows for each split from the cached frames (``cfg``: the PredictConfig predict_split would
+    use; the cache must have been made with it), as ``<out_dir>/<split>.parquet``. Returns the row counts."""
+    from models.engine.frozen import FeatureCache, predict_cached
+    from models.predict import load_for_inference
+    from models.variants import build_codec
+    from pipeline.predictions import to_table, write_predictions
+
+    cache = FeatureCache(features)
+    model = load_for_inference(checkpoint, cfg.device)
+    codec = build_codec(variant)
+    counts = {}
+    for split in splits:
+        folder, entry = cache.eval_folder("predict", split)
+        cache.check_predict(cfg, entry, f"split {split!r}")
+        rows = predict_cached(model, folder, cfg, codec=codec)
+        write_predictions(Path(out_dir) / f"{split}.parquet", to_table(rows))
+        counts[split] = len(rows)
+    return counts

@@ -46,7 +46,7 @@ runtime:
 # --coco-weights), not from the 2d_only checkpoint: a head start from 2d_only would give depth variants 30 detector
 # epochs against 2D only's 15 and bias table 00's 2D mAP column. (The CPU default fine-tunes from 2d_only instead.)
 joint_training: &joint {epochs: 15, warmup_epochs: 1, no_aug_epochs: 2, trainable: all}
-same_start: &same_start {init: null, train_dep: data/shards/train/manifest.json, train: *joint}
+same_start: &same_start {init: null, train: *joint}
 variants:
   direct_sl1: *same_start
   direct_mse: *same_start

@@ -20,3 +20,4 @@ train:
 runtime:
   runs: 3
   warmup: 1
+seeds: [0, 1]                # two seeds: the seed dimension and the verdicts over seeds x flights run end to end

@@ -1,9 +1,10 @@
-"""DVC stage ``evaluate@<variant>``: the variant's predictions on params ``evaluate.split`` against the curated
-labels of the frames that were predicted (the split's shard manifest: quarantined frames left out) ->
-``results/metrics/<variant>.json`` (DVC metrics, with 95 % flight-bootstrap intervals), ``results/plots/<variant>/``
-(DVC plots and PNGs, plus ``evaluation.json``: byte for byte what ``aotdepth evaluate --variant <variant> --json``
-prints, every interval included; both run ``pipeline.metrics.stage``),
-``results/bootstrap/<variant>.json`` (every resample's values, for paired comparisons). Variants listed in
+"""DVC stage ``evaluate@<variant>-<seed>``: one variant's predictions of one training seed
+(``<predictions>/<variant>/seed<S>/``) on params ``evaluate.split`` against the curated labels of the frames that
+were predicted (the split's shard manifest: quarantined frames left out) -> ``<metrics-out>/<variant>/seed<S>.json``
+(DVC metrics, with 95 % flight-bootstrap intervals), ``<plots-out>/<variant>/seed<S>/`` (DVC plots and PNGs, plus
+``evaluation.json``: byte for byte what ``aotdepth evaluate --json`` prints for those predictions; both run
+``pipeline.metrics.stage``), ``<bootstrap-out>/<variant>/seed<S>.json`` (every resample's values: the tables stage
+combines seeds and flights). The seed must be one of params ``seeds``. Variants listed in
 ``evaluate.interpolate_variants`` get every function of ``evaluate.interpolations`` evaluated too.
 """
 
@@ -18,14 +19,19 @@ from stages.common import add_paths, run_stage, stage_parser
 def evaluate(args) -> None:
     from pipeline.metrics.config import evaluate_config
     from pipeline.metrics.stage import evaluate_variant, write_outputs
-    from pipeline.core.variants import is_2d_only
+    from pipeline.core.errors import AOTFormatError
+    from pipeline.core.variants import is_2d_only, training_seeds
 
     params = load_params(args.params)
     variants = params.get("variants") or {}
     two_d = is_2d_only(variants, args.variant, file=args.params)
+    seeds = training_seeds(params, file=args.params)
+    if args.seed not in seeds:   # the tables stage reads exactly params seeds: another seed would go unseen
+        raise AOTFormatError(f"--seed {args.seed} is not one of params seeds {seeds}", file=args.params,
+                             record="seeds")
     cfg = evaluate_config(params.get("evaluate"), variants=set(variants), file=args.params)
     result = evaluate_variant(args.variant, cfg, curated=args.curated, predictions_dir=args.predictions,
-                              shards_dir=args.shards, has_depth=not two_d)
+                              shards_dir=args.shards, has_depth=not two_d, seed=args.seed)
     metrics_path, plot_paths = write_outputs(result, args.metrics_out, args.plots_out, args.bootstrap_out)
     m = result.metrics
 
@@ -36,7 +42,8 @@ def evaluate(args) -> None:
         span = "" if lo is None else f" [{scale * lo:.1f}, {scale * hi:.1f}]"
         return f"{scale * m[name]:.1f}{unit}{span}"
 
-    print(f"evaluate@{args.variant}: {m['frames_evaluated']} frames ({m['frames_quarantined']} quarantined left "
+    print(f"evaluate@{args.variant}-{args.seed}: {m['frames_evaluated']} frames ({m['frames_quarantined']} "
+          f"quarantined left "
           f"out), {m['matching']} matching; mAP {ci('map', 100, ' %')}, Fitness {ci('fitness', 100, ' %')}, "
           f"MALE {ci('male', 1, ' m')} (95 % over {m['bootstrap_samples']} resamples of "
           f"{m['bootstrap_flights']} flights) -> {metrics_path}, {len(plot_paths)} files")
@@ -47,9 +54,10 @@ def evaluate(args) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = stage_parser("evaluate", __doc__)
     parser.add_argument("--variant", required=True, help="a name from params.yaml 'variants'")
-    # the folders that hold this variant's inputs and outputs (<variant>/, <variant>.json, <split>/manifest.json)
+    parser.add_argument("--seed", type=int, required=True, help="the training seed (one of params.yaml 'seeds')")
+    # the folders that hold the inputs and outputs (<variant>/seed<S>/, <variant>/seed<S>.json, <split>/manifest.json)
     add_paths(parser, "curated", "predictions", "shards", "metrics-out", "plots-out", "bootstrap-out")
-    return run_stage("evaluate", parser, evaluate, argv)
+    return run_stage("evaluate", parser, evaluate, argv, where=lambda a: f"evaluate@{a.variant}-{a.seed}")
 
 
 if __name__ == "__main__":

@@ -1,38 +1,57 @@
-"""DVC stage ``predict@<variant>``: the variant's checkpoint over each split in params.yaml ``predict.splits``.
+"""``python -m stages.predict``: a variant's checkpoint over each split in params.yaml ``predict.splits``.
 
-Writes ``results/predictions/<variant>/<split>.parquet`` (the predictions contract of docs/CONTRACTS.md).
+Writes ``<out>/<split>.parquet`` (the predictions contract of docs/CONTRACTS.md). The pipeline writes predictions in
+``train@`` (and ``features@`` for 2d_only); this script predicts any checkpoint by hand, e.g. ``python -m
+stages.predict --variant 2d_only --shards data/shards --checkpoints results/checkpoints/2d_only/seed0 --out
+/tmp/preds``.
 """
 
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from pipeline.core.params import load_params
 from stages.common import add_paths, run_stage, stage_parser
 
 
-def predict(args) -> None:
-    from models.device import set_cpu_threads
-    from models.predict import PredictConfig, load_for_inference, predict_split
-    from models.variants import build_codec
-    from pipeline.core.variants import get_variant
+def predict_settings(params_path: str | Path, variant):
+    """(PredictConfig, splits) of params ``predict`` for ``variant`` (its train input size and resize)."""
+    from models.predict import PredictConfig
 
-    variant = get_variant(args.variant, args.params)
-    params = load_params(args.params).get("predict") or {}
-    cfg = PredictConfig.from_params(params, variant.train, file=args.params)
+    params = load_params(params_path).get("predict") or {}
+    cfg = PredictConfig.from_params(params, variant.train, file=str(params_path))
     splits = params.get("splits", ["test"])
     if not isinstance(splits, list) or not all(isinstance(s, str) for s in splits):
-        raise ValueError(f"{args.params}: predict.splits: expected a list of split names, got {splits!r}")
+        raise ValueError(f"{params_path}: predict.splits: expected a list of split names, got {splits!r}")
+    return cfg, splits
+
+
+def predict_checkpoint(variant, checkpoint: Path, shards: Path, out: Path, cfg, splits: list[str],
+                       where: str) -> None:
+    """``checkpoint`` over ``shards/<split>`` for each split into ``out/<split>.parquet``."""
+    from models.device import set_cpu_threads
+    from models.predict import load_for_inference, predict_split
+    from models.variants import build_codec
+
     set_cpu_threads()
-    checkpoint = args.checkpoints / "last.pt"
     if not checkpoint.exists():
-        raise ValueError(f"{checkpoint}: no checkpoint (run train@{variant.name} first)")
+        raise ValueError(f"{checkpoint}: no checkpoint (train {variant.name} first)")
     model = load_for_inference(checkpoint, cfg.device)
     codec = build_codec(variant)
     for split in splits:
-        out = args.out / f"{split}.parquet"
-        n = predict_split(model, args.shards / split, out, cfg, codec=codec)
-        print(f"predict@{variant.name}: {split}: {n} detections -> {out}")
+        path = out / f"{split}.parquet"
+        n = predict_split(model, shards / split, path, cfg, codec=codec)
+        print(f"{where}: {split}: {n} detections -> {path}")
+
+
+def predict(args) -> None:
+    from pipeline.core.variants import get_variant
+
+    variant = get_variant(args.variant, args.params)
+    cfg, splits = predict_settings(args.params, variant)
+    predict_checkpoint(variant, args.checkpoints / "last.pt", args.shards, args.out, cfg, splits,
+                       f"predict@{variant.name}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,10 +1,14 @@
-"""DVC stage ``tables``: the paper's three tables, the per-range figure and results/REPORT.md from the run's results.
+"""DVC stage ``tables``: the paper's three tables, the per-range and learning-curve figures and results/REPORT.md
+from the run's results over every training seed.
 
-Reads the metrics, bootstrap and runtime JSONs, the training curves, the figures and the datasheet (the paths
-dvc.yaml's cmd passes) and params.yaml (``tables``, ``variants``, ``runtime.models``: table 02's rows); writes
-``{00_results,01_results_interpolation,02_performance}.{tex,md,csv}`` (with ``tables.latex_intervals`` also
-``*_pm.tex``), ``per_range.{csv,png}`` and REPORT.md (paired comparisons, the paper's claims of
-``pipeline/reporting/claims.yaml`` checked, seed variance, training curves).
+Reads every registered variant x seed of params ``seeds``: ``<metrics>/<variant>/seed<S>.json`` and
+``<bootstrap>/<variant>/seed<S>.json`` (a missing one is an error naming it), the runtime JSONs, the training curves
+``<curves>/<variant>/seed<S>/``, the figures and the datasheet (the paths dvc.yaml's cmd passes) and params.yaml
+(``tables``, ``seeds``, ``variants``, ``runtime.models``: table 02's rows). Every value is the mean over the seeds
+with its 95 % interval over seeds x flights, every comparison and claim a paired difference over the same seeds
+and flight resamples (``pipeline.metrics.hierarchical``). Writes ``{00_results,01_results_interpolation,
+02_performance}.{tex,md,csv}`` (with ``tables.latex_intervals`` also ``*_pm.tex``), ``per_range.{csv,png}``,
+``learning_curves.{csv,png}`` and REPORT.md (its Acceptance section first: PASS or FAIL per target).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import sys
 from pipeline.core.params import load_params
 from pipeline.reporting.config import tables_config
 from pipeline.reporting.inputs import read_report_inputs, read_table_inputs
+from pipeline.reporting.learning_curves import CURVES_PNG, write_learning_curves
 from pipeline.reporting.paper_tables import build_tables
 from pipeline.reporting.per_range import PER_RANGE_PNG, write_per_range
 from pipeline.reporting.render import write_table
@@ -21,7 +26,7 @@ from pipeline.reporting.report import render_report
 from stages.common import add_paths, run_stage, stage_parser
 
 INPUTS = ("metrics", "bootstrap", "runtime", "curves", "figures", "datasheet")
-OUTPUTS = ("tables-out", "per-range-out", "report-out")
+OUTPUTS = ("tables-out", "per-range-out", "curves-out", "report-out")
 
 
 def run(args) -> int:
@@ -32,14 +37,18 @@ def run(args) -> int:
     tables = build_tables(inputs)
     report = read_report_inputs(params, cfg, tables, inputs, curves=args.curves, figures=args.figures,
                                 datasheet=args.datasheet, per_range_png=args.per_range_out / PER_RANGE_PNG,
-                                report=args.report_out)
+                                learning_curves_png=args.curves_out / CURVES_PNG, report=args.report_out)
     for table in tables:
         write_table(table, args.tables_out, cfg.latex_intervals)
     write_per_range(inputs.metrics, report.variants, args.per_range_out)
+    detector = report.detector()
+    write_learning_curves(report.curves, [] if detector is None else [detector], report.depth(), report.seeds,
+                          args.curves_out)
     args.report_out.write_text(render_report(report), encoding="utf-8")
     held = sum(v.verdict == "holds" for v in report.claims)
     print(f"tables: {', '.join(t.name for t in tables)} -> {args.tables_out}; report -> {args.report_out} "
-          f"({held} of {len(report.claims)} of the paper's claims hold)")
+          f"({len(report.variants)} variants x seeds {', '.join(map(str, report.seeds))}; {held} of "
+          f"{len(report.claims)} of the paper's claims hold over seeds x flights)")
     return 0
 
 

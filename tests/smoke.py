@@ -2,6 +2,9 @@
 
 The copy holds the git-tracked files only (what a fresh clone has), becomes its own git + DVC repository, gets the
 smoke profile merged into its params.yaml, and runs ``dvc repro`` there; the user's workspace is never touched.
+The copy starts without the default's dvc.lock: the profile changes every stage's params, so none of its entries
+could be reused, and DVC rewrites the whole lock file after every stage (a lock of ~115 stale entries would cost
+seconds per stage).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ def make_scratch_copy(dest: Path, root: Path = ROOT) -> Path:
         target = dest / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(root / rel, target)
+    (dest / "dvc.lock").unlink(missing_ok=True)
     subprocess.run(["git", "init", "-q"], cwd=dest, check=True)
     return dest
 
@@ -40,7 +44,7 @@ def smoke_env(dest: Path) -> dict[str, str]:
 
     Stages run as `python -m stages.X`: this interpreter's bin goes first on PATH so that the venv's python is used.
     Bytecode goes to a cache beside the copy (PYTHONPYCACHEPREFIX), never into it: DVC hashes the code folders as
-    deps (a __pycache__ written by a later stage would change an earlier stage's deps), and each of the run's ~65
+    deps (a __pycache__ written by a later stage would change an earlier stage's deps), and each of the run's ~85
     stage processes then reuses the modules the first one compiled instead of compiling them again."""
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"

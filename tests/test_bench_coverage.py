@@ -1,4 +1,4 @@
-"""The coverage simulation's generator and counting (bench/bench_coverage.py), not the full simulation."""
+"""The coverage simulation's generator and counting (bench/bench_coverage.py); the measurement itself: slow."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from bench.bench_coverage import (METRICS, covers, detect, draw_split, main, one_dataset, population_truth, rate,
-                                  summarise)
+from bench.bench_coverage import (METRICS, covers, detect, draw_split, main, one_dataset, one_seed_dataset,
+                                  population_truth, rate, summarise)
 from pipeline.metrics.bootstrap import frame_flights
 
 
@@ -79,4 +79,26 @@ def test_cli_writes_the_table_as_json(tmp_path, capsys):
     figures = json.loads(out.read_text())
     assert set(figures["results"]) == {"3"} and set(figures["results"]["3"]) == set(METRICS)
     assert figures["results"]["3"]["map"]["coverage"]["n"] == 2
-    assert "paired FP" in capsys.readouterr().out
+    assert set(figures["results"]["3"]["fitness"]["coverage_by_method"]) == {"t", "basic", "bc", "percentile"}
+    assert figures["seed_level"]["results"]["male"]["coverage"]["n"] == 2
+    out = capsys.readouterr().out
+    assert "paired FP" in out and "seed level" in out
+
+
+def test_seed_level_dataset_is_seeded_and_complete():
+    kw = dict(seeds=2, sd=0.3, better_noise=0.11)
+    a = one_seed_dataset(4, 0, 30, 0, **kw)
+    assert a == one_seed_dataset(4, 0, 30, 0, **kw) and a != one_seed_dataset(4, 1, 30, 0, **kw)
+    for m in METRICS:
+        assert a[m]["lo"] <= a[m]["point"] + 0.5 * (a[m]["hi"] - a[m]["lo"]) + 1e-9 or a[m]["lo"] is None
+        assert isinstance(a[m]["equal_distinguishable"], bool)
+
+
+@pytest.mark.slow
+def test_flight_and_seed_level_coverage():
+    """The measurement itself, small: 12 flights, 60 splits (Fitness and MALE about 95 %; mAP is not: see
+    docs/BENCHMARKS.md)."""
+    truth = population_truth(2000, 0)
+    recs = [one_dataset(12, i, 200, 0) for i in range(60)]
+    res = summarise(recs, truth)
+    assert res["fitness"]["coverage"]["rate"] >= 0.85 and res["male"]["coverage"]["rate"] >= 0.85

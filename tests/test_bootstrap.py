@@ -81,8 +81,11 @@ def test_resampling_is_by_flight():
     recall = b.values["recall_per_bin"][:, 1]   # [100, 200)
     assert set(np.round(recall, 6)) == {0.0, 0.5, 1.0}     # both flights twice, one each, or b twice
     assert b.flights == ["a" * 8, "b" * 8]
+    from pipeline.metrics.bootstrap import interval
+
+    assert (interval(recall)["lo"], interval(recall)["hi"]) == (0.0, 1.0)     # the resamples' percentiles
     iv = b.intervals()["recall_per_bin"]["[100,200)"]
-    assert (iv["lo"], iv["hi"]) == (0.0, 1.0)
+    assert iv["lo"] < 0.0 and iv["hi"] > 1.0      # 2 flights: t with 1 df says how little they tell
 
 
 def test_same_seed_same_bytes_and_paired_difference_with_itself_is_zero():
@@ -129,3 +132,42 @@ def test_iou_mode_is_todays_and_centre_mode_is_reported():
     centre = run_evaluation(table, gt, matching="centre").summary
     assert centre["t_iou"] is None and len(centre["grid"]["t_iou"]) == 1 and centre["ap_centre"] is not None
     assert centre["map"] == iou["map"]     # COCO's mAP stays IoU-based
+
+
+def test_operating_point_is_fixed_and_the_point_is_the_evaluations():
+    """Every resample is scored at the full sample's (t_c, t_IoU); the full-sample values are the centre."""
+    from pipeline.metrics.bootstrap import fitness_at, tally
+
+    gt, dets = random_case(np.random.default_rng(5), 40)
+    gt = _with_flights(gt, [f"f{i % 6}" for i in range(40)])
+    table = make_predictions(gt, dets)
+    point = run_evaluation(table, gt).summary
+    b = _boot(gt, table, samples=80, seed=1)
+    assert b.point["fitness"] == pytest.approx(point["fitness"], abs=1e-6)
+    assert b.point["male"] == pytest.approx(point["male"], abs=1e-6)
+    assert b.point["map"] == pytest.approx(point["map"], abs=2e-3)   # ap.py vs pycocotools: score ties
+    assert b.t_c == pytest.approx(point["t_c"])
+    js = b.to_json()
+    assert js["interval"] == "t" and js["operating_point"]["k"] == b.operating_point[0]
+    # a resample's Fitness is F1_comb at the fixed point, not that resample's own maximum
+    det = detections_from_table(table, gt)
+    m = match(gt.obj_frame * C + gt.labels, gt.boxes, det.frame * C + det.labels, det.boxes, det.scores)
+    flights, ff = frame_flights(gt.keys)
+    tl = tally(gt.labels, gt.range_m, ff[gt.obj_frame], det.labels, det.scores, det.depth_m, ff[det.frame], m,
+               TC_GRID, C, len(flights))
+    assert np.allclose(fitness_at(tl, b.weights, *b.operating_point), b.values["fitness"], equal_nan=True)
+
+
+def test_interval_methods_on_a_hand_case():
+    from pipeline.metrics.bootstrap import interval
+
+    v = np.arange(101, dtype=float) / 100           # quantiles 0.025 and 0.975 of 0..1
+    assert interval(v)["lo"] == pytest.approx(0.025) and interval(v)["hi"] == pytest.approx(0.975)
+    basic = interval(v, 0.6, "basic")                # reflected around the point: 1.2 - 0.975, 1.2 - 0.025
+    assert (basic["lo"], basic["hi"]) == pytest.approx((0.225, 1.175))
+    t = interval(v, 0.6, "t", flights=12)            # centre 2 * 0.6 - 0.5, half t_11 sd sqrt(12/11)
+    half = 2.2009852 * v.std(ddof=1) * np.sqrt(12 / 11)
+    assert (t["lo"], t["hi"]) == pytest.approx((0.7 - half, 0.7 + half), abs=1e-6)
+    assert interval(v, 0.6, "t") == basic            # no flight count: the basic interval
+    with pytest.raises(ValueError, match="method"):
+        interval(v, 0.5, "nope")

@@ -1,10 +1,13 @@
-"""The paper's claims: crafted metrics that satisfy / violate / cannot decide each kind get the right verdict;
-claims.yaml names only registered variants; the tables stage main writes tables, the per-range figure and
-REPORT.md with the claims, and refuses a layout naming an unknown variant."""
+"""The paper's claims: crafted per-seed metrics that satisfy / violate / cannot decide each kind get the right verdict
+over seeds x flights (and one disagreeing seed changes it); claims.yaml names only registered variants; the tables
+stage main reads every variant x seed, writes tables, figures and REPORT.md with the claims and the acceptance
+section, and refuses a missing file or a layout naming an unknown variant."""
 
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,26 +19,15 @@ from pipeline.core.params import ParamsError, project_section
 from pipeline.reporting.config import TablesConfig, tables_config
 from pipeline.reporting.paper_tables import TableInputs, build_tables
 from pipeline.reporting.render import to_markdown
+from pipeline.reporting.seeded import SeededResults
 from tests.metrics_helpers import project_runtime_rows, runtime_jsons
-
-R = 200
-
-
-def _boot(values: dict[str, np.ndarray]) -> dict:
-    return {"seed": 0, "samples": R, "flights": ["a", "b"], "split": "test",
-            "values": {k: [float(x) for x in v] for k, v in values.items()}}
+from tests.seeded_run import R, boot_json, project_run, seeded, write_seeded
 
 
-def _run(points: dict[str, float], spread: float, metric: str = "fitness", shared: float = 0.05,
-         frozen=frozenset()) -> RunResults:
-    """Each variant's resamples: its point + a flight effect every variant shares + its own noise (``spread``)."""
-    rng = np.random.default_rng(0)
-    common = rng.normal(0, shared, R)
-    metrics, boots = {}, {}
-    for v, p in points.items():
-        metrics[v] = {metric: p}
-        boots[v] = _boot({metric: p + common + rng.normal(0, spread, R)})
-    return RunResults(metrics, boots, {}, frozen)
+def _run(points: dict, spread: float, metric: str = "fitness", shared: float = 0.05, frozen=frozenset(),
+         seeds=(0, 1, 2)) -> RunResults:
+    """Three seeds (a number: the same in each), each seed's resamples its point + a shared flight effect + noise."""
+    return RunResults(seeded(points, metric, spread=spread, shared=shared, seeds=seeds), {}, frozen)
 
 
 def _claim(kind: str, **kw) -> dict:
@@ -58,6 +50,20 @@ def test_best_lower_is_better_and_paired_removes_the_shared_flight_effect():
     run = _run({"x": 30.0, "y": 32.0}, 0.2, metric="male", shared=20.0)
     v = check_claims([claim], run)[0]
     assert v.verdict == HOLDS and "best candidate x 30.0 m, best rival y 32.0 m" in v.numbers
+    assert "(3 seeds x 4 flights; per seed -2.0, -2.0, -2.0)" in v.numbers
+
+
+def test_one_disagreeing_seed_turns_a_verdict():
+    """Seeds 0 and 1 say x beats y by 10 pp, seed 2 says the opposite: over seeds x flights it no longer holds,
+    and the numbers beside the verdict show the seed that disagrees."""
+    claim = _claim("beats", metric="fitness", better="higher", a=["x"], b=["y"])
+    agree = check_claims([claim], _run({"x": [0.60, 0.61, 0.59], "y": 0.50}, 0.005))[0]
+    assert agree.verdict == HOLDS and "per seed +10.0, +11.0, +9.0" in agree.numbers
+    split = check_claims([claim], _run({"x": [0.60, 0.61, 0.40], "y": 0.50}, 0.005))[0]
+    assert split.verdict == UNDECIDED and "per seed +10.0, +11.0, -10.0" in split.numbers
+    # one seed alone decides on the flights only: seed 2 by itself would say the claim fails
+    alone = check_claims([claim], _run({"x": [0.40], "y": [0.50]}, 0.005, seeds=(2,)))[0]
+    assert alone.verdict == FAILS and "(1 seed x 4 flights; per seed -10.0)" in alone.numbers
 
 
 @pytest.mark.parametrize("points,verdict", [
@@ -71,12 +77,18 @@ def test_beats(points, verdict):
 
 
 def test_beats_reads_interpolations_and_missing_data_is_undecided():
-    boots = {"v": {**_boot({"male": np.full(R, 40.0)}), "interpolation": {"sinfit": {"male": [30.0] * R}}}}
-    metrics = {"v": {"male": 40.0, "interpolation": {"sinfit": {"male": 30.0}}}}
+    seeds = (0, 1)
+    boots = {"v": {s: boot_json("v", s, {"male": np.full(R, 40.0 + s)},
+                                interpolation={"sinfit": {"male": [30.0 + s] * R}}) for s in seeds}}
+    metrics = {"v": {s: {"male": 40.0 + s, "interpolation": {"sinfit": {"male": 30.0 + s}}} for s in seeds}}
+    run = RunResults(SeededResults(seeds, metrics, boots))
     claim = _claim("beats", metric="male", better="lower", a=["v@sinfit"], b=["v"])
-    assert check_claims([claim], RunResults(metrics, boots))[0].verdict == HOLDS
+    assert check_claims([claim], run)[0].verdict == HOLDS
     missing = _claim("beats", metric="male", better="lower", a=["v@maxfit"], b=["v"])
-    assert check_claims([missing], RunResults(metrics, boots))[0].verdict == UNDECIDED
+    assert check_claims([missing], run)[0].verdict == UNDECIDED
+    # a seed without the interpolation: undecided, not decided on the other seed alone
+    del metrics["v"][1]["interpolation"]
+    assert check_claims([claim], run)[0].verdict == UNDECIDED
 
 
 @pytest.mark.parametrize("points,frozen,verdict", [
@@ -135,18 +147,19 @@ def _tables(**kw):
     return build_tables(TableInputs(runtime=runtime_jsons(rows), runtime_rows=rows, **kw))
 
 
-def test_bold_only_where_distinguishable_and_unknown_layout_variants_fail():
+def test_bold_only_where_distinguishable_over_seeds_and_unknown_layout_variants_fail():
     variants = project_section("variants")
+    points = {"cls_sa_sl1": 0.536, "cls_sa_mse": 0.528, "direct_sl1": 0.40}
     metrics = {"cls_sa_sl1": {"fitness": 0.536, "fitness_lo": 0.50, "fitness_hi": 0.57},
                "cls_sa_mse": {"fitness": 0.528}, "direct_sl1": {"fitness": 0.40}}
-    close = {v: _boot({"fitness": np.full(R, m["fitness"]) + np.linspace(-0.05, 0.05, R)[::(1 if i else -1)]})
-             for i, (v, m) in enumerate(metrics.items())}
-    apart = {v: _boot({"fitness": np.full(R, m["fitness"])}) for v, m in metrics.items()}
-    table = _tables(metrics=metrics, variants=variants, bootstrap=close)[0]
-    md = to_markdown(table)
+    close = seeded(points, spread=0.05)            # 0.8 pp apart in noise of 5 pp: not distinguishable
+    apart = seeded(points, spread=0.0005)
+    md = to_markdown(_tables(metrics=metrics, variants=variants, results=close)[0])
     assert "**53.6 %**" not in md and "53.6 % [50.0, 57.0]" in md
-    table = _tables(metrics=metrics, variants=variants, bootstrap=apart)[0]
-    assert "**53.6 %** [50.0, 57.0]" in to_markdown(table)
+    assert "**53.6 %** [50.0, 57.0]" in to_markdown(_tables(metrics=metrics, variants=variants, results=apart)[0])
+    # the flights agree, but one seed of the runner-up beats it: over seeds x flights nothing is bold
+    torn = seeded({**points, "cls_sa_mse": [0.528, 0.528, 0.60]}, spread=0.0005)
+    assert "**" not in to_markdown(_tables(metrics=metrics, variants=variants, results=torn)[0]).split("Fitness")[1]
     renamed = {k: v for k, v in variants.items() if k != "cls_ce"} | {"cls_cross_entropy": variants["cls_ce"]}
     with pytest.raises(AOTFormatError, match=r"names variant\(s\) \['cls_ce'\]"):
         _tables(metrics=metrics, variants=renamed)
@@ -154,49 +167,85 @@ def test_bold_only_where_distinguishable_and_unknown_layout_variants_fail():
     assert [r.variant for r in extra.rows][-1] == "new_one"
 
 
-def test_tables_stage_main(tmp_path, capsys):
+def _project_params(tmp_path) -> tuple[Path, str]:
+    """The project's params.yaml with LaTeX intervals on (and without the retired tables.seeds_record)."""
+    text = re.sub(r"\n  seeds_record:.*", "", ROOT_PARAMS.read_text()).replace("latex_intervals: false",
+                                                                               "latex_intervals: true")
+    params = tmp_path / "params.yaml"
+    params.write_text(text)
+    return params, text
+
+
+def _write_curves(root: Path, variants, seeds) -> None:
+    from models.engine.curves import write_curves
+
+    epoch = {"total": 3.0, "iou": 1.0, "obj": 1.0, "cls": 1.0, "l1": 0.0, "de": 0.0, "lr": 1e-3}
+    for v in variants:
+        for s in seeds:
+            epochs = (1, 2) if v == "2d_only" else (1,)
+            write_curves(root / v / f"seed{s}", [{**epoch, "epoch": e, "val": {
+                "map": 0.01 * e + 0.001 * s, "map50": 0.02, "fitness": None if v == "2d_only" else 0.3,
+                "male": None if v == "2d_only" else 50.0 + s}} for e in epochs])
+
+
+def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     from stages import tables as stage
 
+    registry = project_section("variants")
+    depth = project_section("depth_variants")
+    seeds = project_section("seeds")
     results = tmp_path / "results"
-    for sub in ("metrics", "bootstrap", "runtime"):
-        (results / sub).mkdir(parents=True)
-    per_bin = {"male": 20.0, "male_lo": 15.0, "male_hi": 25.0, "pairs": 4, "recall": 0.5, "recall_lo": 0.25,
-               "recall_hi": 0.75, "truths": 8}
-    for v, fit in (("cls_sa_sl1", 0.5), ("cls_ce", 0.4), ("2d_only", None)):
-        m = {"variant": v, "split": "test", "fitness": fit, "map": 0.3, "male": None if fit is None else 30.0,
-             "frames_evaluated": 9, "frames_quarantined": 1, "matching": "iou",
-             "by_matching": {"iou": {"fitness": fit}, "centre": {"fitness": fit, "ap_centre": 0.4}},
-             "per_bin": {"[100,200)": per_bin}}
-        (results / "metrics" / f"{v}.json").write_text(json.dumps(m))
-        vals = {"map": [0.3] * R} | ({} if fit is None else {"fitness": [fit] * R, "male": [30.0] * R})
-        (results / "bootstrap" / f"{v}.json").write_text(json.dumps(_boot(vals)))
+    run = project_run(list(registry), depth, seeds)
+    write_seeded(results, run)
+    _write_curves(results / "curves", ["2d_only", "sigmoid_sl1"], seeds)
+    (results / "runtime").mkdir()
     for name, r in runtime_jsons(project_runtime_rows(), device="cpu", machine="x86_64 test-cpu", threads=2).items():
         (results / "runtime" / f"{name}.json").write_text(json.dumps(r))
-    params = tmp_path / "params.yaml"
-    text = (ROOT_PARAMS.read_text().replace("latex_intervals: false", "latex_intervals: true"))
-    params.write_text(text)
+    params, text = _project_params(tmp_path)
     argv = ["--params", str(params)] + [f"--{option}={results / name}" for option, name in (   # as dvc.yaml's cmd
         ("metrics", "metrics"), ("bootstrap", "bootstrap"), ("runtime", "runtime"), ("curves", "curves"),
         ("figures", "figures"), ("datasheet", "datasheet.md"), ("tables-out", "tables"),
-        ("per-range-out", "per_range"), ("report-out", "REPORT.md"))]
+        ("per-range-out", "per_range"), ("curves-out", "learning_curves"), ("report-out", "REPORT.md"))]
     assert stage.main(argv) == 0
-    assert "of the paper's claims hold" in capsys.readouterr().out
+    assert f"16 variants x seeds {', '.join(map(str, seeds))}" in capsys.readouterr().out
     report = (results / "REPORT.md").read_text()
+    assert report.index("## Acceptance") < report.index("## Table 1")
     assert "## The paper's claims, checked" in report and "| Ordinal regression beats" in report
-    assert "| cls_ce | **-10.0 pp [-10.0, -10.0]** |" in report     # cls_ce - best, distinguishable
-    assert "| cls_sa_sl1 | 50.0 % |" in report and "centre: AP" in report
-    assert "x86_64 test-cpu" in report and "9 frames evaluated" in report
+    assert "Every depth variant beats the constant predictor in every seed (ratio < 1): **PASS**" in report
+    assert "The best variant's ratio <= 0.30: **PASS** (direct_sl1: mean ratio 0.20" in report
+    assert "between every pair of seeds: **PASS** (lowest 1.00" in report and "| 0 vs 1 | 1.00 | 15 of 15 |" in report
+    assert "mean over seeds >= 25.0 %: **PASS** (30.0 %)" in report and "<= 2 points: **PASS** (1.0 points)" in report
+    assert "Bird in every seed" in report
+    assert "| 2d_only | val/map | 2.0 % (epoch 2) | 2.1 % (epoch 2) | 2.2 % (epoch 2) |" in report
+    assert "Curves found for 6 of 48 trainings" in report
+    assert "![learning curves](learning_curves/learning_curves.png)" in report
+    assert "`results/metrics/sigmoid_sl1/seed*.json`" in report
+    assert "| sigmoid_sl1 | 20.0 % | " not in report and "x86_64 test-cpu" in report and "9 frames evaluated" in report
     assert "![per_range](per_range/per_range.png)" in report
     assert (results / "tables" / "00_results_pm.tex").exists()
+    lc = (results / "learning_curves" / "learning_curves.csv").read_text().splitlines()
+    assert lc[0] == "variant,seed,epoch,metric,value" and "2d_only,1,2,val/map,0.021" in lc and len(lc) == 1 + 6 + 3
+    assert (results / "learning_curves" / "learning_curves.png").stat().st_size > 0
     csv_lines = (results / "per_range" / "per_range.csv").read_text().splitlines()
-    assert csv_lines[0].startswith("variant,bin,bin_m,male_m") and len(csv_lines) == 4
+    assert csv_lines[0].startswith("variant,bin,bin_m,male_m") and len(csv_lines) == 17
     first = (results / "REPORT.md").read_bytes()
     assert stage.main(argv) == 0 and (results / "REPORT.md").read_bytes() == first
     params.write_text(text.replace("latex_intervals: true", "latex_interval: true"))
     assert stage.main(argv) == 2
     assert "tables: unknown key(s) ['latex_interval']" in capsys.readouterr().err
-    # table 02's rows are runtime.models: a JSON of an undeclared row, or a declared row without one, fails
     params.write_text(text)
+    # every variant x seed of params seeds is read: a missing one is named, and so is a stale one
+    missing = results / "bootstrap" / "ordinal" / f"seed{seeds[-1]}.json"
+    kept = missing.read_text()
+    missing.unlink()
+    assert stage.main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"ordinal/seed{seeds[-1]}.json" in err and f"run evaluate@ordinal-{seeds[-1]}" in err
+    missing.write_text(kept.replace(f'"training_seed": {seeds[-1]}', '"training_seed": 99'))
+    assert stage.main(argv) == 2
+    assert "a stale file" in capsys.readouterr().err
+    missing.write_text(kept)
+    # table 02's rows are runtime.models: a JSON of an undeclared row, or a declared row without one, fails
     (results / "runtime" / "old_row.json").write_text(json.dumps({"inference_ms": 1.0}))
     assert stage.main(argv) == 2
     err = capsys.readouterr().err

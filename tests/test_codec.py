@@ -38,7 +38,7 @@ def test_registry_variant_builds(registry, name):
     codec = build_codec(variant["depth"], source=f"params.yaml: variants.{name}")
     assert (codec.kind, codec.num_outputs) == (kind, outputs)
     assert variant["w_de"] > 0
-    assert variant["init"] == "results/checkpoints/2d_only/last.pt"
+    assert variant["init"] == "results/checkpoints/2d_only/seed{seed}/last.pt"
 
 
 @pytest.mark.parametrize("name", sorted(DEPTH_VARIANTS))

@@ -113,3 +113,43 @@ def test_placeholder_share_per_distance_bin(sheet):
     first = objects.filter(pl.col("range_m_raw") < 100)
     assert rows[0][:3] == ["0-100 m", str(first.height), str(int(first["placeholder_box"].sum()))]
     assert all(float(r[3]) == pytest.approx(int(r[2]) / int(r[1]), abs=5e-4) for r in rows)
+
+
+SYNTH = {"source": "synthetic", "synthetic": {"seed": 7, "width": 320, "height": 268, "hfov_deg": 8.86,
+                                              "vfov_deg": 7.43, "flights": 84, "seconds": 16.0}}
+
+
+def test_synthetic_departures_name_the_crop_the_native_scale_and_the_flights():
+    from pipeline.reporting.datasheet import synthetic_departures
+
+    lines = synthetic_departures({"download": SYNTH, "train": {"input_size": 320}}, {"train": 40, "val": 13, "test": 13})
+    text = "\n".join(lines)
+    assert lines[0] == "## How the synthetic data departs from AOT"
+    assert "320 x 268 px over 8.86 x 7.43 degrees (0.483 mrad/px), a 13.1 % x 13.1 % crop of AOT's 2448 x 2048" in text
+    assert "ratio 1.000 (native scale" in text and "nearer than 142 m" in text
+    assert "84 flights of 16 s" in text and "66 flight ids in the splits (train 40, val 13, test 13)" in text
+    wide = synthetic_departures({"download": {**SYNTH, "synthetic": {**SYNTH["synthetic"], "width": 512, "height": 432,
+                                                                     "hfov_deg": 14.18, "vfov_deg": 11.98}},
+                                 "train": {"input_size": 320}}, {"train": 1, "val": 1, "test": 1})
+    assert any("ratio 0.625 (downscaled: a 6 px bird becomes 3.8 px)" in line for line in wide)
+
+
+def test_synthetic_departures_only_for_synthetic_data_and_incomplete_sections_say_so():
+    from pipeline.reporting.datasheet import synthetic_departures
+
+    counts = {"train": 1, "val": 1, "test": 1}
+    assert synthetic_departures({"download": {"source": "s3"}}, counts) == []
+    lacking = synthetic_departures({"download": {"source": "synthetic", "synthetic": {"seed": 7}}}, counts)
+    assert "lacks width, height, hfov_deg, vfov_deg, flights, seconds" in lacking[2]
+
+
+def test_datasheet_aot_facts_agree_with_the_generator_camera():
+    from pipeline.reporting import datasheet
+    from pipeline.sources.synthetic import camera
+
+    assert (datasheet.AOT_WIDTH_PX, datasheet.AOT_HEIGHT_PX) == (camera.AOT_WIDTH, camera.AOT_HEIGHT)
+    assert (datasheet.AOT_HFOV_DEG, datasheet.AOT_VFOV_DEG) == (camera.AOT_HFOV_DEG, camera.AOT_VFOV_DEG)
+
+
+def test_datasheet_of_the_fixture_has_the_departures_heading(sheet):
+    assert "## How the synthetic data departs from AOT" in sheet["text"]

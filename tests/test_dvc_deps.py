@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ast
 import functools
+import itertools
 import re
 import shlex
 from collections import deque
@@ -96,16 +97,28 @@ def _entries(items: list | None) -> tuple[str, ...]:
     return tuple(out)
 
 
+def _rows(spec: Mapping[str, Any], params: Mapping[str, Any], name: str) -> list[tuple[str, dict[str, Any]]]:
+    """(key, extra context) of every row of a ``foreach`` or ``matrix`` stage, named as DVC names them: dict rows
+    by key, lists of plain values by value (else by index); matrix rows by their values joined with "-"."""
+    if "matrix" in spec:
+        axes = {k: _interpolate(v, params, f"stages.{name}.matrix.{k}") for k, v in spec["matrix"].items()}
+        combos = itertools.product(*(list(v) for v in axes.values()))   # a dict axis iterates its keys, as DVC's
+        return [("-".join(str(v) for v in combo), {"item": dict(zip(axes, combo))}) for combo in combos]
+    rows = _interpolate(spec["foreach"], params, f"stages.{name}.foreach")
+    if isinstance(rows, Mapping):
+        return [(str(k), {"key": k, "item": v}) for k, v in rows.items()]
+    by_index = any(isinstance(v, (Mapping, list)) for v in rows)
+    return [(str(i if by_index else v), {"key": i, "item": v}) for i, v in enumerate(rows)]
+
+
 def expand_stages(dvc: Mapping[str, Any], params: Mapping[str, Any]) -> list[Stage]:
-    """Every stage of ``dvc.yaml``, ``foreach`` ones once per row (dict rows: ``name@key``; list rows: ``name@i``)."""
+    """Every stage of ``dvc.yaml``, ``foreach`` and ``matrix`` ones once per row (``name@key``, see ``_rows``)."""
     stages: list[Stage] = []
     for name, spec in (dvc.get("stages") or {}).items():
-        if "foreach" in spec:
-            rows = _interpolate(spec["foreach"], params, f"stages.{name}.foreach")
-            pairs = rows.items() if isinstance(rows, Mapping) else enumerate(rows)
-            for key, item in pairs:
-                context = {**params, "key": key, "item": item}
-                body = _interpolate(spec["do"], context, f"stages.{name}@{key}")
+        if "foreach" in spec or "matrix" in spec:
+            template = spec["do"] if "foreach" in spec else {k: v for k, v in spec.items() if k != "matrix"}
+            for key, extra in _rows(spec, params, name):
+                body = _interpolate(template, {**params, **extra}, f"stages.{name}@{key}")
                 stages.append(Stage(f"{name}@{key}", body["cmd"], _entries(body.get("deps")),
                                     _entries(body.get("params")), _written(body)))
         else:

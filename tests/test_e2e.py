@@ -72,10 +72,12 @@ def test_changing_the_depth_bins_reruns_every_stage_that_uses_them(smoke_repo, p
         changed = set(_status(smoke_repo))
     finally:
         bins.write_bytes(original)
-    variants, rows = list(params["variants"]), list(params["runtime"]["models"])
-    # the issue's acceptance: train, predict, evaluate, runtime and tables of every variant notice the edit; the
-    # curation stages before split do not use the bins and must not re-run
-    expected = {f"{stage}@{v}" for stage in ("train", "predict", "evaluate") for v in variants}
+    rows, seeds = list(params["runtime"]["models"]), params["seeds"]
+    # the issue's acceptance: the training, features, evaluation, runtime and tables of every variant and seed
+    # notice the edit; the curation stages before split do not use the bins and must not re-run
+    expected = {f"{stage}@{s}" for stage in ("detector", "features") for s in seeds}
+    expected |= {f"train@{v}-{s}" for v in params["depth_variants"] for s in seeds}
+    expected |= {f"evaluate@{v}-{s}" for v in params["variants"] for s in seeds}
     expected |= {f"runtime@{r}" for r in rows} | {"tables"}
     assert not expected - changed, f"stages that did not notice the edit: {sorted(expected - changed)}"
     assert not changed & {"download", "ingest", "fix_labels", "subsample"}, sorted(changed)
@@ -127,22 +129,27 @@ def test_splits_cover_every_flight_and_the_shards_every_frame(smoke_repo):
     assert shard["total"]["samples"] == sum(shard["splits"][s]["samples"] for s in SPLITS)
 
 
+def _runs(params) -> list[tuple[str, dict, str]]:
+    """(variant, its registry entry, its seed folder) of every training of the run: variants x seeds."""
+    return [(name, spec, f"{name}/seed{s}") for name, spec in params["variants"].items() for s in params["seeds"]]
+
+
 def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo, params):
     variants = params["variants"]
-    assert len(variants) == 16 and next(iter(variants)) == "2d_only"
+    assert len(variants) == 16 and next(iter(variants)) == "2d_only" and len(params["seeds"]) >= 2
     test_samples = _json(smoke_repo, "data/shards/test/manifest.json")["samples"]
     interpolated = set(params["evaluate"]["interpolate_variants"])
-    for name, spec in variants.items():
-        where = f"results/metrics/{name}.json"
-        summary = _json(smoke_repo, f"results/checkpoints/{name}/train_summary.json")
+    for name, spec, run in _runs(params):
+        where = f"results/metrics/{run}.json"
+        summary = _json(smoke_repo, f"results/checkpoints/{run}/train_summary.json")
         epochs = (spec.get("train") or {}).get("epochs", params["train"]["epochs"])
         assert summary["epochs_done"] == epochs and len(summary["history"]) == epochs, name
         assert all(math.isfinite(epoch["total"]) for epoch in summary["history"]), f"{name}: a non-finite loss"
-        curve = _json(smoke_repo, f"results/curves/{name}/metrics.json")   # dvclive: the last epoch's values
+        curve = _json(smoke_repo, f"results/curves/{run}/metrics.json")   # dvclive: the last epoch's values
         assert curve["step"] == epochs and curve["train"]["loss"]["total"] == summary["history"][-1]["total"]
-        _fraction(curve["val"]["map"], "val/map", f"results/curves/{name}")
-        assert ("fitness" in curve["val"]) == (spec["depth"] is not None), name
-        preds = pq.read_table(smoke_repo / "results/predictions" / name / "test.parquet")
+        _fraction(curve["val"]["map"], "val/map", f"results/curves/{run}")
+        assert ("fitness" in curve["val"]) == (spec["depth"] is not None), run
+        preds = pq.read_table(smoke_repo / "results/predictions" / run / "test.parquet")
         assert preds.column_names[:3] == ["key", "x", "y"]
         m = _json(smoke_repo, where)
         assert m["variant"] == name and m["split"] == params["evaluate"]["split"]
@@ -170,11 +177,11 @@ def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo, params):
 def test_dvc_sees_the_training_curves_as_metrics_and_plots(smoke_repo, params):
     metrics = json.loads(_dvc(smoke_repo, "metrics", "show", "--json").stdout)
     files = {f for rev in metrics.values() for f in rev["data"]}
-    assert {f"results/curves/{name}/metrics.json" for name in params["variants"]} <= files
+    assert {f"results/curves/{run}/metrics.json" for _, _, run in _runs(params)} <= files
     plots = json.loads(_dvc(smoke_repo, "plots", "show", "--json", "--split").stdout)
     assert not plots.get("errors"), plots["errors"]
-    for name in params["variants"]:
-        assert f"results/curves/{name}/plots/metrics/val/map.tsv" in plots["data"], name
+    for _, _, run in _runs(params):
+        assert f"results/curves/{run}/plots/metrics/val/map.tsv" in plots["data"], run
 
 
 def test_curation_outputs_account_for_every_record(smoke_repo):

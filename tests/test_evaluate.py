@@ -1,5 +1,6 @@
 """End to end on files: curated labels + a predictions Parquet -> `aotdepth evaluate`, the evaluate stage's
-outputs (metrics JSON, plots), interpolation, and clear errors."""
+outputs of one variant x training seed (metrics JSON, plots, bootstrap under <variant>/seed<S>), interpolation, and
+clear errors."""
 
 from __future__ import annotations
 
@@ -159,27 +160,29 @@ CFG = EvaluateConfig(interpolations=("equiangular", "sinfit"), interpolate_varia
                      bootstrap=BootstrapConfig(samples=50, seed=0))
 
 
-def _evaluate(tmp_path, variant, cfg=CFG, has_depth=None):
+def _evaluate(tmp_path, variant, cfg=CFG, has_depth=None, seed=None):
     has_depth = variant != "2d_only" if has_depth is None else has_depth
     return evaluate_variant(variant, cfg, curated=tmp_path / "curated", predictions_dir=tmp_path / "pred",
-                            shards_dir=tmp_path / "shards", has_depth=has_depth)
+                            shards_dir=tmp_path / "shards", has_depth=has_depth, seed=seed)
 
 
-def test_stage_outputs_are_deterministic(tmp_path):
+def test_stage_outputs_are_deterministic_per_seed(tmp_path):
     _curated(tmp_path)
     _manifest(tmp_path, 3)
-    _predictions(tmp_path / "pred" / "cls_sa_sl1" / "test.parquet")
-    _predictions(tmp_path / "pred" / "2d_only" / "test.parquet", depth=False)
+    _predictions(tmp_path / "pred" / "cls_sa_sl1" / "seed1" / "test.parquet")
+    _predictions(tmp_path / "pred" / "2d_only" / "seed1" / "test.parquet", depth=False)
     outputs = {}
     for run in ("a", "b"):
         for variant in ("cls_sa_sl1", "2d_only"):
-            res = _evaluate(tmp_path, variant)
+            res = _evaluate(tmp_path, variant, seed=1)
             metrics_path, paths = write_outputs(res, tmp_path / run / "metrics", tmp_path / run / "plots",
                                                 tmp_path / run / "bootstrap")
+            assert metrics_path == tmp_path / run / "metrics" / variant / "seed1.json"
             outputs[(run, variant)] = [metrics_path.read_bytes()] + [p.read_bytes() for p in paths]
     assert outputs[("a", "cls_sa_sl1")] == outputs[("b", "cls_sa_sl1")]
     assert outputs[("a", "2d_only")] == outputs[("b", "2d_only")]
-    m = json.loads((tmp_path / "a" / "metrics" / "cls_sa_sl1.json").read_text())
+    m = json.loads((tmp_path / "a" / "metrics" / "cls_sa_sl1" / "seed1.json").read_text())
+    assert m["training_seed"] == 1 and m["variant"] == "cls_sa_sl1"
     assert set(m["interpolation"]) == {"equiangular", "sinfit"} and m["fitness"] == 1.0
     nested = ("interpolation", "by_matching", "per_bin", "map_by_class", "class_confusion")
     assert all(not isinstance(v, (list, dict)) for k, v in m.items() if k not in nested)
@@ -189,19 +192,20 @@ def test_stage_outputs_are_deterministic(tmp_path):
     assert set(m["by_matching"]) == {"iou", "centre"} and m["by_matching"]["centre"]["fitness"] == 1.0
     assert m["per_bin"]["[100,200)"] == {"male": 0.0, "male_lo": 0.0, "male_hi": 0.0, "pairs": 1, "recall": 1.0,
                                          "recall_lo": 1.0, "recall_hi": 1.0, "truths": 1}
-    two_d = json.loads((tmp_path / "a" / "metrics" / "2d_only.json").read_text())
+    two_d = json.loads((tmp_path / "a" / "metrics" / "2d_only" / "seed1.json").read_text())
     assert two_d["fitness"] is None and two_d["male"] is None and two_d["map"] > 0.99
     assert two_d["map_lo"] == two_d["map_hi"] == pytest.approx(two_d["map"], abs=1e-6)
     assert two_d["map_class_agnostic"] >= two_d["map"]
     assert list(two_d["map_by_class"]) == list(two_d["class_confusion"]["by_true_class"])   # classes with truths
-    plots = tmp_path / "a" / "plots" / "cls_sa_sl1"
+    plots = tmp_path / "a" / "plots" / "cls_sa_sl1" / "seed1"
     assert sorted(p.name for p in plots.iterdir()) == sorted([*PLOT_FILES, "evaluation.json"])
     grid = (plots / "f1_comb.csv").read_text().splitlines()
     assert grid[0] == "t_c,t_iou,f1_comb,mf1_od,mf1_de" and len(grid) == 1 + 101 * 10
     confusion = (plots / "depth_confusion.csv").read_text().splitlines()
     assert confusion == ["actual,predicted", '"[100,200)","[100,200)"']
-    boot = json.loads((tmp_path / "a" / "bootstrap" / "cls_sa_sl1.json").read_text())
-    assert boot["samples"] == 50 and boot["flights"] == [FLIGHT_A] and len(boot["values"]["fitness"]) == 50
+    boot = json.loads((tmp_path / "a" / "bootstrap" / "cls_sa_sl1" / "seed1.json").read_text())
+    assert boot["training_seed"] == 1 and boot["samples"] == 50 and boot["flights"] == [FLIGHT_A]
+    assert len(boot["values"]["fitness"]) == 50
     assert set(boot["interpolation"]) == {"equiangular", "sinfit"}
 
 
@@ -256,7 +260,7 @@ def _project(tmp_path, monkeypatch, quarantined: str):
     (tmp_path / "data").mkdir()
     _curated(tmp_path / "data")
     _manifest(tmp_path / "data", 2, [quarantined])
-    pred = _predictions(tmp_path / "results" / "predictions" / "cls_sa_sl1" / "test.parquet")
+    pred = _predictions(tmp_path / "results" / "predictions" / "cls_sa_sl1" / "seed0" / "test.parquet")
     table = read_predictions(pred)
     write_predictions(pred, table.filter(pa.array([k != quarantined for k in table.column("key").to_pylist()])))
 
@@ -269,20 +273,21 @@ def test_cli_json_is_the_stages_evaluation_json(tmp_path, monkeypatch, capsys, m
     quarantined = f"part1_{FLIGHT_A}_000005"     # holds the Bird, never predicted
     _project(tmp_path, monkeypatch, quarantined)
     _params(tmp_path, f", matching: {matching}")
-    assert stage.main(dvc_argv("evaluate@cls_sa_sl1")) == 0
-    written = (tmp_path / "results" / "plots" / "cls_sa_sl1" / "evaluation.json").read_text()
+    assert stage.main(dvc_argv("evaluate@cls_sa_sl1-0")) == 0
+    written = (tmp_path / "results" / "plots" / "cls_sa_sl1" / "seed0" / "evaluation.json").read_text()
     capsys.readouterr()
-    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--json"]) == 0
+    pred = ["--predictions", "results/predictions/cls_sa_sl1/seed0/test.parquet"]
+    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--json", *pred]) == 0
     printed = capsys.readouterr().out
     assert printed == written
     res = json.loads(printed)
     assert res["matching"] == matching and res["counts"]["frames"] == 2 and res["counts"]["objects"] == 1
     assert res["bootstrap"]["samples"] == 20 and res["fitness"] == 1.0
     # --all-frames is the explicit other path: the quarantined frame's Bird counts as a miss
-    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--json", "--all-frames"]) == 0
+    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", "--json", "--all-frames", *pred]) == 0
     every = json.loads(capsys.readouterr().out)
     assert every["counts"]["frames"] == 3 and every["counts"]["objects"] == 2 and every["map"] < res["map"]
-    assert cli_main(["evaluate", "--variant", "cls_sa_sl1"]) == 0
+    assert cli_main(["evaluate", "--variant", "cls_sa_sl1", *pred]) == 0
     assert "2 frames (1 quarantined left out)" in capsys.readouterr().out
 
 
@@ -309,21 +314,29 @@ def test_stage_main_writes_metrics_and_refuses_bad_params(tmp_path, monkeypatch,
 
     _curated(tmp_path)
     _manifest(tmp_path, 3)
-    _predictions(tmp_path / "pred" / "ordinal" / "test.parquet")
+    _predictions(tmp_path / "pred" / "ordinal" / "seed2" / "test.parquet")
     folders = [f"--{name}={tmp_path / folder}" for name, folder in (
         ("curated", "curated"), ("shards", "shards"), ("predictions", "pred"), ("metrics-out", "metrics"),
         ("plots-out", "plots"), ("bootstrap-out", "bootstrap"))]
     params = tmp_path / "params.yaml"
-    params.write_text("variants:\n  ordinal: {depth: {head: ordinal}}\n"
+    params.write_text("seeds: [0, 2]\nvariants:\n  ordinal: {depth: {head: ordinal}}\n"
                       "evaluate: {interpolate_variants: [], bootstrap: {samples: 20, seed: 3}}\n")
-    assert stage.main(["--variant", "ordinal", "--params", str(params), *folders]) == 0
-    m = json.loads((tmp_path / "metrics" / "ordinal.json").read_text())
-    assert m["fitness"] == 1.0 and m["bootstrap_samples"] == 20
-    assert "95 % over 20 resamples of 1 flights" in capsys.readouterr().out
+    assert stage.main(["--variant", "ordinal", "--seed", "2", "--params", str(params), *folders]) == 0
+    m = json.loads((tmp_path / "metrics" / "ordinal" / "seed2.json").read_text())
+    assert m["fitness"] == 1.0 and m["bootstrap_samples"] == 20 and m["training_seed"] == 2
+    assert (tmp_path / "bootstrap" / "ordinal" / "seed2.json").is_file()
+    assert (tmp_path / "plots" / "ordinal" / "seed2" / "evaluation.json").is_file()
+    assert "evaluate@ordinal-2:" in (out := capsys.readouterr().out) and "95 % over 20 resamples of 1 flights" in out
+    # a seed params.yaml does not list (the tables stage would never read it), or whose predictions are missing
+    assert stage.main(["--variant", "ordinal", "--seed", "1", "--params", str(params), *folders]) == 2
+    assert "--seed 1 is not one of params seeds [0, 2]" in capsys.readouterr().err
+    assert stage.main(["--variant", "ordinal", "--seed", "0", "--params", str(params), *folders]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("evaluate@ordinal-0: error: ") and "ordinal/seed0/test.parquet" in err
     params.write_text("variants:\n  ordinal: {depth: {head: ordinal}}\nevaluate: {bootstrap: {sample: 20}}\n")
-    assert stage.main(["--variant", "ordinal", "--params", str(params), *folders]) == 2
+    assert stage.main(["--variant", "ordinal", "--seed", "0", "--params", str(params), *folders]) == 2
     assert "evaluate.bootstrap: unknown key(s) ['sample']" in capsys.readouterr().err
-    assert stage.main(["--variant", "nope", "--params", str(params), *folders]) == 2
+    assert stage.main(["--variant", "nope", "--seed", "0", "--params", str(params), *folders]) == 2
     assert "unknown variant 'nope'" in capsys.readouterr().err
 
 

@@ -4,7 +4,7 @@ Two "nodes" (``--nnodes 2 --nproc_per_node 1``, a c10d rendezvous on 127.0.0.1),
 two machines with their own disks would be, train the tiny shard tree of tests/shard_tree.py and must give exactly
 the checkpoint of one node with two ranks (``--standalone --nproc_per_node 2``); a node that dies fails the run
 within ``train.dist_timeout_s``; an interrupted two-node run resumes once every node holds the checkpoint (rank 0
-writes it on its own node only: a shared or copied ``results/checkpoints/<variant>``), and gives the uninterrupted
+writes it on its own node only: a shared or copied ``results/checkpoints/<variant>/seed<seed>``), and gives the uninterrupted
 run's weights. docs/MULTINODE.md has the commands.
 
 OMP_NUM_THREADS=1 on every process: the thread count changes the rounding (models.device.set_cpu_threads
@@ -36,7 +36,7 @@ pytestmark = pytest.mark.slow   # each torchrun launch costs 10-25 s of start-up
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANT = "2d_only"
-CKPT = Path("results/checkpoints") / VARIANT / "last.pt"
+CKPT = Path("results/checkpoints") / VARIANT / "seed0" / "last.pt"
 DIST_TIMEOUT_S = 20.0
 # 15 train frames, 4 iterations of 4 an epoch; 3 epochs leave an interruption after epoch 1 time to land
 TRAIN = {"input_size": 64, "epochs": 3, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
@@ -56,6 +56,7 @@ def tree(tmp_path_factory) -> Path:
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     params["train"] = {**params["train"], **TRAIN}
     params["variants"] = {VARIANT: params["variants"][VARIANT]}
+    params["depth_variants"] = []
     (proj / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     return proj
 
@@ -73,13 +74,13 @@ def _free_port() -> int:
 
 
 def _torchrun(cwd: Path, *launcher: str) -> subprocess.Popen:
-    """``torchrun <launcher> -m stages.train <train@2d_only's arguments in dvc.yaml>`` in ``cwd``; stdout and stderr
+    """``torchrun <launcher> -m stages.train <detector@0's arguments in dvc.yaml>`` in ``cwd``; stdout and stderr
     to ``cwd/run.log``."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
     log = open(cwd / "run.log", "ab")
     try:
         return subprocess.Popen([sys.executable, "-m", "torch.distributed.run", *launcher, "-m", "stages.train",
-                                 *dvc_argv(f"train@{VARIANT}")], cwd=cwd, env=env, stdout=log,
+                                 *dvc_argv("detector@0")], cwd=cwd, env=env, stdout=log,
                                 stderr=subprocess.STDOUT, start_new_session=True)
     finally:
         log.close()

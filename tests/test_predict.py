@@ -167,7 +167,7 @@ def test_runtime_config_defaults_equal_params_yaml_and_are_strict():
 
     section = project_section("runtime")
     assert asdict(RuntimeConfig.from_params(section)) == asdict(RuntimeConfig())
-    assert set(section) - {"models"} == set(asdict(RuntimeConfig()))
+    assert set(section) - {"models", "seed"} == set(asdict(RuntimeConfig()))   # dvc.yaml reads models and seed
     with pytest.raises(ValueError, match=r"runtime\.runs: expected int, got 2\.5"):
         RuntimeConfig.from_params({"runs": 2.5})
     with pytest.raises(ValueError, match=r"runtime: unknown key\(s\) \['run'\]"):

@@ -14,6 +14,8 @@ from tests.model_fixtures import one_torch_thread  # noqa: F401
 from tests.shard_tree import make_tree
 from tests.stage_cmds import dvc_argv
 
+PREDICT_ARGV = ["--variant", "2d_only", "--shards", "data/shards", "--checkpoints", "results/checkpoints/2d_only/seed0",
+                "--out", "results/predictions/2d_only/seed0"]
 TINY_TRAIN = {"input_size": 64, "epochs": 2, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
               "device": "cpu"}
 
@@ -26,6 +28,7 @@ def _params(tmp: Path, **train) -> Path:
     params["runtime"] = {**params["runtime"], "runs": 2, "warmup": 1, "device": "cpu"}
     keep = {"2d_only", "sigmoid_sl1"}
     params["variants"] = {k: v for k, v in params["variants"].items() if k in keep}
+    params["depth_variants"] = ["sigmoid_sl1"]
     path = tmp / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))
     return path
@@ -60,13 +63,13 @@ def project(tmp_path, shards, monkeypatch):
 def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
     from stages import predict, runtime, train
 
-    assert train.main(dvc_argv("train@2d_only")) == 0
-    ckpt = Path("results/checkpoints/2d_only/last.pt")
-    summary = json.loads(Path("results/checkpoints/2d_only/train_summary.json").read_text())
+    assert train.main(dvc_argv("detector@0")) == 0
+    ckpt = Path("results/checkpoints/2d_only/seed0/last.pt")
+    summary = json.loads(Path("results/checkpoints/2d_only/seed0/train_summary.json").read_text())
     assert ckpt.exists() and summary["epochs_done"] == 2 and summary["iters_per_epoch"] == 4  # 15 frames / 4
     assert summary["world_size"] == 1 and len(summary["history"]) == 2
     # the dvclive curves: one row per epoch of every loss term, the learning rate and the val metrics
-    curves = Path("results/curves/2d_only")
+    curves = Path("results/curves/2d_only/seed0")
     last = json.loads((curves / "metrics.json").read_text())
     assert last["step"] == 2 and set(last["train"]["loss"]) == {"total", "iou", "obj", "cls", "l1", "de"}
     assert last["val"]["map"] == summary["history"][-1]["val"]["map"] and "fitness" not in last["val"]
@@ -74,11 +77,12 @@ def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
     assert lr[0] == "step\tlr" and [r.split("\t")[0] for r in lr[1:]] == ["1", "2"]
     assert (curves / "plots/metrics/val/map50.tsv").read_text().count("\n") == 3
 
-    assert predict.main(dvc_argv("predict@2d_only")) == 0
+    # by hand (features@ writes 2d_only's predictions in the pipeline)
+    assert predict.main(PREDICT_ARGV) == 0
     from pipeline.predictions import read_predictions
 
     for split in ("val", "test"):
-        table = read_predictions(Path(f"results/predictions/2d_only/{split}.parquet"))
+        table = read_predictions(Path(f"results/predictions/2d_only/seed0/{split}.parquet"))
         assert table.num_rows == 5 * 3   # 5 frames a split, max_detections 3 at threshold 0
 
     # the 2d_only row, under another name (--name, --out given again override the cmd's)
@@ -95,13 +99,13 @@ def test_mains_refuse_bad_params_and_missing_inputs_in_one_line(project, capsys,
     from stages import predict, runtime, train
 
     bad = _params(tmp_path, no_aug_epochs=1.5)
-    assert train.main(dvc_argv("train@2d_only", "--params", str(bad))) == 2
+    assert train.main(dvc_argv("detector@0", "--params", str(bad))) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "train.no_aug_epochs: expected int, got 1.5" in err
 
-    assert predict.main(dvc_argv("predict@2d_only")) == 2
+    assert predict.main(PREDICT_ARGV) == 2
     err = capsys.readouterr().err.strip()
-    assert "results/checkpoints/2d_only/last.pt: no checkpoint" in err and err.count("\n") == 0
+    assert "results/checkpoints/2d_only/seed0/last.pt: no checkpoint" in err and err.count("\n") == 0
     assert runtime.main(dvc_argv("runtime@2d_only")) == 2
     assert "no checkpoint" in capsys.readouterr().err
 
@@ -109,7 +113,7 @@ def test_mains_refuse_bad_params_and_missing_inputs_in_one_line(project, capsys,
     import torch
 
     if not torch.cuda.is_available():
-        assert train.main(dvc_argv("train@2d_only", "--params", str(cuda))) == 2
+        assert train.main(dvc_argv("detector@0", "--params", str(cuda))) == 2
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and "no CUDA device" in err
 
@@ -118,11 +122,11 @@ def test_a_changed_train_manifest_with_the_same_samples_starts_over(project, cap
     from models.train import train_variant
     from pipeline.core.variants import get_variant
 
-    variant = get_variant("2d_only", "params.yaml")
-    shards, out = Path("data/shards/train"), Path("results/checkpoints/2d_only")
+    variant = get_variant("2d_only", "params.yaml", seed=0)
+    shards, out = Path("data/shards/train"), Path("results/checkpoints/2d_only/seed0")
     train_variant(variant, shards, out, progress=False, stop_after_epochs=1)
     train_variant(variant, shards, out, progress=False, stop_after_epochs=0)   # same inputs: resumes
-    assert capsys.readouterr().out.startswith("resuming results/checkpoints/2d_only/last.pt after epoch 1/2")
+    assert capsys.readouterr().out.startswith("resuming results/checkpoints/2d_only/seed0/last.pt after epoch 1/2")
 
     manifest = shards / "manifest.json"
     data = json.loads(manifest.read_text())
@@ -141,8 +145,8 @@ def test_a_depth_variant_fingerprints_its_init_checkpoint_and_codec(project):
 
     from stages import train
 
-    assert train.main(dvc_argv("train@2d_only")) == 0
-    variant = get_variant("sigmoid_sl1", "params.yaml")
+    assert train.main(dvc_argv("detector@0")) == 0
+    variant = get_variant("sigmoid_sl1", "params.yaml", seed=0)
     fp = input_fingerprint(variant, "data/shards/train", None)
     assert fp["depth"] == variant.depth and len(fp["init_sha256"]) == 64 and len(fp["train_manifest_sha256"]) == 64
     Path(variant.init).write_bytes(Path(variant.init).read_bytes() + b"\0")
@@ -155,7 +159,7 @@ def test_dvc_runs_training_through_the_train_launcher():
     root = Path(__file__).resolve().parents[1]
     params = yaml.safe_load((root / "params.yaml").read_text())
     assert params["train"]["launcher"] == "python"   # one process by default
-    stage = Repo(str(root)).stage.collect("train@2d_only")[0]
-    assert stage.cmd == ("python -m stages.train --variant 2d_only --shards data/shards/train --curated data/curated "
-                         "--checkpoints results/checkpoints/2d_only --curves results/curves/2d_only")
+    stage = Repo(str(root)).stage.collect("detector@1")[0]
+    assert stage.cmd == ("python -m stages.train --variant 2d_only --seed 1 --shards data/shards/train --curated "
+                         "data/curated --checkpoints results/checkpoints/2d_only/seed1 --curves results/curves/2d_only/seed1")
     assert "train" in {p for dep in stage.deps if hasattr(dep, "params") for p in (dep.params or [])}

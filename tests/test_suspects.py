@@ -211,7 +211,7 @@ def _write(root: Path, variant: str, dets, *, depth: bool, splits=("val", "test"
                 for d in dets if d["split"] == split]
         table = pl.DataFrame(rows, schema={n: pl.from_arrow(PRED_SCHEMA.empty_table())[n].dtype
                                            for n in PRED_SCHEMA.names}).to_arrow().cast(PRED_SCHEMA)
-        write_predictions(root / variant / f"{split}.parquet", table)
+        write_predictions(root / variant / "seed0" / f"{split}.parquet", table)
 
 
 VARIANTS = {"2d_only": {"depth": None}, "log_sl1": {"depth": {"head": "regression"}},
@@ -260,7 +260,7 @@ def test_predictions_of_training_frames_are_refused(tmp_path):
 def test_missing_predictions_folder_is_a_clear_error(tmp_path):
     obj = _prepared(_clean_rows())
     _write(tmp_path, "2d_only", _detections(obj), depth=False)
-    with pytest.raises(AOTFormatError, match=r"cls_ce: predictions of variant .cls_ce. not found.*predict@cls_ce"):
+    with pytest.raises(AOTFormatError, match=r"cls_ce/seed0: predictions of variant .cls_ce., seed 0 not found.*train@cls_ce-0"):
         model_suspects(obj, tmp_path, VARIANTS, ModelOptions())
     with pytest.raises(ParamsError, match="detector_variant"):
         model_suspects(obj, tmp_path, VARIANTS, ModelOptions(detector_variant="yolo"))

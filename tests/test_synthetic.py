@@ -19,7 +19,7 @@ from pipeline.aot import CLASSES, class_from_id, parse_image_key
 from pipeline.aot.groundtruth import ENTITY_KEYS
 from pipeline.sources.manifest import read_manifest
 from pipeline.sources.synthetic import generate
-from pipeline.sources.synthetic.camera import DEFAULT_WIDTH, Camera, aot_pitch_fov
+from pipeline.sources.synthetic.camera import AOT_HEIGHT, AOT_WIDTH, DEFAULT_HEIGHT, DEFAULT_WIDTH, Camera, aot_pitch_fov
 from pipeline.sources.synthetic.generate import MARKER
 from pipeline.sources.synthetic.scene import SIZE_M, plan_flight
 
@@ -311,7 +311,7 @@ def test_images_decode_to_the_declared_size_single_channel(tree):
         assert img.std() > 0.5, "noise and texture, not a flat frame"
 
 
-@pytest.mark.parametrize("which, width, height", [("tree", W, H), ("labels_tree", 512, 432)])
+@pytest.mark.parametrize("which, width, height", [("tree", W, H), ("labels_tree", DEFAULT_WIDTH, DEFAULT_HEIGHT)])
 def test_boxes_lie_inside_the_image(which, width, height, request):
     n = 0
     for _, _, e in _entities(request.getfixturevalue(which)):
@@ -350,7 +350,7 @@ def test_apparent_size_times_range_is_constant_per_planned_object(labels_tree):
         if not _is_planned(e) or not _is_aircraft(e) or r < 10 or r >= 1000:
             continue  # glitch runs: below 10 m and ~1.2 km
         x, y, w, h = e["bb"]
-        if x <= 0.5 or y <= 0.5 or x + w >= 511.5 or y + h >= 431.5:
+        if x <= 0.5 or y <= 0.5 or x + w >= DEFAULT_WIDTH - 0.5 or y + h >= DEFAULT_HEIGHT - 0.5:
             continue  # clipped at the border
         if (w, h) in ((6.0, 6.0), (16.0, 16.0)):
             continue  # a placeholder box: not the drawn size
@@ -369,8 +369,22 @@ def test_apparent_size_times_range_is_constant_per_planned_object(labels_tree):
 def test_default_camera_is_aot_pitch_and_keeps_700m_aircraft_detectable():
     cam = Camera()
     assert cam.width == DEFAULT_WIDTH and abs(1000 / cam.fx - 0.48) < 0.02  # mrad per pixel
+    assert abs(1000 / cam.fy - 0.48) < 0.02, "square pixels"
     smallest = min(n * (1 - s) for c, (n, s) in SIZE_M.items() if c in ("Airplane", "Helicopter"))
-    assert cam.pixels(smallest, 700.0) * 320 / cam.width >= 10, "at the 320 px letterboxed training input"
+    assert cam.pixels(smallest, 700.0) >= 10, "at native scale (the frame is the training input)"
+
+
+def test_default_frame_is_the_training_input_at_native_scale_with_aots_aspect():
+    """The letterbox to train.input_size leaves the default frame as it is: birds of 4-6 px stay 4-6 px."""
+    from models.data import resize_ratios
+    from pipeline.core.params import section
+
+    params = Path(__file__).resolve().parents[1] / "params.yaml"
+    size = section("train", params)["input_size"]
+    assert (DEFAULT_WIDTH, DEFAULT_HEIGHT) == (320, 268)
+    assert resize_ratios((DEFAULT_WIDTH, DEFAULT_HEIGHT), size, "letterbox") == (1.0, 1.0)
+    assert max(DEFAULT_WIDTH, DEFAULT_HEIGHT) == size
+    assert abs(DEFAULT_WIDTH / DEFAULT_HEIGHT - AOT_WIDTH / AOT_HEIGHT) < 0.005
 
 
 def test_700m_planned_boxes_are_at_least_10px(labels_tree):

@@ -1,5 +1,6 @@
 """The paper's three tables: fed the paper's own numbers they reproduce the paper's LaTeX rows (bold included);
-compile-free checks (columns per row, row labels); CSV and Markdown agree with the LaTeX; missing rows print --."""
+compile-free checks (columns per row, row labels); CSV and Markdown agree with the LaTeX; missing rows print --;
+REPORT.md's sections over the training seeds (bootstrap line, curves and seed variance per seed)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pipeline.reporting.paper_tables import TableInputs, build_tables, results_t
 from pipeline.reporting.render import to_csv, to_latex, to_markdown
 from pipeline.reporting.report import ReportInputs, render_report
 from pipeline.reporting.runtime_table import check_runtime_files, runtime_rows, runtime_table
+from pipeline.reporting.seeded import SeededResults
 from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 
 # The body rows of the paper's tables (tables/00_results.tex, 01_results_interpolation.tex, 02_performance.tex).
@@ -187,7 +189,7 @@ def test_report_gathers_tables_figures_datasheet_without_absolute_paths():
     assert "synthetic AOT-format tree (seed 7" in report
     assert "![02_depth_histograms](figures/02_depth_histograms.png)" in report
     assert "## Datasheet\n" in report and "### Datasheet" in report and "| test | 10 |" in report
-    assert "`results/metrics/sigmoid_sl1.json`" in report and "`results/runtime/cls_sa_sl1_sinfit.json`" in report
+    assert "`results/metrics/sigmoid_sl1/seed*.json`" in report and "`results/runtime/cls_sa_sl1_sinfit.json`" in report
     assert "**53.6 %**" in report and "NVIDIA GeForce RTX 3090" in report
     assert "/work/" not in report and "/tmp/" not in report
 
@@ -199,7 +201,7 @@ def test_report_sets_each_depth_model_against_the_constant_predictor():
                               "constant_range_m": 310.0, "male_pairs": 40}
     report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
                                         params={}))
-    assert "| sigmoid_sl1 | 30.0 m | 120.0 m (310 m) | 0.25 | 40 | `results/metrics/sigmoid_sl1.json` |" in report
+    assert "| sigmoid_sl1 | 30.0 m | 120.0 m (310 m) | 0.25 | 40 | `results/metrics/sigmoid_sl1/seed*.json` |" in report
     # variants without a constant baseline in their metrics are not listed
     assert "| direct_sl1 | 52.7 m | " not in report
 
@@ -335,34 +337,41 @@ def test_the_project_runtime_rows_give_the_papers_labels():
 def test_report_names_the_split_the_bootstrap_resamples(split):
     inputs = _paper_inputs()
     metrics = {k: {**v, "split": split} for k, v in inputs.metrics.items()}
-    boot = {v: {"seed": 0, "samples": 5, "flights": ["a", "b"], "split": split, "values": {}}
+    boot = {v: {s: {"seed": 0, "samples": 5, "flights": ["a", "b"], "split": split, "values": {}} for s in (0, 3)}
             for v in ("sigmoid_sl1", "ordinal")}
+    run = SeededResults((0, 3), {v: {s: metrics[v] for s in (0, 3)} for v in boot}, boot)
     report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
-                                        params={}, bootstrap=boot))
+                                        params={}, results=run))
     assert f"a bootstrap over {split} flights, 5 resamples of 2 {split} flights (seed 0)" in report
+    assert "Every value is the mean over the training seeds 0, 3 (params `seeds`)" in report
     other = "test" if split == "val" else "val"
     assert f"{other} flights" not in report
 
 
-def test_report_shows_the_learning_curve_and_every_variants_last_epoch(tmp_path):
+def test_report_shows_the_learning_curve_and_every_variants_last_epoch_per_seed(tmp_path):
     from models.engine.curves import write_curves
-    from pipeline.reporting.curves import read_curves
+    from pipeline.reporting.curves import read_seed_curves
 
     epoch = {"total": 3.0, "iou": 1.0, "obj": 1.0, "cls": 1.0, "l1": 0.0, "de": 0.0, "lr": 1e-3}
-    write_curves(tmp_path / "2d_only", [{**epoch, "epoch": e, "val": {"map": 0.01 * e, "map50": 0.02 * e,
-                                                                      "fitness": None, "male": None}}
-                                        for e in (1, 2)])
-    write_curves(tmp_path / "sigmoid_sl1", [{**epoch, "epoch": 1, "val": {"map": 0.05, "map50": 0.1,
-                                                                          "fitness": 0.25, "male": 80.0}}])
-    curves = read_curves(tmp_path, ["2d_only", "sigmoid_sl1", "cls_ce"])
-    assert set(curves) == {"2d_only", "sigmoid_sl1"} and curves["2d_only"]["val/map"] == [(1, 0.01), (2, 0.02)]
+    for seed in (0, 1):
+        write_curves(tmp_path / "2d_only" / f"seed{seed}", [
+            {**epoch, "epoch": e, "val": {"map": 0.01 * e + 0.1 * seed, "map50": 0.02 * e, "fitness": None,
+                                          "male": None}} for e in (1, 2)])
+    write_curves(tmp_path / "sigmoid_sl1" / "seed1", [{**epoch, "epoch": 1, "val": {"map": 0.05, "map50": 0.1,
+                                                                                    "fitness": 0.25, "male": 80.0}}])
+    curves = read_seed_curves(tmp_path, ["2d_only", "sigmoid_sl1", "cls_ce"], [0, 1])
+    assert set(curves) == {"2d_only", "sigmoid_sl1"} and set(curves["sigmoid_sl1"]) == {1}
+    assert curves["2d_only"][1]["val/map"] == [(1, pytest.approx(0.11)), (2, pytest.approx(0.12))]
     inputs = _paper_inputs()
+    run = SeededResults((0, 1), {}, {})
     report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
-                                        params={}, curves=curves))
-    assert "| 1 | 3.000 | 1.00e-03 | 1.0 % | 2.0 % | -- | -- |" in report    # 2d_only's learning curve
-    assert "| 2 | 3.000 | 1.00e-03 | 2.0 % | 4.0 % | -- | -- |" in report
-    assert "| sigmoid_sl1 | 1 | 3.000 | 5.0 % | 25.0 % | 80.0 m |" in report
-    assert "| cls_ce | -- | -- | -- | -- | -- |" in report
+                                        params={}, curves=curves, results=run))
+    assert "`2d_only`, seed 1, per epoch:" in report
+    assert "| 2 | 3.000 | 1.00e-03 | 12.0 % | 4.0 % | -- | -- |" in report    # seed 1's learning curve
+    assert "| 1 | 3.000 | 1.00e-03 | 1.0 % | 2.0 % | -- | -- |" in report     # seed 0's
+    assert "| sigmoid_sl1 | 1 | 1 | 3.000 | 5.0 % | 25.0 % | 80.0 m |" in report
+    assert "| sigmoid_sl1 | 0 | -- | -- | -- | -- | -- |" in report
+    assert "| cls_ce | 1 | -- | -- | -- | -- | -- |" in report
 
 
 def test_a_curve_file_that_is_not_dvclives_is_refused_naming_it(tmp_path):
@@ -374,54 +383,20 @@ def test_a_curve_file_that_is_not_dvclives_is_refused_naming_it(tmp_path):
         read_curve(bad)
 
 
-def _seed_record(profile=None):
-    per_seed = {"map": [0.10, 0.14, 0.12], "map50": [0.2, 0.2, 0.2], "fitness": [0.30, 0.20, 0.25],
-                "male": [50.0, 150.0, 90.0], "male_constant": [100.0, 120.0, 100.0]}
-    return {"machine": "a 2-core test box", "profile": profile, "seeds": [0, 1, 2], "committed_seed": 0,
-            "split": "test", "variants": {"sigmoid_sl1": {"per_seed": per_seed}}}
-
-
-def test_report_shows_the_seed_record_beside_this_run():
+def test_seed_variance_is_this_runs_own_seeds():
+    """The section renders every variant's seeds of this run (the committed bench record carries no fingerprint of
+    its inputs, so it is no longer quoted as this run's)."""
     inputs = _paper_inputs()
-    metrics = {**inputs.metrics, "sigmoid_sl1": {**inputs.metrics["sigmoid_sl1"], "map": 0.10, "fitness": 0.30,
-                                                 "male": 50.0}}
-    params = {"train": {"seed": 0}}
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
-                                        params=params, seeds=_seed_record(), seeds_source="bench/records/seeds.json"))
-    assert "## Seed variance" in report and "measured on: a 2-core test box" in report
-    assert ("| sigmoid_sl1 | 10.0 % | 12.0 +- 2.0 % (10.0, 14.0, 12.0) | 30.0 % | 25.0 +- 5.0 % (30.0, 20.0, 25.0) "
-            "| 50.0 m | 96.7 +- 50.3 m (50.0, 150.0, 90.0) | 2 of 3 |") in report
-    assert "stale" not in report
-    # this run's seed no longer agrees with the record: said, not hidden
-    metrics["sigmoid_sl1"]["map"] = 0.11
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
-                                        params=params, seeds=_seed_record(), seeds_source="bench/records/seeds.json"))
-    assert "**The record is stale**" in report and "sigmoid_sl1 map" in report
-
-
-def test_a_seed_record_of_another_profile_is_not_set_beside_this_run():
-    inputs = _paper_inputs()
+    per_seed = {"map": [0.10, 0.14, 0.12], "fitness": [0.30, 0.20, 0.25], "male": [50.0, 150.0, 90.0],
+                "male_constant": [100.0, 120.0, 100.0]}
+    metrics = {"sigmoid_sl1": {s: {k: v[i] for k, v in per_seed.items()} for i, s in enumerate((0, 1, 2))}}
+    run = SeededResults((0, 1, 2), metrics, {})
     report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
-                                        params={"profile": "paper"}, seeds=_seed_record(),
-                                        seeds_source="bench/records/seeds.json"))
-    assert "is a record of the profile default, not of this run's (paper)" in report
-    assert "| sigmoid_sl1 | " not in report.split("## Seed variance")[1].split("## ")[0]
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
-                                        params={}))
-    assert "(no seed record: params.yaml `tables.seeds_record` is null)" in report
-    study = {**_seed_record(), "overrides": {"train.epochs": 8}}
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
-                                        params={}, seeds=study, seeds_source="/tmp/epochs8.json"))
-    assert "is a study of other settings (train.epochs=8), not of this run's" in report
-    assert "| sigmoid_sl1 | " not in report.split("## Seed variance")[1].split("## ")[0]
-
-
-def test_an_unreadable_seed_record_is_an_error_naming_it(tmp_path):
-    from pipeline.reporting.seeds import load_seed_record
-
-    assert load_seed_record(None) is None
-    with pytest.raises(AOTFormatError, match="missing.json.*tables.seeds_record"):
-        load_seed_record(str(tmp_path / "missing.json"))
-    (tmp_path / "bad.json").write_text('{"seeds": [0]}')
-    with pytest.raises(AOTFormatError, match="bad.json: not a seed record"):
-        load_seed_record(str(tmp_path / "bad.json"))
+                                        params={}, results=run))
+    section = report.split("## Seed variance")[1].split("\n## ")[0]
+    assert "training seed (0, 1, 2; params.yaml `seeds`)" in section and "bench" not in section
+    assert ("| sigmoid_sl1 | 12.0 +- 2.0 % (10.0, 14.0, 12.0) | 25.0 +- 5.0 % (30.0, 20.0, 25.0) "
+            "| 96.7 +- 50.3 m (50.0, 150.0, 90.0) | 2 of 3 |") in section
+    bare = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+                                      params={}))
+    assert "(no per-seed results)" in bare and "(no per-seed results: nothing to accept)" in bare

@@ -207,7 +207,8 @@ def test_code_defaults_equal_params_yaml():
 
     section = project_section("train")
     assert asdict(TrainConfig.from_params(section)) == asdict(TrainConfig())
-    assert set(section) == set(asdict(TrainConfig())), "every train setting is written out in params.yaml"
+    # every train setting is written out in params.yaml, but the seed: the stages take it from params ``seeds``
+    assert set(section) == set(asdict(TrainConfig())) - {"seed"}, "every train setting is written out in params.yaml"
 
 
 def test_coco_weights_load_everything_but_the_class_layers(tmp_path):

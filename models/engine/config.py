@@ -15,10 +15,10 @@ from pipeline.core.params import ParamsError, config_from_section
 @dataclass(frozen=True)
 class TrainConfig:
     input_size: int = 320
-    epochs: int = 4
+    epochs: int = 2
     batch: int = 8                # the GLOBAL batch: split over the ranks under torchrun
     lr_per_image: float = 0.00015625
-    warmup_epochs: float = 1.0
+    warmup_epochs: float = 0.5
     no_aug_epochs: int = 1        # final epochs: no augmentation, L1 loss on
     min_lr_ratio: float = 0.05
     weight_decay: float = 5e-4

@@ -17,8 +17,11 @@ def unwrap(model: nn.Module) -> nn.Module:
 class ModelEMA:
     """Exponential moving average of all float state (weights and BN statistics), YOLOX's ramped decay."""
 
-    def __init__(self, model: nn.Module, decay: float, updates: int = 0):
+    def __init__(self, model: nn.Module, decay: float, updates: int = 0, only: tuple[str, ...] | None = None):
+        """``only``: the state-name prefixes that learn (a frozen detector's weights are kept as they are, bit for
+        bit, instead of being averaged with themselves to float rounding)."""
         self.ema = copy.deepcopy(unwrap(model)).eval()
+        self.only = only
         for p in self.ema.parameters():
             p.requires_grad_(False)
         self.decay = decay
@@ -31,6 +34,8 @@ class ModelEMA:
         msd = unwrap(model).state_dict()
         floats, float_src = [], []
         for k, v in self.ema.state_dict().items():
+            if self.only is not None and not k.startswith(self.only):
+                continue
             if v.dtype.is_floating_point:
                 floats.append(v)
                 float_src.append(msd[k].detach())

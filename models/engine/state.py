@@ -19,7 +19,7 @@ from models.engine.config import TrainConfig
 from models.engine.distributed import World, same_on_all_ranks
 from models.engine.ema import ModelEMA, unwrap
 from models.engine.identity import differences
-from models.engine.schedule import freeze_for, param_groups
+from models.engine.schedule import DEPTH_HEAD_PREFIXES, freeze_for, param_groups
 
 
 @dataclass
@@ -41,7 +41,8 @@ def new_state(model: nn.Module, cfg: TrainConfig, device: torch.device, precisio
     freeze_for(model, cfg.trainable)
     optimizer = torch.optim.SGD(param_groups(model, cfg.weight_decay), lr=0.0, momentum=cfg.momentum,
                                 nesterov=True)
-    return TrainState(model, optimizer, ModelEMA(model, cfg.ema_decay), precision, identity, init_report)
+    only = DEPTH_HEAD_PREFIXES if cfg.trainable == "depth_head" else None
+    return TrainState(model, optimizer, ModelEMA(model, cfg.ema_decay, only=only), precision, identity, init_report)
 
 
 def resume(state: TrainState, ckpt_path: Path, cfg: TrainConfig, world: World) -> None:

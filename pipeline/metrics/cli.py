@@ -36,7 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictions", default=None,
                         help=f"predictions Parquet (docs/CONTRACTS.md), or any detector's COCO results JSON "
                              f"(*.json: [{{image_id, category_id, bbox, score[, depth_m]}}], ids as aotdepth "
-                             f"export; docs/EXPORTS.md); default: the stage's {PREDICTIONS}/<variant>/<split>.parquet")
+                             f"export; docs/EXPORTS.md); default: the stage's {PREDICTIONS}/<variant>/seed<seed>/<split>.parquet")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="the training seed whose predictions are read by default (default: 0)")
     parser.add_argument("--coco-gt", default=None,
                         help="with a COCO results JSON: the aotdepth export COCO file of the split whose image and "
                              "category ids the results use (default: the ids computed from --curated)")
@@ -138,7 +140,7 @@ def main(args: argparse.Namespace) -> int:
     cfg = replace(cfg, split=args.split or cfg.split, matching=args.matching or cfg.matching)
     has_depth = not is_2d_only(variants, args.variant, file=args.params)
     predictions = Path(args.predictions) if args.predictions else predictions_path(PREDICTIONS, args.variant,
-                                                                                   cfg.split)
+                                                                                   cfg.split, args.seed)
     inputs = load_inputs(predictions, cfg, curated=Path(args.curated),
                          shards_dir=None if args.all_frames else Path(args.shards), has_depth=has_depth,
                          coco_gt=Path(args.coco_gt) if args.coco_gt else None)

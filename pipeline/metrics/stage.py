@@ -1,9 +1,12 @@
-"""What the ``evaluate@<variant>`` stage computes and writes, as functions a test can call.
+"""What the ``evaluate@<variant>-<seed>`` stage computes and writes, as functions a test can call.
 
-The metrics JSON is the small DVC metrics file (``dvc metrics show`` lists every variant's Fitness, mAP, MALE and
-their 95 % intervals); the full evaluation (grid, per-bin MALE and recall, confusion, every interval) goes beside
-the plots; every bootstrap resample's values go to ``results/bootstrap/<variant>.json`` for the paired
-comparisons of the tables stage.
+One evaluation is one variant trained with one training seed: its predictions are
+``results/predictions/<variant>/seed<S>/<split>.parquet``. The metrics JSON is the small DVC metrics file
+(``results/metrics/<variant>/seed<S>.json``: ``dvc metrics show`` lists every variant's and seed's Fitness, mAP,
+MALE and their 95 % flight intervals); the full evaluation (grid, per-bin MALE and recall, confusion, every
+interval) goes beside the plots (``results/plots/<variant>/seed<S>/``); every bootstrap resample's values go to
+``results/bootstrap/<variant>/seed<S>.json`` for the tables stage, which combines seeds and flights
+(``pipeline.metrics.hierarchical``). The draws are the same for every variant and seed (paired).
 
 The frames evaluated are exactly the frames that were predicted: the split's curated frames less the ones the
 shard stage quarantined (``data/shards/<split>/manifest.json``); their number must be the manifest's.
@@ -47,7 +50,8 @@ class VariantResult:
     variant: str
     metrics: dict[str, Any]
     evaluation: Evaluation
-    bootstrap: dict[str, Any] | None = None   # results/bootstrap/<variant>.json
+    bootstrap: dict[str, Any] | None = None   # results/bootstrap/<variant>/seed<S>.json
+    seed: int | None = None                   # the training seed (None: the seedless layout of ``aotdepth``)
 
 
 @dataclass(frozen=True)
@@ -61,9 +65,15 @@ class EvaluationInputs:
     constant_m: float | None     # the median training range (depth models only)
 
 
-def predictions_path(predictions_dir: Path, variant: str, split: str) -> Path:
-    """``<variant>/<split>.parquet``, or a detector's COCO results ``<variant>/<split>.json`` when only it exists."""
-    parquet = predictions_dir / variant / f"{split}.parquet"
+def seed_dir(root: Path, variant: str, seed: int | None) -> Path:
+    """``<root>/<variant>/seed<S>``: where one training seed's files of a variant live (seed None: ``<variant>``)."""
+    return root / variant if seed is None else root / variant / f"seed{seed}"
+
+
+def predictions_path(predictions_dir: Path, variant: str, split: str, seed: int | None = None) -> Path:
+    """``<variant>/seed<S>/<split>.parquet``, or a detector's COCO results ``<split>.json`` there when only it
+    exists (seed None: ``<variant>/<split>.parquet``)."""
+    parquet = seed_dir(predictions_dir, variant, seed) / f"{split}.parquet"
     results = parquet.with_suffix(".json")
     return results if results.exists() and not parquet.exists() else parquet
 
@@ -120,15 +130,16 @@ def evaluation_json(variant: str, evaluation: Evaluation) -> dict[str, Any]:
 
 
 def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predictions_dir: Path, shards_dir: Path,
-                     has_depth: bool) -> VariantResult:
+                     has_depth: bool, seed: int | None = None) -> VariantResult:
     """``has_depth`` from the variant registry (``is_2d_only``): a 2D-only model has no Fitness even when it
-    found nothing."""
-    inputs = load_inputs(predictions_path(predictions_dir, variant, cfg.split), cfg, curated=curated,
+    found nothing. ``seed``: the training seed whose predictions are scored (recorded as ``training_seed``)."""
+    inputs = load_inputs(predictions_path(predictions_dir, variant, cfg.split, seed), cfg, curated=curated,
                          shards_dir=shards_dir, has_depth=has_depth)
     gt, table, constant, common = inputs.gt, inputs.table, inputs.constant_m, _common(inputs, cfg)
     boot = (cfg.bootstrap.samples, cfg.bootstrap.seed)
     main = main_evaluation(inputs, cfg, has_depth=has_depth)
-    metrics: dict[str, Any] = {"variant": variant, "split": cfg.split, **main.summary["counts"],
+    metrics: dict[str, Any] = {"variant": variant, "training_seed": seed, "split": cfg.split,
+                               **main.summary["counts"],
                                "frames_evaluated": len(gt.keys), "frames_quarantined": inputs.n_quarantined,
                                "matching": cfg.matching}
     metrics.update({k: main.summary.get(k) for k in SCALARS})
@@ -151,7 +162,8 @@ def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predic
     alt["map"] = main.summary.get("map")    # COCO's mAP is IoU-based whatever the matching
     metrics["by_matching"] = {cfg.matching: {k: main.summary.get(k) for k in OTHER_MATCHING_SCALARS},
                               other: {k: alt.get(k) for k in OTHER_MATCHING_SCALARS}}
-    boot_json = {"variant": variant, "split": cfg.split, "matching": cfg.matching, **main.bootstrap.to_json()}
+    boot_json = {"variant": variant, "training_seed": seed, "split": cfg.split, "matching": cfg.matching,
+                 **main.bootstrap.to_json()}
     if has_depth and variant in cfg.interpolate_variants:
         interp, boot_json["interpolation"] = {}, {}
         for name in cfg.interpolations:
@@ -163,7 +175,7 @@ def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predic
             boot_json["interpolation"][name] = {k: v for k, v in ev.bootstrap.to_json()["values"].items()
                                                 if k in INTERPOLATION_SCALARS}
         metrics["interpolation"] = interp
-    return VariantResult(variant, metrics, main, boot_json)
+    return VariantResult(variant, metrics, main, boot_json, seed)
 
 
 def per_bin(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -197,17 +209,25 @@ def _dump(path: Path, data: Any) -> None:
     path.write_text(dumps(data), encoding="utf-8")
 
 
+def output_json(folder: Path, variant: str, seed: int | None) -> Path:
+    """``<folder>/<variant>/seed<S>.json`` (seed None: ``<folder>/<variant>.json``): a metrics or bootstrap file."""
+    return folder / f"{variant}.json" if seed is None else folder / variant / f"seed{seed}.json"
+
+
 def write_outputs(result: VariantResult, metrics_dir: Path, plots_dir: Path,
                   bootstrap_dir: Path | None = None) -> tuple[Path, list[Path]]:
-    metrics_path = metrics_dir / f"{result.variant}.json"
+    """The stage's files under the folders dvc.yaml names, each in ``<variant>/seed<S>`` (``output_json``,
+    ``seed_dir``). The plots' titles name the seed too: two seeds' PNGs must not look alike."""
+    metrics_path = output_json(metrics_dir, result.variant, result.seed)
     _dump(metrics_path, result.metrics)
-    out = plots_dir / result.variant
-    paths = write_plots(result.evaluation, out, result.variant)
+    out = seed_dir(plots_dir, result.variant, result.seed)
+    title = result.variant if result.seed is None else f"{result.variant} (seed {result.seed})"
+    paths = write_plots(result.evaluation, out, title)
     full = out / "evaluation.json"
     _dump(full, evaluation_json(result.variant, result.evaluation))
     paths.append(full)
     if bootstrap_dir is not None and result.bootstrap is not None:
-        boot = bootstrap_dir / f"{result.variant}.json"
+        boot = output_json(bootstrap_dir, result.variant, result.seed)
         _dump(boot, result.bootstrap)
         paths.append(boot)
     return metrics_path, paths

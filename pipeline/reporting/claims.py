@@ -1,5 +1,10 @@
 """The paper's claims (``pipeline/reporting/claims.yaml``) checked against this run: each gets a verdict -- holds, does not
-hold, or undecided at this sample size -- and the numbers behind it. The rules per kind are in claims.yaml."""
+hold, or undecided at this sample size -- and the numbers behind it. The rules per kind are in claims.yaml.
+
+Every comparison covers the training seeds AND the test flights: a - b per seed and per flight resample, combined
+by ``pipeline.metrics.hierarchical.paired_difference`` (``pipeline.reporting.seeded.difference``); the numbers
+printed beside a verdict are that difference, its 95 % interval, the seeds and flights it covers and each seed's
+own difference, so a claim that one seed contradicts is visibly so."""
 
 from __future__ import annotations
 
@@ -9,8 +14,10 @@ from typing import Any
 
 import yaml
 
-from pipeline.reporting.comparisons import Difference, paired, values
 from pipeline.core.errors import AOTFormatError
+from pipeline.reporting.seeded import SeededDifference, SeededResults
+from pipeline.reporting.seeded import difference as seeded_difference
+from pipeline.reporting.seeded import points
 
 CLAIMS_FILE = Path(__file__).with_name("claims.yaml")
 HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "undecided"
@@ -22,8 +29,7 @@ OPTIONAL = ("paper_conditions",)
 
 @dataclass(frozen=True)
 class RunResults:
-    metrics: dict[str, dict] = field(default_factory=dict)      # results/metrics/<variant>.json
-    bootstrap: dict[str, dict] = field(default_factory=dict)    # results/bootstrap/<variant>.json
+    results: SeededResults = field(default_factory=lambda: SeededResults((0,), {}, {}))   # every variant x seed
     runtime: dict[str, dict] = field(default_factory=dict)      # results/runtime/<name>.json
     frozen: frozenset[str] = frozenset()                        # variants trained with the detector frozen
 
@@ -61,20 +67,13 @@ def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None
 
 
 def point(run: RunResults, subject: str, metric: str) -> float | None:
-    variant, _, interp = subject.partition("@")
-    m = run.metrics.get(variant) or {}
-    if interp:
-        return ((m.get("interpolation") or {}).get(interp) or {}).get(metric)
-    return m.get(metric)
+    """The mean over seeds (None when a seed lacks it)."""
+    p = points(run.results, subject, metric)
+    return None if not p or any(v is None for v in p) else sum(p) / len(p)
 
 
-def resamples(run: RunResults, subject: str, metric: str):
-    variant, _, interp = subject.partition("@")
-    return values(run.bootstrap.get(variant), f"interpolation.{interp}.{metric}" if interp else metric)
-
-
-def difference(run: RunResults, a: str, b: str, metric: str) -> Difference:
-    return paired(resamples(run, a, metric), resamples(run, b, metric), point(run, a, metric), point(run, b, metric))
+def difference(run: RunResults, a: str, b: str, metric: str) -> SeededDifference:
+    return seeded_difference(run.results, a, b, metric)
 
 
 def _fmt(metric: str, v: float | None) -> str:
@@ -83,15 +82,18 @@ def _fmt(metric: str, v: float | None) -> str:
     return f"{100 * v:.1f} %" if metric in ("fitness", "map", "map50") else f"{v:.1f} m"
 
 
-def _fmt_diff(metric: str, d: Difference) -> str:
+def fmt_diff(metric: str, d: SeededDifference) -> str:
+    """``-2.1 m [-3.0, -1.2] (3 seeds x 4 flights; per seed -2.0, -1.5, -2.8)``: the numbers that decide."""
     scale, unit = (100, " pp") if metric in ("fitness", "map", "map50") else (1, " m")
+    each = ", ".join("--" if v is None else f"{scale * v:+.1f}" for v in d.per_seed)
+    cover = f"{d.seeds} seed{'s' if d.seeds != 1 else ''} x {d.flights or '--'} flights"
     if d.value is None:
-        return "--"
+        return f"-- ({cover}; per seed {each})"
     ci = "" if d.lo is None else f" [{scale * d.lo:+.1f}, {scale * d.hi:+.1f}]"
-    return f"{scale * d.value:+.1f}{unit}{ci}"
+    return f"{scale * d.value:+.1f}{unit}{ci} ({cover}; per seed {each})"
 
 
-def _favours(d: Difference, better: str) -> int:
+def _favours(d: SeededDifference, better: str) -> int:
     """+1: distinguishably better, -1: distinguishably worse, 0: not distinguishable (or no data)."""
     if not d.distinguishable:
         return 0
@@ -117,7 +119,7 @@ def _best(c: dict, run: RunResults) -> tuple[str, str]:
     d = difference(run, cand, rival, metric)
     verdict = {1: HOLDS, -1: FAILS, 0: UNDECIDED}[_favours(d, better)]
     return verdict, (f"best candidate {cand} {_fmt(metric, point(run, cand, metric))}, best rival {rival} "
-                     f"{_fmt(metric, point(run, rival, metric))}: difference {_fmt_diff(metric, d)}")
+                     f"{_fmt(metric, point(run, rival, metric))}: difference {fmt_diff(metric, d)}")
 
 
 def _beats(c: dict, run: RunResults) -> tuple[str, str]:
@@ -129,7 +131,7 @@ def _beats(c: dict, run: RunResults) -> tuple[str, str]:
             if d.value is None:
                 return UNDECIDED, f"no {metric} for {a if point(run, a, metric) is None else b} in this run"
             results.append(_favours(d, better))
-            parts.append(f"{a} - {b} {_fmt_diff(metric, d)}")
+            parts.append(f"{a} - {b} {fmt_diff(metric, d)}")
     verdict = FAILS if -1 in results else HOLDS if all(r == 1 for r in results) else UNDECIDED
     return verdict, "; ".join(parts)
 
@@ -149,7 +151,7 @@ def _unchanged(c: dict, run: RunResults) -> tuple[str, str]:
         inside = -tol <= d.lo and d.hi <= tol
         outside = d.lo > tol or d.hi < -tol
         outcomes.append(1 if inside else -1 if outside else 0)
-        parts.append(f"{a} {_fmt_diff(metric, d)}")
+        parts.append(f"{a} {fmt_diff(metric, d)}")
     verdict = FAILS if -1 in outcomes else HOLDS if all(o == 1 for o in outcomes) else UNDECIDED
     return verdict, f"against {b} (tolerance +-{100 * tol:.1f} pp): " + "; ".join(parts)
 

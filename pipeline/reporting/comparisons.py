@@ -33,16 +33,6 @@ def draws_of(boot: dict[str, Any]) -> tuple:
     return boot.get("seed"), boot.get("samples"), tuple(boot.get("flights") or ()), boot.get("split")
 
 
-def check_paired(bootstrap: dict[str, dict], folder: str = "results/bootstrap") -> None:
-    """Every file must hold the same draws, or no difference of two of them is paired."""
-    draws = {name: draws_of(b) for name, b in bootstrap.items()}
-    if len(set(draws.values())) > 1:
-        first = next(iter(draws))
-        other = next(n for n, d in draws.items() if d != draws[first])
-        raise AOTFormatError(f"{first} and {other} were resampled differently (seed, samples, flights or split "
-                             "differ): rerun evaluate for every variant", file=folder)
-
-
 def values(boot: dict[str, Any] | None, metric: str) -> np.ndarray | None:
     """Per-resample values of ``metric`` ("fitness", "map", "male", "male_constant", ...;
     "interpolation.<name>.male" for a bin interpolation); None when absent."""

@@ -1,5 +1,5 @@
-"""The ``tables`` params section: which variant table 01 reads, which runtime row is SinFit's, whether to write the
-LaTeX with intervals, and the seed record REPORT.md's seed variance reads."""
+"""The ``tables`` params section: which variant table 01 reads, which runtime row is SinFit's, and whether to write
+the LaTeX with intervals. (Seed variance is the run's own now: params ``seeds``, not a committed record.)"""
 
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ class TablesConfig:
     interpolation_variant: str = "cls_sa_sl1"
     sinfit_runtime: str = "cls_sa_sl1_sinfit"
     latex_intervals: bool = False
-    seeds_record: str | None = "bench/records/seeds.json"
 
 
 def tables_config(section: Any, file: str = "params.yaml") -> TablesConfig:

@@ -1,7 +1,8 @@
 """The training curves that ``train@<variant>`` logs with dvclive (models/engine/curves.py), read back for the report.
 
-Layout (dvclive's): ``results/curves/<variant>/plots/metrics/<name>.tsv``, a header ``step<TAB><leaf>`` and one row
-per epoch, where ``<name>`` is e.g. ``train/loss/total``, ``train/lr`` or ``val/map``.
+Layout (dvclive's): ``<run>/plots/metrics/<name>.tsv``, a header ``step<TAB><leaf>`` and one row per epoch, where
+``<name>`` is e.g. ``train/loss/total``, ``train/lr`` or ``val/map``; a run of the pipeline is
+``results/curves/<variant>/seed<S>`` (``read_seed_curves``), of a bare training ``<curves>/<variant>``.
 """
 
 from __future__ import annotations
@@ -26,12 +27,31 @@ def read_curve(path: Path) -> Curve:
         raise AOTFormatError(f"bad row: {exc}", file=str(path)) from None
 
 
+def _read_run(run_dir: Path) -> dict[str, Curve] | None:
+    root = run_dir / "plots" / "metrics"
+    if not root.is_dir():
+        return None
+    return {p.relative_to(root).with_suffix("").as_posix(): read_curve(p) for p in sorted(root.rglob("*.tsv"))}
+
+
 def read_curves(curves_dir: str | Path, variants: list[str]) -> dict[str, dict[str, Curve]]:
     """{variant: {metric name: curve}} for the variants that have curves (sorted names: stable output)."""
     out = {}
     for variant in variants:
-        root = Path(curves_dir) / variant / "plots" / "metrics"
-        if root.is_dir():
-            out[variant] = {p.relative_to(root).with_suffix("").as_posix(): read_curve(p)
-                            for p in sorted(root.rglob("*.tsv"))}
+        run = _read_run(Path(curves_dir) / variant)
+        if run is not None:
+            out[variant] = run
+    return out
+
+
+def read_seed_curves(curves_dir: str | Path, variants: list[str],
+                     seeds: list[int]) -> dict[str, dict[int, dict[str, Curve]]]:
+    """{variant: {seed: {metric name: curve}}} of ``<curves_dir>/<variant>/seed<S>`` for the runs that have
+    curves (a run not trained yet is left out: the report says so)."""
+    out: dict[str, dict[int, dict[str, Curve]]] = {}
+    for variant in variants:
+        for seed in seeds:
+            run = _read_run(Path(curves_dir) / variant / f"seed{seed}")
+            if run is not None:
+                out.setdefault(variant, {})[seed] = run
     return out

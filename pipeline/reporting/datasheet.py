@@ -4,12 +4,14 @@ splits are, and where everything came from.
 Split balance is the Jensen-Shannon divergence (base 2, so 0 = identical, 1 = disjoint) between two splits'
 relative histograms: of the classes (``CLASSES`` order) and of the 100 m distance bins over [0, 700 m) -- the
 very distributions of the paper's figures 1 and 2 (``pipeline.reporting.figures``). An empty histogram has no
-distribution; its divergences are shown as ``n/a``.
+distribution; its divergences are shown as ``n/a``. For the synthetic source it also says how the data departs
+from AOT (frame and field of view, flight count and length), since results on it are read against the paper's.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -77,6 +79,60 @@ def cross_part_section(splits: pl.DataFrame) -> list[str]:
             *_table(["split", "cross-part flights"], [[s, counts[s]] for s in SPLITS]), ""]
 
 
+# AOT's facts the synthetic default is compared with (docs/AOT.md). pipeline/sources/synthetic/camera.py holds the
+# same camera numbers (tests/test_datasheet.py checks that they agree); they are repeated here so that the datasheet
+# does not import the generator.
+AOT_WIDTH_PX, AOT_HEIGHT_PX = 2448, 2048
+AOT_HFOV_DEG, AOT_VFOV_DEG = 67.8, 56.8
+AOT_SEQUENCE_S = 120
+AOT_FLIGHTS = "1,311 / 1,312 / 1,531 flights in part1 / part2 / part3"
+AIRCRAFT_M = 11.0          # the generator's nominal airplane / helicopter size
+SYNTHETIC_KEYS = ("width", "height", "hfov_deg", "vfov_deg", "flights", "seconds")
+
+
+def synthetic_departures(params: Mapping[str, Any], flights_by_split: Mapping[str, int]) -> list[str]:
+    """How (and why) a synthetic tree departs from AOT: frame and field of view, flight count and length; [] for
+    real data. Every number comes from ``params`` (download.synthetic, train.input_size) and the split counts."""
+    download = params.get("download", {})
+    if download.get("source") != "synthetic":
+        return []
+    synth = download.get("synthetic") or {}
+    lines = ["## How the synthetic data departs from AOT", ""]
+    missing = [k for k in SYNTHETIC_KEYS if k not in synth]
+    if missing:
+        return lines + [f"download.synthetic lacks {', '.join(missing)}: not described.", ""]
+    w, h, hfov, vfov = synth["width"], synth["height"], float(synth["hfov_deg"]), float(synth["vfov_deg"])
+    pitch = 1000 * math.radians(hfov) / w
+    focal = (w / 2) / math.tan(math.radians(hfov) / 2)
+    lines += [f"- **Frame**: {w} x {h} px over {hfov:g} x {vfov:g} degrees ({pitch:.3f} mrad/px), a "
+              f"{100 * w / AOT_WIDTH_PX:.1f} % x {100 * h / AOT_HEIGHT_PX:.1f} % crop of AOT's {AOT_WIDTH_PX} x "
+              f"{AOT_HEIGHT_PX} px over {AOT_HFOV_DEG:g} x {AOT_VFOV_DEG:g} degrees "
+              f"({1000 * math.radians(AOT_HFOV_DEG) / AOT_WIDTH_PX:.3f} mrad/px). Why: at AOT's pixel pitch objects "
+              "keep AOT's pixel sizes; a frame no larger than the network's input is not downscaled."]
+    size = params.get("train", {}).get("input_size")
+    if isinstance(size, (int, float)) and size > 0:
+        ratio = min(size / w, size / h)
+        lines += [f"  The {int(size)} px training input letterboxes it with ratio {ratio:.3f}"
+                  + (" (native scale: a 6 px bird stays 6 px)." if ratio >= 1 else
+                     f" (downscaled: a 6 px bird becomes {6 * ratio:.1f} px).")]
+    lines += [f"  The price of the narrow view: an {AIRCRAFT_M:g} m aircraft is wider than half the frame nearer "
+              f"than {2 * focal * AIRCRAFT_M / w:.0f} m and than the whole frame nearer than {focal * AIRCRAFT_M / w:.0f} "
+              "m; such boxes are clipped at the border (AOT's full frame would hold them).",
+              f"- **Flights**: {synth['flights']} flights of {float(synth['seconds']):g} s (AOT: about "
+              f"{AOT_SEQUENCE_S} s each, {AOT_FLIGHTS}), {sum(flights_by_split.values())} flight ids in the splits "
+              f"({', '.join(f'{s} {flights_by_split[s]}' for s in SPLITS)}). Why: the evaluation resamples test "
+              "flights (the flight bootstrap), so val and test need many flight ids; short flights give more of them "
+              "for the same number of frames, each still long enough for one encounter.",
+              "- **Kept from AOT**: at most one planned object per flight (mostly helicopters, a few drones, all of "
+              "them planned), part3 as camera 1 re-recording every 2nd of its flights under the camera-0 flight id "
+              "(AOT: 716 of 1,531), irregular frame times, gaps, placeholder boxes (below), bare NaN ranges and the "
+              "misspelt BIrd.",
+              "- **More often than in AOT**: glitch runs of bogus planned ranges (AOT: 7 runs in 4,154 flights; here "
+              "every part's first flight and about 1 in 10 planned objects), so that the glitch rule is exercised.",
+              ""]
+    return lines
+
+
 def _table(header: list[str], rows: list[list[Any]]) -> list[str]:
     """A Markdown table; columns holding only numbers are right-aligned."""
     numeric = [bool(rows) and all(isinstance(r[i], (int, float)) or r[i] == "n/a" or _is_number(r[i])
@@ -126,6 +182,7 @@ def render_datasheet(
     lines += _table(["split", "flights", "frames", "quarantined frames", "objects", "objects with range",
                      "of which >= 700 m", "shards"], rows) + [""]
 
+    lines += synthetic_departures(params, flights_by_split)
     lines += cross_part_section(splits)
 
     lines += ["## Objects per class", ""]

@@ -3,10 +3,11 @@ JSONs, and ``build_tables``: all three (table 02 is ``pipeline.reporting.runtime
 
 Rows come from the variant registry (params.yaml ``variants``): a layout naming a variant the registry lacks is an
 error, and a registered variant the paper's layout does not place gets a row of its own in a last section.
-Each value carries its 95 % flight-bootstrap interval (``results/metrics/*.json`` ``<metric>_lo``/``_hi``).
+Each value is the mean over the training seeds with its 95 % interval over seeds x flights
+(``pipeline.reporting.seeded.aggregate``: ``<metric>_lo``/``_hi``).
 
 Bold: the best Fitness, mAP and MALE over all rows (interpolation table: best MALE), where distinguishable from
-the runner-up (``distinguishable``: the paired resamples of ``results/bootstrap``; see
+the runner-up (``distinguishable``: their paired difference over the same seeds and flight resamples; see
 ``pipeline.reporting.table.bold_best``).
 """
 
@@ -17,9 +18,9 @@ from typing import Any
 
 from pipeline.core.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES
-from pipeline.reporting.claims import RunResults, difference, resamples
 from pipeline.reporting.render import latex_escape
 from pipeline.reporting.runtime_table import RuntimeRow, check_runtime_files, runtime_table
+from pipeline.reporting.seeded import SeededResults, difference
 from pipeline.reporting.table import Cell, Row, Table, bold_best
 
 # The paper's rows of the interpolation table after "None (baseline)", in its order (pipeline.interpolation names).
@@ -39,6 +40,11 @@ RESULTS_LAYOUT = (
                          ("SA/MSE (Ours)", "SA/MSE (Ours)", "cls_sa_mse"))),),
     (("Ordinal Regression", (("", "", "ordinal"),)),),
 )
+
+
+def source_of(metrics_dir: str, variant: str) -> str:
+    """Where a row's numbers come from: every training seed's metrics JSON of the variant."""
+    return f"{metrics_dir}/{variant}/seed*.json"
 
 
 def _split_of(metrics: dict[str, dict]) -> str:
@@ -78,7 +84,7 @@ def results_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics"
                 cells = (_ci_cell(m, "fitness", "percent"), _ci_cell(m, "map", "percent"),
                          _ci_cell(m, "male", "meter"))
                 out.append(Row((method if i == 0 else "", latex_escape(loss_tex) if method == "Other" else loss_tex),
-                               (method, loss), cells, f"{metrics_dir}/{variant}.json", variant, variant))
+                               (method, loss), cells, source_of(metrics_dir, variant), variant, variant))
             groups.append(tuple(out))
         sections.append(tuple(groups))
     split = _split_of({v: metrics[v] for v in layout_variants + extra if v in metrics})
@@ -106,7 +112,7 @@ def results_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics"
 def interpolation_table(metrics: dict[str, dict], variant: str = "cls_sa_sl1",
                         metrics_dir: str = "results/metrics", distinct=None) -> Table:
     m = metrics.get(variant, {})
-    source = f"{metrics_dir}/{variant}.json"
+    source = source_of(metrics_dir, variant)
     rows = [Row(("None (baseline)",), ("None (baseline)",), (_ci_cell(m, "male", "meter"),), source, variant,
                 variant)]
     for name in INTERPOLATION_ROWS:
@@ -142,7 +148,7 @@ def bin_entropy_table(metrics: dict[str, dict], metrics_dir: str = "results/metr
     for label, variant in BIN_MODEL_ROWS:
         m = metrics.get(variant, {})
         cells = (Cell(m.get("bin_entropy"), "num", decimals=3), Cell(m.get("bin_entropy_fraction"), "percent"))
-        rows.append(Row((label,), (label,), cells, f"{metrics_dir}/{variant}.json", variant, variant))
+        rows.append(Row((label,), (label,), cells, source_of(metrics_dir, variant), variant, variant))
     return Table(
         name="01_bin_entropy",
         caption="Mean entropy of the bin probabilities (nats; and as a share of ln K, K = 8: 100 % is uniform).",
@@ -159,25 +165,24 @@ def bin_entropy_table(metrics: dict[str, dict], metrics_dir: str = "results/metr
 
 @dataclass(frozen=True)
 class TableInputs:
-    metrics: dict[str, dict] = field(default_factory=dict)
+    metrics: dict[str, dict] = field(default_factory=dict)   # per variant: its seeds' aggregate (or one run)
     runtime: dict[str, dict] = field(default_factory=dict)
     metrics_dir: str = "results/metrics"
     runtime_dir: str = "results/runtime"
     interpolation_variant: str = "cls_sa_sl1"
     sinfit_runtime: str = "cls_sa_sl1_sinfit"
     variants: dict[str, Any] | None = None        # the params.yaml registry (None: the layout is not checked)
-    bootstrap: dict[str, dict] = field(default_factory=dict)   # results/bootstrap/<variant>.json
+    results: SeededResults | None = None          # every variant x seed (None: no paired data, the paper's rule)
     runtime_rows: tuple[RuntimeRow, ...] = ()     # table 02's rows: params.yaml runtime.models (runtime_rows)
 
 
-def distinguishable(bootstrap: dict[str, dict], metrics: dict[str, dict]):
-    """``distinct(metric, a, b)`` for the bold rule: None when either has no resamples."""
-    run = RunResults(metrics=metrics, bootstrap=bootstrap)
+def distinguishable(results: SeededResults):
+    """``distinct(metric, a, b)`` for the bold rule: the paired difference over seeds x flights; None when a seed
+    of either lacks the metric."""
 
     def distinct(metric: str, a: str, b: str) -> bool | None:
-        if resamples(run, a, metric) is None or resamples(run, b, metric) is None:
-            return None
-        return difference(run, a, b, metric).distinguishable
+        d = difference(results, a, b, metric)
+        return None if d.value is None else d.distinguishable
 
     return distinct
 
@@ -192,7 +197,7 @@ def build_tables(inputs: TableInputs) -> list[Table]:
         raise AOTFormatError(f"tables.sinfit_runtime {inputs.sinfit_runtime!r} is not a row of runtime.models with "
                              f"interpolation sinfit ({', '.join(sinfit) or 'none'})", file="params.yaml")
     check_runtime_files(inputs.runtime_rows, inputs.runtime, inputs.runtime_dir)
-    distinct = distinguishable(inputs.bootstrap, inputs.metrics) if inputs.bootstrap else None
+    distinct = distinguishable(inputs.results) if inputs.results is not None else None
     return [
         results_table(inputs.metrics, inputs.metrics_dir, inputs.variants, distinct),
         interpolation_table(inputs.metrics, inputs.interpolation_variant, inputs.metrics_dir, distinct),

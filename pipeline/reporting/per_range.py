@@ -1,5 +1,6 @@
 """The per-range figure of the tables stage: MALE and detection recall per 100 m bin of the true range, every
-variant side by side, from the ``per_bin`` entries of results/metrics/<variant>.json (CSV for DVC, PNG for people)."""
+variant side by side, from the ``per_bin`` entries of each variant's metrics folded over its training seeds
+(``pipeline.reporting.seeded.aggregate``; CSV for DVC, PNG for people)."""
 
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ PER_RANGE_CSV, PER_RANGE_PNG = "per_range.csv", "per_range.png"
 
 
 def write_per_range(metrics: dict[str, dict], variants: list[str], out_dir: str | Path) -> list[Path]:
-    """MALE and detection recall per 100 m bin of the true range for every variant (``per_bin`` of
-    results/metrics/<variant>.json), with the 95 % flight-bootstrap intervals: one CSV (DVC plot), one PNG."""
+    """MALE and detection recall per 100 m bin of the true range for every variant (``per_bin``: means over seeds),
+    with the 95 % intervals over seeds x flights: one CSV (DVC plot), one PNG."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -53,7 +54,7 @@ def write_per_range(metrics: dict[str, dict], variants: list[str], out_dir: str 
     for ax, title in ((ax_male, "MALE per 100 m bin"), (ax_rec, "recall per 100 m bin")):
         ax.set_xlabel("true range [m] (last bin: >= 700 m)")
         ax.set_xticks(np.arange(NUM_CLASSES + 1) * BIN_WIDTH_M)
-        ax.set_title(f"{title} (95 % flight-bootstrap intervals)")
+        ax.set_title(f"{title} (95 % intervals, seeds x flights)")
     if drawn:
         ax_rec.legend(fontsize=6, ncol=2, loc="lower left")
     else:

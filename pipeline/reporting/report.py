@@ -1,9 +1,10 @@
 """``results/REPORT.md``: the three tables (Markdown), the figures and the datasheet, with where they came from.
 
-Every number in it is read from a file it names (results/metrics/<variant>.json, results/bootstrap/<variant>.json,
-results/runtime/<name>.json, results/datasheet.md, the seed record bench/records/seeds.json). No wall-clock time, no
-absolute path and nothing about the machine that runs ``tables``: the same inputs give the same bytes. The machine of
-each runtime measurement is the one its runtime JSON records (of the seed record, the one it records).
+Every number in it is read from a file it names (results/metrics/<variant>/seed<S>.json,
+results/bootstrap/<variant>/seed<S>.json, results/runtime/<name>.json, results/curves/<variant>/seed<S>/,
+results/datasheet.md): per variant the mean over the training seeds (params ``seeds``), with intervals and verdicts
+over seeds x flights. No wall-clock time, no absolute path and nothing about the machine that runs ``tables``: the
+same inputs give the same bytes. The machine of each runtime measurement is the one its runtime JSON records.
 """
 
 from __future__ import annotations
@@ -12,12 +13,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.reporting.acceptance import (TARGETS, claims_block, constant_block, curves_block, detector_block,
+                                           kendall_block)
 from pipeline.reporting.claims import Verdict
 from pipeline.reporting.render import to_markdown
 from pipeline.reporting.report_blocks import (against_constant, bootstrap_line, by_class, claims_table,
                                               class_confusion, demote, entropy_block, matchings, operating_points,
                                               paired_comparisons, sources_line, training_curves)
 from pipeline.reporting.runtime_table import where_measured
+from pipeline.reporting.seeded import SeededResults
 from pipeline.reporting.seeds import seed_section
 from pipeline.reporting.table import Table
 
@@ -52,22 +56,40 @@ class ReportInputs:
     """Everything REPORT.md reads. Paths in it (``figures``, ``per_range``) are relative to the report's folder."""
 
     tables: list[Table]                    # build_tables: 00_results, 01_results_interpolation, 02_performance
-    metrics: dict[str, dict]               # results/metrics/<variant>.json
+    metrics: dict[str, dict]               # per variant: its seeds' aggregate (pipeline.reporting.seeded)
     runtime: dict[str, dict]               # results/runtime/<name>.json
-    params: dict[str, Any]                 # the params sections it shows (download, profile, train)
+    params: dict[str, Any]                 # the params sections it shows (download, profile, seeds)
     figures: list[str] = field(default_factory=list)    # e.g. figures/02_depth_histograms.png
     datasheet: str | None = None           # the text of results/datasheet.md (None: not found)
-    bootstrap: dict[str, dict] = field(default_factory=dict)
+    results: SeededResults | None = None   # every variant x seed (None: no per-seed section can be shown)
     claims: list[Verdict] = field(default_factory=list)
     per_range: str | None = None           # the per-range figure
-    curves: dict[str, dict] = field(default_factory=dict)   # pipeline.reporting.curves.read_curves
-    seeds: dict | None = None              # the seed record of bench.bench_seeds read from seeds_source
-    seeds_source: str | None = None        # None: params.yaml names none
+    curves: dict[str, dict] = field(default_factory=dict)   # pipeline.reporting.curves.read_seed_curves
+    learning_curves: str | None = None     # the learning-curve figure (pipeline.reporting.learning_curves)
+    detectors: tuple[str, ...] | None = None        # the registry's 2D-only variants (None: from the metrics)
+    depth_variants: tuple[str, ...] | None = None   # the registry's depth variants (None: from the metrics)
 
     @property
     def variants(self) -> list[str]:
         """The variants in table 00's row order (every section lists them so)."""
         return [r.variant for r in self.tables[0].rows]
+
+    @property
+    def seeds(self) -> list[int]:
+        return [] if self.results is None else list(self.results.seeds)
+
+    def depth(self) -> list[str]:
+        """The depth variants in table order (the registry's; without it, those evaluated with a MALE)."""
+        if self.depth_variants is not None:
+            return [v for v in self.variants if v in self.depth_variants]
+        return [v for v in self.variants if (self.metrics.get(v) or {}).get("male") is not None]
+
+    def detector(self) -> str | None:
+        """The 2D detector every depth variant starts from (the first 2D-only variant)."""
+        if self.detectors is not None:
+            return next((v for v in self.variants if v in self.detectors), None)
+        return next((v for v in self.variants if v in self.metrics and self.metrics[v].get("fitness") is None
+                     and self.metrics[v].get("male") is None), None)
 
     def recorded(self, key: str) -> list:
         """The distinct values the evaluated variants' metrics record under ``key``, sorted."""
@@ -96,7 +118,49 @@ def _provenance(r: ReportInputs) -> list[str]:
         f"- Matching of detections to truths: {', '.join(matching) or '--'} (params.yaml `evaluate.matching`)",
         f"- Variants evaluated: {sum(1 for v in r.variants if v in r.metrics)} of {len(r.variants)}"
         " (a row without metrics prints --)",
-        f"- {bootstrap_line(r.metrics, r.bootstrap)}",
+        f"- Training seeds: {', '.join(map(str, r.seeds)) or '--'} (params.yaml `seeds`): every variant trained and "
+        "evaluated once per seed",
+        f"- {bootstrap_line(r.metrics, r.results)}",
+        "",
+    ]
+
+
+def _acceptance(r: ReportInputs) -> list[str]:
+    if r.results is None:
+        return ["## Acceptance", "", "(no per-seed results: nothing to accept)", ""]
+    depth, detector = r.depth(), r.detector()
+    detectors = [] if detector is None else [detector]
+    return [
+        "## Acceptance",
+        "",
+        "Whether this run can rank the depth variants: each target over every training seed, PASS or FAIL, with the "
+        "numbers that decide it.",
+        "",
+        "### (a) Depth variants against the constant predictor",
+        "",
+        "MALE of each depth variant / MALE of the constant predictor (the median training range for every object) "
+        "on the same matched objects, per seed (< 1: the variant beats it):",
+        "",
+        *constant_block(r.results, depth, TARGETS),
+        "",
+        "### (b) The MALE ranking across seeds",
+        "",
+        *kendall_block(r.results, depth, TARGETS),
+        "",
+        "### (c) The 2D detector",
+        "",
+        *detector_block(r.results, detector, TARGETS),
+        "",
+        "### (d) The paper's claims over seeds x flights",
+        "",
+        "Each difference: mean over seeds [95 % interval over seeds x flights] (seeds x flights; each seed's own "
+        "difference); a claim holds only where the interval excludes 0 the claimed way.",
+        "",
+        *claims_block(r.claims),
+        "",
+        "### (e) Learning curves per seed",
+        "",
+        *curves_block(r.curves, detectors, depth, r.seeds, r.learning_curves),
         "",
     ]
 
@@ -109,10 +173,10 @@ def _results(r: ReportInputs) -> list[str]:
         to_markdown(results),
         sources_line(results),
         "",
-        bootstrap_line(r.metrics, r.bootstrap) + " Bold: the best, where distinguishable from the runner-up "
-        "(their paired difference's interval excludes 0).",
+        bootstrap_line(r.metrics, r.results) + " Bold: the best, where distinguishable from the runner-up "
+        "(their paired difference's interval over seeds x flights excludes 0).",
         "",
-        "Operating points of the Fitness score (the arg-max over t_c and t_IoU):",
+        "Operating points of the Fitness score (the arg-max over t_c and t_IoU; means over seeds):",
         "",
         *operating_points(r.metrics, r.variants),
         "",
@@ -139,18 +203,19 @@ def _detection_by_class(r: ReportInputs) -> list[str]:
 
 
 def _seed_variance(r: ReportInputs) -> list[str]:
-    return ["## Seed variance", "", *seed_section(r.seeds, r.seeds_source, r.metrics, r.params), ""]
+    return ["## Seed variance", "", *seed_section(r.results, r.variants), ""]
 
 
 def _comparisons(r: ReportInputs) -> list[str]:
     return [
         "## Paired comparisons",
         "",
-        "Differences on the same flight resamples (a - b, 95 % interval in brackets); **bold**: distinguishable "
-        "from zero (the interval excludes 0). Fitness - constant: against the same detections with the constant "
-        "range as depth (its own operating point); MALE - constant: on the same objects.",
+        "Differences on the same seeds and flight resamples (a - b: mean over seeds, 95 % interval over seeds x "
+        "flights in brackets, then each seed's difference); **bold**: distinguishable from zero (the interval "
+        "excludes 0). Fitness - constant: against the same detections with the constant range as depth (its own "
+        "operating point); MALE - constant: on the same objects.",
         "",
-        *paired_comparisons(r.metrics, r.bootstrap, r.variants),
+        *paired_comparisons(r.metrics, r.results, r.variants),
         "",
     ]
 
@@ -189,7 +254,7 @@ def _interpolation(r: ReportInputs) -> list[str]:
         to_markdown(interp),
         sources_line(interp),
         "",
-        bootstrap_line(r.metrics, r.bootstrap),
+        bootstrap_line(r.metrics, r.results),
         "",
         *entropy_block(interp),
     ]
@@ -214,8 +279,8 @@ def _per_range(r: ReportInputs) -> list[str]:
     return [
         "## Per range",
         "",
-        "MALE and detection recall per 100 m bin of the true range, every variant, with 95 % intervals "
-        "(`results/per_range/per_range.csv`):",
+        "MALE and detection recall per 100 m bin of the true range, every variant (means over seeds), with 95 % "
+        "intervals over seeds x flights (`results/per_range/per_range.csv`):",
         "",
         f"![per_range]({r.per_range})" if r.per_range else "(no per-range figure)",
         "",
@@ -226,11 +291,11 @@ def _curves(r: ReportInputs) -> list[str]:
     return [
         "## Training curves",
         "",
-        "Logged by `train@<variant>` with dvclive (`results/curves/<variant>/`; `dvc plots show` draws them): the "
-        "mean training loss of each epoch, the learning rate at its end, and the EMA weights scored on params.yaml "
-        "`train.val_split` after it (the paper's post-processing, IoU matching).",
+        "Logged by `detector@<seed>` and `train@<variant>-<seed>` with dvclive (`results/curves/<variant>/seed<S>/`; "
+        "`dvc plots show` draws them): the mean training loss of each epoch, the learning rate at its end, and the "
+        "EMA weights scored on params.yaml `train.val_split` after it (the paper's post-processing, IoU matching).",
         "",
-        *training_curves(r.curves, r.variants),
+        *training_curves(r.curves, r.variants, r.seeds),
         "",
     ]
 
@@ -245,7 +310,8 @@ def _datasheet(r: ReportInputs) -> list[str]:
             demote(r.datasheet).rstrip() if r.datasheet else "(results/datasheet.md not found)"]
 
 
-SECTIONS = (_title, _provenance, _results, _detection_by_class, _seed_variance, _comparisons, _paper_claims,
+SECTIONS = (_title, _provenance, _acceptance, _results, _detection_by_class, _seed_variance, _comparisons,
+            _paper_claims,
             _matching, _interpolation, _runtime, _per_range, _curves, _figures, _datasheet)
 
 

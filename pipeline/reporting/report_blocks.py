@@ -2,17 +2,19 @@
 came from, the Fitness operating points, the constant predictor, AP by class, the paired comparisons, the matching
 criteria, the claims, the bootstrap's draws, the training curves and the datasheet nested under its heading.
 
-Each takes the run's JSONs (``results/metrics``, ``results/bootstrap``, ``results/curves``) and returns lines (or
-one line) of Markdown; a block with nothing to show says so in one line.
+Each takes the run's JSONs (``results/metrics``, ``results/bootstrap``, ``results/curves``; per variant the mean
+over its training seeds, ``pipeline.reporting.seeded``) and returns lines (or one line) of Markdown; a block with
+nothing to show says so in one line.
 """
 
 from __future__ import annotations
 
 import json
 
-from pipeline.reporting.claims import Verdict
-from pipeline.reporting.comparisons import paired, values
+from pipeline.reporting.claims import Verdict, fmt_diff
+from pipeline.reporting.paper_tables import source_of
 from pipeline.reporting.render import to_markdown
+from pipeline.reporting.seeded import SeededResults, difference
 from pipeline.reporting.table import Table
 
 
@@ -46,7 +48,7 @@ def operating_points(metrics: dict[str, dict], variants: list[str]) -> list[str]
         tc = "--" if m.get("t_c") is None else f"{m['t_c']:.2f}"
         ti = "--" if m.get("t_iou") is None else f"{m['t_iou']:.2f}"
         lines.append(f"| {v} | {pct(m.get('fitness'))} | {tc} | {ti} | {pct(m.get('mf1_od'))} | "
-                     f"{pct(m.get('mf1_de'))} | {pct(m.get('map50'))} | {male} | `results/metrics/{v}.json` |")
+                     f"{pct(m.get('mf1_de'))} | {pct(m.get('map50'))} | {male} | `{source_of('results/metrics', v)}` |")
     return lines
 
 
@@ -60,7 +62,7 @@ def against_constant(metrics: dict[str, dict], variants: list[str]) -> list[str]
             continue
         ratio = m["male"] / m["male_constant"] if m["male_constant"] else float("nan")
         lines.append(f"| {v} | {m['male']:.1f} m | {m['male_constant']:.1f} m ({m['constant_range_m']:.0f} m) | "
-                     f"{ratio:.2f} | {m['male_pairs']} | `results/metrics/{v}.json` |")
+                     f"{ratio:.2f} | {_num(m['male_pairs'])} | `{source_of('results/metrics', v)}` |")
     return lines if len(lines) > 2 else ["(no depth model evaluated)"]
 
 
@@ -105,9 +107,14 @@ def class_confusion(metrics: dict[str, dict], variant: str) -> list[str]:
              f"the truths of any class at IoU >= {c['iou']:.1f} by COCO's greedy rule):", "",
              "| true class | " + " | ".join(columns) + " |",
              "| :--- | " + " | ".join(":---:" for _ in columns) + " |"]
-    lines += [f"| {name} | " + " | ".join(str(row[k]) for k in columns) + " |"
+    lines += [f"| {name} | " + " | ".join(_num(row[k]) for k in columns) + " |"
               for name, row in c["by_true_class"].items()]
     return lines + [""]
+
+
+def _num(v) -> str:
+    """A count: as is when every seed agrees (an int), else the mean over seeds to one decimal."""
+    return "--" if v is None else str(v) if isinstance(v, int) else f"{v:.1f}"
 
 
 def _pct_or_m(metric: str, v: float | None, signed: bool = False) -> str:
@@ -117,15 +124,17 @@ def _pct_or_m(metric: str, v: float | None, signed: bool = False) -> str:
     return f"{scale * v:+.1f}{unit}" if signed else f"{scale * v:.1f}{unit}"
 
 
-def _diff_cell(metric: str, a, b, pa, pb) -> str:
-    d = paired(a, b, pa, pb)
+def _diff_cell(run: SeededResults, metric: str, a: str, b: str, metric_b: str | None = None) -> str:
+    """a - b over the same seeds and flights (bold: distinguishable from 0), its interval and each seed's value;
+    "--" without a b (no variant has the metric: no best)."""
+    if b is None:
+        return "--"
+    d = difference(run, a, b, metric, metric_b)
     if d.value is None:
         return "--"
-    scale = 1 if metric == "male" else 100
-    text = _pct_or_m(metric, d.value, signed=True)
-    if d.lo is not None:
-        text += f" [{scale * d.lo:+.1f}, {scale * d.hi:+.1f}]"
-    return f"**{text}**" if d.distinguishable else text
+    text = fmt_diff(metric, d).split(" (")[0]
+    each = ", ".join("--" if v is None else f"{(1 if metric == 'male' else 100) * v:+.1f}" for v in d.per_seed)
+    return (f"**{text}**" if d.distinguishable else text) + f" ({each})"
 
 
 def _best_of(metrics: dict[str, dict], variants: list[str], metric: str, mode: str) -> str | None:
@@ -135,26 +144,20 @@ def _best_of(metrics: dict[str, dict], variants: list[str], metric: str, mode: s
     return (max if mode == "max" else min)(have, key=lambda t: t[0])[1]
 
 
-def paired_comparisons(metrics: dict[str, dict], bootstrap: dict[str, dict], variants: list[str]) -> list[str]:
-    """Each depth variant against the best of the table (Fitness, MALE) and against the constant predictor."""
+def paired_comparisons(metrics: dict[str, dict], run: SeededResults | None, variants: list[str]) -> list[str]:
+    """Each depth variant against the best of the table (Fitness, MALE; by the mean over seeds) and against the
+    constant predictor, each difference over seeds x flights, then each seed's own difference in brackets."""
+    if run is None:
+        return ["(no per-seed results: no paired comparison)"]
     best_fit = _best_of(metrics, variants, "fitness", "max")
     best_male = _best_of(metrics, variants, "male", "min")
     lines = [f"| variant | Fitness - best ({best_fit}) | MALE - best ({best_male}) | Fitness - constant | "
              "MALE - constant |", "| :--- | :---: | :---: | :---: | :---: |"]
     for v in variants:
-        m, b = metrics.get(v) or {}, bootstrap.get(v)
-        if m.get("fitness") is None:
+        if (metrics.get(v) or {}).get("fitness") is None or v not in run.metrics:
             continue
-        bf, bm = metrics.get(best_fit) or {}, metrics.get(best_male) or {}
-        cells = [
-            _diff_cell("fitness", values(b, "fitness"), values(bootstrap.get(best_fit), "fitness"),
-                       m.get("fitness"), bf.get("fitness")),
-            _diff_cell("male", values(b, "male"), values(bootstrap.get(best_male), "male"), m.get("male"),
-                       bm.get("male")),
-            _diff_cell("fitness", values(b, "fitness"), values(b, "fitness_constant"), m.get("fitness"),
-                       m.get("fitness_constant")),
-            _diff_cell("male", values(b, "male"), values(b, "male_constant"), m.get("male"), m.get("male_constant")),
-        ]
+        cells = [_diff_cell(run, "fitness", v, best_fit), _diff_cell(run, "male", v, best_male),
+                 _diff_cell(run, "fitness", v, v, "fitness_constant"), _diff_cell(run, "male", v, v, "male_constant")]
         lines.append(f"| {v} | " + " | ".join(cells) + " |")
     return lines if len(lines) > 2 else ["(no depth model evaluated)"]
 
@@ -182,19 +185,25 @@ def claims_table(verdicts: list[Verdict]) -> list[str]:
     return lines
 
 
-def bootstrap_line(metrics: dict[str, dict], bootstrap: dict[str, dict]) -> str:
-    """The draws behind the intervals, named by the split they resample (params ``evaluate.split``)."""
+def bootstrap_line(metrics: dict[str, dict], run: SeededResults | None) -> str:
+    """What the intervals cover: the training seeds and the flight resamples (named by the split they resample,
+    params ``evaluate.split``), and how they are combined."""
+    boots = [] if run is None else [(v, b) for v, per_seed in run.bootstrap.items() for b in per_seed.values()]
+
     def split_of(name: str, b: dict) -> str:
         return str(b.get("split") or (metrics.get(name) or {}).get("split") or "evaluation")
 
     draws = sorted({(b.get("samples"), len(b.get("flights") or []), split_of(n, b), b.get("seed"))
-                    for n, b in bootstrap.items()})
+                    for n, b in boots})
     if not draws:
-        return "Intervals: none (no results/bootstrap/*.json)."
+        return "Intervals: none (no results/bootstrap/<variant>/seed<S>.json)."
     splits = ", ".join(sorted({d[2] for d in draws}))
     text = "; ".join(f"{n} resamples of {f} {split} flights (seed {s})" for n, f, split, s in draws)
-    return (f"Intervals in brackets: 95 % percentile intervals of a bootstrap over {splits} flights, {text} "
-            "(`results/bootstrap/<variant>.json`, params `evaluate.bootstrap`).")
+    seeds = ", ".join(map(str, run.seeds))
+    return (f"Every value is the mean over the training seeds {seeds} (params `seeds`); intervals in brackets: 95 %, "
+            f"over the seeds and a bootstrap over {splits} flights, {text} "
+            "(`results/bootstrap/<variant>/seed<S>.json`, "
+            "params `evaluate.bootstrap`), combined by `pipeline/metrics/hierarchical.py`.")
 
 
 def _value(curve: dict, name: str, epoch: int, kind: str) -> str:
@@ -204,31 +213,37 @@ def _value(curve: dict, name: str, epoch: int, kind: str) -> str:
     return {"pct": f"{100 * v:.1f} %", "m": f"{v:.1f} m", "lr": f"{v:.2e}"}.get(kind, f"{v:.3f}")
 
 
-def training_curves(curves: dict[str, dict], variants: list[str]) -> list[str]:
-    """Per epoch for a variant trained several epochs (the detector's learning curve); the last epoch of each."""
+def training_curves(curves: dict[str, dict[int, dict]], variants: list[str], seeds: list[int]) -> list[str]:
+    """Per epoch, per seed, for a variant trained several epochs (the detector's learning curve); the last epoch
+    of every variant and seed."""
     if not curves:
         return ["(no training curves found under results/curves)"]
     out = []
     for v in variants:
-        epochs = sorted({e for c in curves.get(v, {}).values() for e, _ in c})
-        if len(epochs) > 1:
-            c = curves[v]
-            out += [f"`{v}`, per epoch:", "", "| epoch | train loss | lr (end) | val mAP | val mAP@.5 | val Fitness "
-                    "| val MALE |", "|---:|---:|---:|---:|---:|---:|---:|"]
+        for s in seeds:
+            c = (curves.get(v) or {}).get(s) or {}
+            epochs = sorted({e for curve in c.values() for e, _ in curve})
+            if len(epochs) < 2:
+                continue
+            out += [f"`{v}`, seed {s}, per epoch:", "", "| epoch | train loss | lr (end) | val mAP | val mAP@.5 | "
+                    "val Fitness | val MALE |", "|---:|---:|---:|---:|---:|---:|---:|"]
             out += [f"| {e} | {_value(c, 'train/loss/total', e, '')} | {_value(c, 'train/lr', e, 'lr')} | "
                     f"{_value(c, 'val/map', e, 'pct')} | {_value(c, 'val/map50', e, 'pct')} | "
                     f"{_value(c, 'val/fitness', e, 'pct')} | {_value(c, 'val/male', e, 'm')} |" for e in epochs]
             out.append("")
-    out += ["Last epoch of every variant:", "", "| variant | epochs | train loss | val mAP | val Fitness | val MALE |",
-            "|---|---:|---:|---:|---:|---:|"]
+    out += ["Last epoch of every variant and seed:", "",
+            "| variant | seed | epochs | train loss | val mAP | val Fitness | val MALE |",
+            "|---|---:|---:|---:|---:|---:|---:|"]
     for v in variants:
-        c = curves.get(v)
-        if not c:
-            out.append(f"| {v} | -- | -- | -- | -- | -- |")
-            continue
-        e = max(e for curve in c.values() for e, _ in curve)
-        out.append(f"| {v} | {e} | {_value(c, 'train/loss/total', e, '')} | {_value(c, 'val/map', e, 'pct')} | "
-                   f"{_value(c, 'val/fitness', e, 'pct')} | {_value(c, 'val/male', e, 'm')} |")
+        for s in seeds:
+            c = (curves.get(v) or {}).get(s)
+            if not c or not any(c.values()):
+                out.append(f"| {v} | {s} | -- | -- | -- | -- | -- |")
+                continue
+            e = max(e for curve in c.values() for e, _ in curve)
+            out.append(f"| {v} | {s} | {e} | {_value(c, 'train/loss/total', e, '')} | "
+                       f"{_value(c, 'val/map', e, 'pct')} | {_value(c, 'val/fitness', e, 'pct')} | "
+                       f"{_value(c, 'val/male', e, 'm')} |")
     return out
 
 

@@ -39,6 +39,7 @@ HELD_OUT_SPLITS = ("val", "test")    # the frames the models did not train on
 class ModelOptions:
     """The model-assisted thresholds (params.yaml ``suspects``)."""
     detector_variant: str = "2d_only"
+    seed: int = 0                     # whose predictions (results/predictions/<variant>/seed<seed>/) are read
     detector_max_quality: float = 0.25
     detector_swap_min_score: float = 0.95
     detector_box_min_score: float = 0.5
@@ -48,12 +49,14 @@ class ModelOptions:
     depth_min_variants: int = 1
 
 
-def read_variant_predictions(root: str | Path, variant: str) -> pl.DataFrame:
-    """The val and test predictions of one variant (a ``split`` column added); the folder must exist and hold at
-    least one of them (``train.parquet``, if any, is never read: the model trained on it)."""
-    folder = Path(root) / variant
+def read_variant_predictions(root: str | Path, variant: str, seed: int = 0) -> pl.DataFrame:
+    """The val and test predictions of one variant's training ``seed`` (``<root>/<variant>/seed<seed>/``, a
+    ``split`` column added); the folder must exist and hold at least one of them (``train.parquet``, if any, is
+    never read: the model trained on it)."""
+    folder = Path(root) / variant / f"seed{seed}"
     if not folder.is_dir():
-        raise AOTFormatError(f"predictions of variant {variant!r} not found (run `dvc repro predict@{variant}`)",
+        stage = f"detector@{seed} features@{seed}" if variant == "2d_only" else f"train@{variant}-{seed}"
+        raise AOTFormatError(f"predictions of variant {variant!r}, seed {seed} not found (run `dvc repro {stage}`)",
                              file=str(folder))
     parts = []
     for split in HELD_OUT_SPLITS:

@@ -61,7 +61,7 @@ def suspects_options(cfg: Mapping[str, Any] | None, file: str = "params.yaml") -
     rules = {
         "> 1": ("size_min_factor", "range_min_factor", "depth_min_factor"),
         "> 0": ("size_min_z", "box_max_rate_deg_s", "box_noise_px", "range_noise_m"),
-        ">= 0": ("box_object_speed_mps", "range_max_rate_mps", "top_n"),
+        ">= 0": ("box_object_speed_mps", "range_max_rate_mps", "top_n", "seed"),
         ">= 1": ("size_min_objects", "range_window", "depth_min_variants"),
         "in (0, 1]": ("detector_max_quality", "depth_match_iou"),
         "in [0, 1]": ("detector_swap_min_score", "detector_box_min_score", "depth_min_score"),
@@ -91,7 +91,7 @@ def model_suspects(labels: Labels, predictions_root: str | Path, variants: Mappi
     if opts.detector_variant not in variants:
         raise ParamsError(f"{file}: suspects.detector_variant {opts.detector_variant!r} is not a variant "
                           f"(known: {', '.join(sorted(variants))})")
-    preds = {v: read_variant_predictions(predictions_root, v) for v in sorted(variants)}
+    preds = {v: read_variant_predictions(predictions_root, v, opts.seed) for v in sorted(variants)}
     depth = {v: p for v, p in preds.items() if not is_2d_only(variants, v, file=file)}
     rows = pl.concat([detector_disagrees(labels, preds[opts.detector_variant], opts),
                       depth_disagrees(labels, depth, opts)])

@@ -14,6 +14,10 @@ import numpy as np
 
 from pipeline.sources.synthetic.scene import FlightPlan
 
+# Cloud texture scale (px at AOT's pixel pitch: 108 px is a quarter of the former 432 px default frame), capped at
+# half the frame for tiny test cameras.
+CLOUD_CELL_PX = 108
+
 
 @dataclass(frozen=True)
 class Backdrop:
@@ -45,7 +49,7 @@ def make_backdrop(plan: FlightPlan, rng: np.random.Generator) -> Backdrop:
     base = float(rng.uniform(150, 215))
     gradient = float(rng.uniform(10, 40))  # brighter towards the horizon
     sky = (base - gradient / 2 + gradient * np.linspace(0, 1, h, dtype=np.float32))[:, None]
-    cell = max(8, min(h, w) // 4)
+    cell = max(8, min(CLOUD_CELL_PX, min(h, w) // 2))   # in pixels: clouds have an angular size, not a frame's
     cover = smooth_noise(rng, ch, cw, cell) + 0.5 * smooth_noise(rng, ch, cw, max(4, cell // 3))
     threshold, gain = float(rng.uniform(0.0, 1.2)), float(rng.uniform(0.3, 0.9))  # low gain: soft edges
     clouds = np.clip((cover - threshold) * gain, 0.0, 1.0) * float(rng.uniform(8, 45))

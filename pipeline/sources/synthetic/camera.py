@@ -1,8 +1,11 @@
 """The synthetic camera: a pinhole whose default keeps AOT's pixel size on a smaller, narrower frame.
 
 AOT's camera is 2448 x 2048 px over 67.8 x 56.8 degrees, about 0.48 mrad per pixel. The default crops
-512 x 432 px at that pitch (about 14.2 x 12.0 degrees): objects have AOT-like pixel sizes (a 10 m aircraft at
-700 m is about 30 px wide) while frames stay small enough to generate and train on a CPU.
+320 x 268 px at that pitch (about 8.9 x 7.4 degrees, AOT's 2448:2048 aspect): objects have AOT-like pixel sizes
+(a 10 m aircraft at 700 m is about 30 px wide) and the frame is the detector's input as it is: 320 px is the
+default ``train.input_size``, so the letterbox ratio is exactly 1 and the smallest objects (birds of 4-6 px)
+reach the network without being downscaled. The price is a narrower view: close aircraft (an 11 m one nearer
+than about 150 m) overflow the crop and are labelled with boxes clipped at the border.
 """
 
 from __future__ import annotations
@@ -16,9 +19,11 @@ AOT_HFOV_DEG, AOT_VFOV_DEG = 67.8, 56.8
 AOT_DEG_PER_PX_X = AOT_HFOV_DEG / AOT_WIDTH
 AOT_DEG_PER_PX_Y = AOT_VFOV_DEG / AOT_HEIGHT
 
-DEFAULT_WIDTH, DEFAULT_HEIGHT = 512, 432
-DEFAULT_HFOV_DEG = round(DEFAULT_WIDTH * AOT_DEG_PER_PX_X, 2)   # 14.18
-DEFAULT_VFOV_DEG = round(DEFAULT_HEIGHT * AOT_DEG_PER_PX_Y, 2)  # 11.98
+# The default training input is 320 px square: the width fits it exactly, the height keeps AOT's aspect
+# (320 x 2048 / 2448 = 267.7 -> 268), so a letterbox to 320 does not resize the frame at all.
+DEFAULT_WIDTH, DEFAULT_HEIGHT = 320, 268
+DEFAULT_HFOV_DEG = round(DEFAULT_WIDTH * AOT_DEG_PER_PX_X, 2)   # 8.86
+DEFAULT_VFOV_DEG = round(DEFAULT_HEIGHT * AOT_DEG_PER_PX_Y, 2)  # 7.43
 
 
 def aot_pitch_fov(width: int, height: int) -> tuple[float, float]:

@@ -38,7 +38,10 @@ UNPLANNED_RANGE_M = {"Bird": (40, 400), "Flock": (200, 1500), "Airborne": (80, 1
 # AOT.md: at most one object per flight is planned, most planned labels are helicopters, and every drone is a
 # planned one (a few flights). So the unplanned traffic has no drones.
 NO_PLANNED = 0.07              # flights without a planned object
-PLANNED_WEIGHTS = {"Helicopter": 0.6, "Airplane": 0.36, "Drone": 0.04}
+# AOT's planned labels: 1.14 M of 1.37 M are helicopters (83 %), the rest airplanes but for 4 k drones (kept at 4 %
+# here so that a tree has some). A short flight keeps its planned object within 700 m most of the time whatever its
+# speed, so the partial set's label mix follows these flight weights (60 s flights favoured the slow helicopters).
+PLANNED_WEIGHTS = {"Helicopter": 0.8, "Airplane": 0.16, "Drone": 0.04}
 UNPLANNED_WEIGHTS = {"Bird": 0.41, "Airborne": 0.24, "Airplane": 0.21, "Flock": 0.14}
 KIND = {"Airplane": "airplane", "Helicopter": "helicopter", "Bird": "bird", "Flock": "flock", "Drone": "drone",
         "Airborne": "other"}
@@ -46,12 +49,21 @@ TONE = {"Airplane": (30, 110), "Helicopter": (30, 110), "Bird": (20, 90), "Flock
         "Airborne": (20, 230)}
 PLANNED_SPEED_MS = {"Airplane": (25.0, 55.0), "Helicopter": (8.0, 30.0), "Drone": (4.0, 15.0)}
 CLOSEST_M = (12.0, 320.0)      # closest approach, log-uniform: every planned fly-by can make an encounter
+CROSSING_CLOSEST_M = (60.0, 320.0)  # ... of a crossing one (its closest point lies inside the window)
+EDGE_RANGE_M = 320.0           # an approach ends (a recession starts) up to this far away (_lead_s)
 MAX_PLANNED_RANGE_M = 3000.0   # beyond this the planned aircraft is not labelled (out of sight)
 # Glitch runs (AOT.md): a planned object's range label jumps between ~0 m and ~1.2 km, 20+ steps in a row.
 GLITCH_BLOCKS = (22, 34)       # alternating low/high blocks in one run (each block boundary is a glitch step)
 GLITCH_BLOCK_FRAMES = (1, 3)   # frames per block
 GLITCH_LOW_M = (0.5, 9.5)
 GLITCH_HIGH_M = (1100.0, 1300.0)
+# Chance of a glitch run on a planned object (besides every part's showcase). AOT has 7 runs in 4,154 flights; the
+# tree has far more so that the rule is exercised, about 10 of them in the 84 flights of the default (its 24
+# flights of 60 s had about as many at 0.3): a run takes up to 100 frames, most of a 16 s flight's encounter.
+GLITCH_CHANCE = 0.1
+# Flights of at least this many frames may have one long gap of 4-8 frames (the showcase always does): the
+# default's 16 s flights (160 frames) keep the quirk.
+LONG_GAP_MIN_FRAMES = 150
 CAMERA1_YAW_DEG = 57.0         # camera 1 (part3) looks this far to the right of camera 0
 CAMERA1_IN_VIEW = 0.6          # chance that camera 1 sees a re-recorded flight's planned object at all
 CAMERA1_OFFSET_MS = (10, 90)   # |camera 1 time - camera 0 time| of the same frame number
@@ -126,7 +138,7 @@ def _frames(rng: np.random.Generator, n: int, showcase: bool) -> tuple[int, list
         for _ in range(int(rng.integers(1, 4)) if n >= 50 else 1):
             at = int(rng.integers(5, n - 5))
             missing.update(range(at, at + (1 if rng.random() < 0.75 else 2)))
-        if n >= 200 and (showcase or rng.random() < 0.25):  # splits an encounter when it falls inside one
+        if n >= LONG_GAP_MIN_FRAMES and (showcase or rng.random() < 0.25):  # splits an encounter inside one
             at = int(rng.integers(20, n - 20))
             missing.update(range(at, at + int(rng.integers(4, 9))))
     kept = [k for k in range(n) if k not in missing]
@@ -159,13 +171,25 @@ def _planned(rng, cam, cls: str, duration: float, t_min: float) -> ObjectPlan:
     t_out = duration - float(rng.uniform(0, 0.15) * duration) if rng.random() < 0.4 else duration
     style = ("approaching", "receding", "crossing")[int(rng.integers(0, 3))]
     span = t_out - t_in
-    t_closest = {"approaching": t_out - rng.uniform(0, 0.12) * span, "receding": t_in + rng.uniform(0, 0.12) * span,
+    closest = _loguniform(rng, *(CROSSING_CLOSEST_M if style == "crossing" else CLOSEST_M))
+    speed = float(rng.uniform(*PLANNED_SPEED_MS[cls]))
+    lead = _lead_s(rng, closest, speed)
+    t_closest = {"approaching": t_out + lead, "receding": t_in - lead,
                  "crossing": t_in + rng.uniform(0.3, 0.7) * span}[style]
-    law = RangeLaw("flyby", _loguniform(rng, *CLOSEST_M), float(rng.uniform(*PLANNED_SPEED_MS[cls])), float(t_closest))
+    law = RangeLaw("flyby", closest, speed, float(t_closest))
     return ObjectPlan(object_id=f"{cls}1", cls=cls, planned=True, size_m=_size(rng, SIZE_M[cls]),
                       variant=shapes.draw_variant(KIND[cls], rng), t_in=t_in, t_out=t_out, range_law=law,
                       path=_path(rng, cam, t_in, t_out, crossing=style == "crossing"),
                       tone=float(rng.uniform(*TONE[cls])))
+
+
+def _lead_s(rng: np.random.Generator, closest_m: float, speed_ms: float) -> float:
+    """Seconds from the window's near edge to the closest approach (outside the window): a short flight records a
+    slice of a longer fly-by that ends (or starts) up to EDGE_RANGE_M away, so its ranges spread over the 0-700 m
+    bins as AOT's two-minute sequences do instead of piling up near the closest point; the slice still reaches
+    within 330 m, so it can make a valid encounter."""
+    edge = float(rng.uniform(closest_m, max(closest_m, EDGE_RANGE_M)))
+    return math.sqrt(max(0.0, edge * edge - closest_m * closest_m)) / speed_ms
 
 
 def _unplanned(rng, cam, cls: str, number: int, duration: float, t_min: float, bird_spelling: str) -> ObjectPlan:
@@ -256,7 +280,7 @@ def _unplanned_objects(rng, camera: Camera, duration: float, t_min: float, showc
 
 def _with_glitches(rng, objects: list[ObjectPlan], frames: list[int], first: int, showcase: bool) -> list[ObjectPlan]:
     return [replace(o, bogus=_bogus_run(rng, o, frames, first))
-            if o.planned and (showcase or rng.random() < 0.3) else o for o in objects]
+            if o.planned and (showcase or rng.random() < GLITCH_CHANCE) else o for o in objects]
 
 
 def _horizon(rng, camera: Camera, showcase: bool) -> Horizon | None:

@@ -1,7 +1,8 @@
 """Smooth paths, vectorised over frame times: range over time and position in the image.
 
 Planned encounters are straight fly-bys, ``range(t) = hypot(d_min, v (t - t_closest))``: approaching when the
-closest point lies at the end of the visible window, receding at its start, crossing in between. The camera
+closest point lies at (or after) the end of the visible window, receding at (or before) its start, crossing in
+between. The camera
 is aimed at the encounter, so the image position drifts smoothly inside the frame instead of sweeping across.
 """
 

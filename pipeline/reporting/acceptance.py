@@ -1,0 +1,178 @@
+"""REPORT.md's "Acceptance" section: whether this run is a benchmark that can rank the depth variants, target by
+target, over every training seed, each stated PASS or FAIL with the numbers that decide it.
+
+(a) every depth variant beats the constant predictor (the median training range for every object, on the same
+    matched objects: metrics ``male_constant``) in EVERY seed, and the best variant's MALE ratio to it;
+(b) the depth variants' MALE ranking agrees between seeds (Kendall's tau of every pair of seeds);
+(c) the 2D detector: class-agnostic test mAP@[.5:.95], mean and sample sd over seeds, COCO's mAP and AP per class
+    beside it (a class at 0 drags COCO's class mean down whatever the boxes);
+(d) each of the paper's claims, its verdict over seeds x flights and the numbers behind it;
+(e) the learning curves of every seed.
+"""
+
+from __future__ import annotations
+
+import statistics
+from dataclasses import dataclass
+from itertools import combinations
+
+from pipeline.metrics.hierarchical import kendall_tau
+from pipeline.reporting.claims import Verdict
+from pipeline.reporting.curves import Curve
+from pipeline.reporting.learning_curves import DEPTH_METRIC, DETECTOR_METRIC
+from pipeline.reporting.seeded import SeededResults, points
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The issue's acceptance targets."""
+
+    best_ratio: float = 0.3          # the best depth variant's MALE / the constant predictor's, at most
+    kendall_tau: float = 0.6         # every pair of seeds' MALE rankings, at least
+    detector_map: float = 0.25       # the 2D detector's class-agnostic mAP@[.5:.95], mean over seeds, at least
+    detector_map_sd: float = 0.02    # ... its sample sd over seeds, at most (2 points)
+
+
+TARGETS = Targets()
+
+
+def verdict(ok: bool | None) -> str:
+    return "**PASS**" if ok else "**FAIL**" if ok is False else "**not measurable**"
+
+
+def _pct(v: float | None) -> str:
+    return "--" if v is None else f"{100 * v:.1f} %"
+
+
+def ratios(run: SeededResults, variant: str) -> list[float | None]:
+    """MALE / the constant predictor's MALE on the same objects, per seed (None: a seed lacks either)."""
+    return [None if m is None or c is None or not c else m / c
+            for m, c in zip(points(run, variant, "male"), points(run, variant, "male_constant"))]
+
+
+def _mean(values: list[float | None]) -> float | None:
+    return None if not values or any(v is None for v in values) else statistics.fmean(values)
+
+
+def constant_block(run: SeededResults, depth_variants: list[str], t: Targets = TARGETS) -> list[str]:
+    """(a): the variant x seed table of ratios, whether every one is below 1, and the best variant's ratio."""
+    seeds = list(run.seeds)
+    lines = ["| variant | " + " | ".join(f"seed {s}" for s in seeds) + " | mean | beats it in every seed |",
+             "| :--- | " + " | ".join(":---:" for _ in seeds) + " | :---: | :---: |"]
+    every, means = True, {}
+    for v in depth_variants:
+        r = ratios(run, v)
+        beats = all(x is not None and x < 1 for x in r)
+        every &= beats
+        means[v] = _mean(r)
+        cells = ["--" if x is None else f"{x:.2f}" for x in r]
+        lines.append(f"| {v} | " + " | ".join(cells) + f" | {'--' if means[v] is None else f'{means[v]:.2f}'} | "
+                     f"{'yes' if beats else 'no'} |")
+    known = {v: m for v, m in means.items() if m is not None}
+    best = min(known, key=lambda v: (known[v], v)) if known else None
+    ok_best = None if best is None else known[best] <= t.best_ratio
+    losers = [v for v in depth_variants if not all(x is not None and x < 1 for x in ratios(run, v))]
+    return lines + ["",
+                    f"- Every depth variant beats the constant predictor in every seed (ratio < 1): "
+                    f"{verdict(every and bool(depth_variants))}"
+                    + (f" (not in every seed: {', '.join(losers)})" if losers else ""),
+                    f"- The best variant's ratio <= {t.best_ratio:.2f}: {verdict(ok_best)}"
+                    + ("" if best is None else f" ({best}: mean ratio {known[best]:.2f} over seeds "
+                       f"{', '.join(map(str, seeds))}; per seed "
+                       f"{', '.join(f'{x:.2f}' for x in ratios(run, best))})")]
+
+
+def kendall_block(run: SeededResults, depth_variants: list[str], t: Targets = TARGETS) -> list[str]:
+    """(b): Kendall's tau of the variants' MALE between every pair of seeds; the target is on the lowest."""
+    seeds = list(run.seeds)
+    per_variant = [points(run, v, "male") for v in depth_variants]
+    male = {s: [p[i] for p in per_variant] for i, s in enumerate(seeds)}
+    lines = ["| seeds | Kendall's tau | variants ranked |", "| :--- | :---: | :---: |"]
+    taus = []
+    for a, b in combinations(seeds, 2):
+        both = [(x, y) for x, y in zip(male[a], male[b]) if x is not None and y is not None]
+        tau = kendall_tau([x for x, _ in both], [y for _, y in both]) if len(both) > 1 else float("nan")
+        taus.append(tau)
+        lines.append(f"| {a} vs {b} | {'--' if tau != tau else f'{tau:.2f}'} | {len(both)} of "
+                     f"{len(depth_variants)} |")
+    if not taus:
+        return [f"- Kendall's tau between seeds >= {t.kendall_tau:.1f}: {verdict(None)} (one seed: no pair to "
+                "compare; params.yaml `seeds`)"]
+    known = [x for x in taus if x == x]
+    worst = min(known) if len(known) == len(taus) else None
+    ok = None if worst is None else worst >= t.kendall_tau
+    return lines + ["", f"- Kendall's tau of the {len(depth_variants)}-variant MALE ranking >= {t.kendall_tau:.1f} "
+                        f"between every pair of seeds: {verdict(ok)}"
+                        + ("" if worst is None else f" (lowest {worst:.2f}, mean {statistics.fmean(known):.2f})")]
+
+
+def _class_aps(run: SeededResults, detector: str) -> dict[str, list[float | None]]:
+    """Per class (the first seed's order, then any other), its AP@[.5:.95] in each seed."""
+    by_seed = [(run.metrics[detector].get(s) or {}).get("map_by_class") or {} for s in run.seeds]
+    names: list[str] = []
+    for classes in by_seed:
+        names += [c for c in classes if c not in names]
+    return {c: [(classes.get(c) or {}).get("ap") for classes in by_seed] for c in names}
+
+
+def detector_block(run: SeededResults, detector: str | None, t: Targets = TARGETS) -> list[str]:
+    """(c): the detector's class-agnostic mAP over seeds against the targets, COCO mAP and AP per class beside."""
+    if detector is None or detector not in run.metrics:
+        return [f"- 2D detector: {verdict(None)} (no 2D-only variant in the registry)"]
+    agnostic = points(run, detector, "map_class_agnostic")
+    coco = points(run, detector, "map")
+    seeds = list(run.seeds)
+    aps = _class_aps(run, detector)
+    lines = ["| seed | class-agnostic mAP | COCO mAP | " + " | ".join(f"AP {c}" for c in aps) + " |",
+             "| :--- | :---: | :---: | " + " | ".join(":---:" for _ in aps) + " |"]
+    for i, s in enumerate(seeds):
+        lines.append(f"| {s} | {_pct(agnostic[i])} | {_pct(coco[i])} | "
+                     + " | ".join(_pct(v[i]) for v in aps.values()) + " |")
+    mean = _mean(agnostic)
+    sd = statistics.stdev(agnostic) if mean is not None and len(agnostic) > 1 else None
+    lines.append(f"| mean | {_pct(mean)} | {_pct(_mean(coco))} | "
+                 + " | ".join(_pct(_mean(v)) for v in aps.values()) + " |")
+    zero_all = [c for c, v in aps.items() if v and all(x == 0 for x in v)]
+    zero_some = [c for c, v in aps.items() if any(x == 0 for x in v) and c not in zero_all]
+    ok_mean = None if mean is None else mean >= t.detector_map
+    ok_sd = None if sd is None else sd <= t.detector_map_sd
+    lines += ["",
+              f"- `{detector}` class-agnostic test mAP@[.5:.95], mean over seeds >= {_pct(t.detector_map)}: "
+              f"{verdict(ok_mean)} ({_pct(mean)})",
+              f"- ... its sample sd over seeds <= {100 * t.detector_map_sd:.0f} points: {verdict(ok_sd)} "
+              f"({'--' if sd is None else f'{100 * sd:.1f} points'}"
+              + (", one seed: no sd)" if len(seeds) < 2 else ")"),
+              "- Classes at 0 AP (COCO's mAP averages them in): "
+              + (", ".join(zero_all) + " in every seed" if zero_all else "none in every seed")
+              + (f"; {', '.join(zero_some)} in some seeds" if zero_some else "")]
+    return lines
+
+
+def claims_block(claims: list[Verdict]) -> list[str]:
+    """(d): each claim's verdict, the numbers that decided it beside it."""
+    if not claims:
+        return ["(no claims checked)"]
+    return [f"- {c.text}: **{c.verdict}** -- {c.numbers}" for c in claims]
+
+
+def _last(curve: Curve | None, metric: str) -> str:
+    if not curve:
+        return "--"
+    epoch, v = curve[-1]
+    return f"{100 * v:.1f} % (epoch {epoch})" if metric == DETECTOR_METRIC else f"{v:.1f} m (epoch {epoch})"
+
+
+def curves_block(curves: dict[str, dict[int, dict[str, Curve]]], detectors: list[str], depth_variants: list[str],
+                 seeds: list[int], png: str | None) -> list[str]:
+    """(e): the figure and each seed's last validation value of every variant (the figure's numbers: its CSV)."""
+    lines = [f"![learning curves]({png})" if png else "(no learning-curve figure)", "",
+             "| variant | metric | " + " | ".join(f"seed {s}" for s in seeds) + " |",
+             "| :--- | :--- | " + " | ".join(":---:" for _ in seeds) + " |"]
+    for v, metric in [(d, DETECTOR_METRIC) for d in detectors] + [(d, DEPTH_METRIC) for d in depth_variants]:
+        per_seed = curves.get(v) or {}
+        lines.append(f"| {v} | {metric} | "
+                     + " | ".join(_last((per_seed.get(s) or {}).get(metric), metric) for s in seeds) + " |")
+    trained = sum(1 for v in detectors + depth_variants for s in seeds if (curves.get(v) or {}).get(s))
+    lines += ["", f"- Curves found for {trained} of {len(detectors + depth_variants) * len(seeds)} trainings "
+                  "(variant x seed; `results/curves/<variant>/seed<S>/`)"]
+    return lines
