@@ -209,8 +209,18 @@ def _round(v: float | None) -> float | None:
     return None if v is None else round(float(v), 6)
 
 
+def _clip(key: str, v: float | None, bound: str) -> float | None:
+    """A t interval may reach past the metric's range (a MALE below 0 m, an mAP below 0 %); the metric cannot, so
+    the shown bound stops at the range (coverage is unchanged: the truth lies inside it)."""
+    if v is None:
+        return None
+    low, high = (0.0, None) if key.startswith("male") else (0.0, 1.0)
+    return max(v, low) if bound == "low" else (v if high is None else min(v, high))
+
+
 def _with_interval(out: dict, key: str, s: dict) -> None:
-    out[key], out[f"{key}_lo"], out[f"{key}_hi"] = _round(s["mean"]), _round(s["low"]), _round(s["high"])
+    out[key] = _round(s["mean"])
+    out[f"{key}_lo"], out[f"{key}_hi"] = _round(_clip(key, s["low"], "low")), _round(_clip(key, s["high"], "high"))
 
 
 def aggregate(run: SeededResults, variant: str) -> dict:
