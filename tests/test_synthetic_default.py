@@ -25,6 +25,14 @@ MIN_EVAL_FLIGHT_IDS = 12     # per val and test split: what the flight bootstrap
 KEEP_EVERY = 5               # subsample's 10 Hz -> 2 Hz (params.yaml subsample.keep_every)
 
 
+
+def _encounter_windows(default, part: str) -> dict[str, list[tuple[int, int]]]:
+    """flight id -> its valid encounters' (framemin, framemax) in ``part``."""
+    windows = defaultdict(list)
+    for e in default["encounters"][part]:
+        windows[e["flight_id"]].append((e["framemin"], e["framemax"]))
+    return windows
+
 @pytest.fixture(scope="module")
 def default(tmp_path_factory) -> dict:
     synth = section("download", PARAMS)["synthetic"]
@@ -41,9 +49,7 @@ def _partial_set(default: dict) -> tuple[pa.Table, pa.Table]:
     a valid encounter, on the 2 Hz grid."""
     frame_rows, object_rows = set(), []
     for part, doc in default["docs"].items():
-        windows = defaultdict(list)
-        for e in default["encounters"][part]:
-            windows[e["flight_id"]].append((e["framemin"], e["framemax"]))
+        windows = _encounter_windows(default, part)
         for fid, sample in doc["samples"].items():
             for e in sample["entities"]:
                 frame = e["blob"]["frame"]
@@ -131,9 +137,7 @@ def test_the_default_planned_ranges_spread_over_the_bins_and_stay_mostly_in_view
     w, h = default["synth"]["width"], default["synth"]["height"]
     bins, clipped, n = Counter(), 0, 0
     for part, doc in default["docs"].items():
-        windows = defaultdict(list)
-        for e in default["encounters"][part]:
-            windows[e["flight_id"]].append((e["framemin"], e["framemax"]))
+        windows = _encounter_windows(default, part)
         for fid, sample in doc["samples"].items():
             for e in sample["entities"]:
                 r = e["blob"].get("range_distance_m")
