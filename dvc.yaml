@@ -485,50 +485,48 @@ stages:
       outs:
         - results/runtime/${key}.json:
             cache: false
-  evaluate:                             # each variant x seed on the test split
-    matrix:
-      variant: ${variants}
-      seed: ${seeds}
-    cmd: >-
-      python -m stages.evaluate --variant ${item.variant} --seed ${item.seed} --curated data/curated
-      --predictions results/predictions --shards data/shards --metrics-out results/metrics --plots-out results/plots
-      --bootstrap-out results/bootstrap
-    deps:
-      - stages/evaluate.py
-      - pipeline/metrics
-      - pipeline/plot_templates
-      - pipeline/interpolation.py
-      - pipeline/depthbins.py
-      - pipeline/predictions.py
-      - pipeline/__init__.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/core
-      - pipeline/curation/splits_file.py
-      - pipeline/aot
-      - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
-      - pipeline/export/__init__.py      # COCO results JSON as predictions (a detector's results.json)
-      - pipeline/export/coco_results.py
-      - pipeline/export/split_tables.py  # ... its image and category ids
-      - pipeline/curation/__init__.py
-      - pipeline/curation/schemas.py
-      - results/predictions/${item.variant}/seed${item.seed}
-      - data/curated/frames.parquet
-      - data/curated/objects.parquet
-      - data/curated/splits.csv
-      - data/shards/${evaluate.split}/manifest.json   # the predicted frames (quarantined ones left out)
-    params:
-      - evaluate
-      - variants.${item.variant}
-      - seeds                               # a --seed outside them is refused
-    metrics:
-      - results/metrics/${item.variant}/seed${item.seed}.json:
-          cache: false
-    outs:
-      - results/plots/${item.variant}/seed${item.seed}:   # evaluation.json (`aotdepth evaluate --json`), the
-          cache: false                                   # F1_comb heat map, depth error and confusion (CSV, PNG)
-      - results/bootstrap/${item.variant}/seed${item.seed}.json:   # every flight resample's values (paired)
-          cache: false
+  evaluate:                             # each variant on the test split, every seed of params seeds in one process
+    foreach: ${variants}
+    do:
+      cmd: >-
+        python -m stages.evaluate --variant ${key} --curated data/curated --predictions results/predictions
+        --shards data/shards --metrics-out results/metrics --plots-out results/plots --bootstrap-out results/bootstrap
+      deps:
+        - stages/evaluate.py
+        - pipeline/metrics
+        - pipeline/plot_templates
+        - pipeline/interpolation.py
+        - pipeline/depthbins.py
+        - pipeline/predictions.py
+        - pipeline/__init__.py
+        - stages/__init__.py
+        - stages/common.py
+        - pipeline/core
+        - pipeline/curation/splits_file.py
+        - pipeline/aot
+        - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
+        - pipeline/export/__init__.py      # COCO results JSON as predictions (a detector's results.json)
+        - pipeline/export/coco_results.py
+        - pipeline/export/split_tables.py  # ... its image and category ids
+        - pipeline/curation/__init__.py
+        - pipeline/curation/schemas.py
+        - results/predictions/${key}       # seed<S>/ of every seed: the outs of train@<variant>-<S> (features@<S>)
+        - data/curated/frames.parquet
+        - data/curated/objects.parquet
+        - data/curated/splits.csv
+        - data/shards/${evaluate.split}/manifest.json   # the predicted frames (quarantined ones left out)
+      params:
+        - evaluate
+        - variants.${key}
+        - seeds                             # the seeds scored (and refused outside them)
+      metrics:
+        - results/metrics/${key}:           # seed<S>.json per seed (`dvc metrics show` lists a folder's files)
+            cache: false
+      outs:
+        - results/plots/${key}:             # seed<S>/: evaluation.json (`aotdepth evaluate --json`), the F1_comb
+            cache: false                    # heat map, depth error and confusion (CSV, PNG)
+        - results/bootstrap/${key}:         # seed<S>.json: every flight resample's values (paired)
+            cache: false
   tables:
     cmd: >-
       python -m stages.tables --metrics results/metrics --bootstrap results/bootstrap --runtime results/runtime

@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         curated = make_shards(root, args.frames, args.width, args.height)
         shards, ckpt = root / "shards", root / "2d_only" / "last.pt"
         random_checkpoint(ckpt)
-        train = {"input_size": args.size, "epochs": 1, "batch": 8, "warmup_epochs": 0.1, "no_aug_epochs": 0,
+        train = {"input_size": args.size, "crop": None, "epochs": 1, "batch": 8, "warmup_epochs": 0.1, "no_aug_epochs": 0,
                  "trainable": "depth_head", "device": "cpu", "workers": 0}
         variant = Variant("sigmoid_sl1", {"head": "regression", "encoding": "sigmoid", "loss": "sl1", "d_min": 0.0,
                                           "d_max": 700.0}, 1.0, str(ckpt), train)

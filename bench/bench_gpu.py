@@ -79,7 +79,7 @@ def train_throughput(samples, *, device: str, size: int, per_gpu: int, steps: in
     from models.network.yolox import build_yolox
 
     epochs = max(1, math.ceil(steps * per_gpu / len(samples)))
-    cfg = TrainConfig(input_size=size, epochs=epochs, batch=per_gpu, warmup_epochs=min(1.0, epochs / 2),
+    cfg = TrainConfig(input_size=size, crop=None, epochs=epochs, batch=per_gpu, warmup_epochs=min(1.0, epochs / 2),
                       no_aug_epochs=0, workers=workers, resize="stretch", device=device,
                       precision="fp16" if device.startswith("cuda") else "fp32",
                       channels_last=device.startswith("cuda"))

@@ -30,7 +30,7 @@ def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_
     from models.network.yolox import build_yolox
 
     n = steps * batch
-    cfg = TrainConfig(input_size=size, epochs=2, batch=batch, no_aug_epochs=0, workers=workers, device="cpu",
+    cfg = TrainConfig(input_size=size, crop=None, epochs=2, batch=batch, no_aug_epochs=0, workers=workers, device="cpu",
                       channels_last=channels_last)
     torch.manual_seed(0)
     model = build_yolox()

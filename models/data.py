@@ -3,13 +3,17 @@
 Augmentation keeps depth honest (PAPER.md): horizontal flip, translation and brightness/contrast change neither an
 object's apparent size nor its range; there is deliberately no scale augmentation (it would require d' = d / s).
 The letterbox places the resized frame at the top-left of a square canvas (pad grey 114, as YOLOX); translation
-moves that paste position. ``stretch`` (the paper: "upsample and slightly stretch" 2448 x 2048 to 2464 x 2464)
+moves that paste position. ``crop`` (training only) then cuts a crop x crop window of that canvas around one of the
+frame's objects, at the same scale: the detector sees small objects at their native size for a fraction of the
+pixels of the whole frame, and predicts on whole frames (a fully convolutional network needs no other change). ``stretch`` (the paper: "upsample and slightly stretch" 2448 x 2048 to 2464 x 2464)
 scales each axis on its own to fill the square. Every random draw comes from an RNG seeded by (seed, epoch, sample
-index), never by worker or rank, so batches do not depend on how many processes prepared them.
+index), never by worker or rank, so batches do not depend on how many processes prepared them; the crop's own
+draws come from a second stream of the same key, so that cropping leaves the augmentation's draws as they were.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import queue
 import threading
@@ -30,6 +34,7 @@ cv2.setNumThreads(0)
 
 PAD_VALUE = 114
 RESIZE_MODES = ("letterbox", "stretch")
+CROP_STREAM = 1   # sample_rng stream of the crop window (stream 0: the augmentation)
 MIN_BOX_PX = 1.0  # boxes cut to less than this (in input pixels) by translation are dropped
 
 
@@ -148,8 +153,40 @@ def _shift_and_clip(labels: np.ndarray, ox: int, oy: int, visible: tuple[int, in
     return out[(out[:, 3] >= MIN_BOX_PX) & (out[:, 4] >= MIN_BOX_PX)]
 
 
-def sample_rng(seed: int, epoch: int, index: int) -> np.random.Generator:
-    return np.random.default_rng([int(seed), int(epoch), int(index)])
+def crop_window(lb: Letterboxed, crop: int, rng: np.random.Generator) -> Letterboxed:
+    """A ``crop`` x ``crop`` window of the canvas that holds one of its objects, drawn uniformly (the whole box when
+    it fits, at a uniform position; centred on it when it is larger), or a uniform window on a frame without one.
+    Labels follow the window (other objects' boxes clipped to it); the scale is unchanged, so are the ranges."""
+    size = lb.image.shape[0]
+    if not 0 < crop <= size:
+        raise ValueError(f"crop must be in (0, {size}], got {crop}")
+    top = size - crop
+    if len(lb.labels):
+        cx, cy, bw, bh = lb.labels[int(rng.integers(len(lb.labels))), 1:5]
+        x0 = _window_start(cx - bw / 2, cx + bw / 2, crop, top, rng)
+        y0 = _window_start(cy - bh / 2, cy + bh / 2, crop, top, rng)
+    else:
+        x0, y0 = (int(v) for v in rng.integers(0, top + 1, size=2))
+    labels = _shift_and_clip(lb.labels, -x0, -y0, (0, 0, crop, crop))
+    offset = (lb.offset[0] - x0, lb.offset[1] - y0)
+    return Letterboxed(np.ascontiguousarray(lb.image[y0:y0 + crop, x0:x0 + crop]), labels, lb.ratio, offset,
+                       lb.frame_wh)
+
+
+def _window_start(lo: float, hi: float, crop: int, top: int, rng: np.random.Generator) -> int:
+    """A window start in [0, top] whose window [start, start + crop) holds [lo, hi] (uniform over those that
+    do), or centres it when no window does."""
+    first, last = math.ceil(hi - crop), math.floor(lo)
+    first, last = max(first, 0), min(last, top)
+    if first > last:   # larger than the window, or cut by the canvas edge: centre the window on it
+        return int(min(max(round((lo + hi - crop) / 2), 0), top))
+    return int(rng.integers(first, last + 1))
+
+
+def sample_rng(seed: int, epoch: int, index: int, stream: int = 0) -> np.random.Generator:
+    """The draws of one sample in one epoch; ``stream`` > 0 is an independent stream of the same sample."""
+    key = [int(seed), int(epoch), int(index)]
+    return np.random.default_rng(key if stream == 0 else key + [int(stream)])
 
 
 def collate(items: list[Letterboxed], keys: list[str], *, grey: bool = False) -> Batch:
@@ -167,16 +204,19 @@ def collate(items: list[Letterboxed], keys: list[str], *, grey: bool = False) ->
 
 
 def prepare(sample: SampleLike, index: int, size: int, *, aug: AugmentConfig | None, seed: int, epoch: int,
-            resize: str = "letterbox", file: str = "") -> Letterboxed:
+            resize: str = "letterbox", file: str = "", crop: int | None = None) -> Letterboxed:
     """One sample -> network input: decoded (when it holds PNG bytes; ``file`` names where they came from in an
-    error), resized, augmented by its own seeded RNG."""
+    error), resized, augmented by its own seeded RNG, then cut to a ``crop`` window (``crop_window``) if given."""
     image = sample.image
     if isinstance(image, (bytes, bytearray)):
         from pipeline.shards.reader import decode_png
 
         image = decode_png(image, {"key": sample.key, **sample.meta}, file=file)
     rng = sample_rng(seed, epoch, index) if aug is not None and aug.enabled else None
-    return letterbox(image, object_labels(sample.meta), size, aug=aug, rng=rng, resize=resize)
+    boxed = letterbox(image, object_labels(sample.meta), size, aug=aug, rng=rng, resize=resize)
+    if crop is None:
+        return boxed
+    return crop_window(boxed, crop, sample_rng(seed, epoch, index, stream=CROP_STREAM))
 
 
 def iter_batches(samples: Iterable[SampleLike], batch_size: int, size: int, *, aug: AugmentConfig | None = None,

@@ -21,6 +21,8 @@ shard:
   bytes_per_shard: 4000000000
 train:
   input_size: 2464           # 2448 x 2048 frames up-sampled and slightly stretched to a square multiple of 32
+  crop: null                 # whole frames, as the paper trains
+  val_every: 1
   resize: stretch            # the paper stretches (each axis on its own); predict maps boxes back exactly
   epochs: 15
   batch: 14                  # the paper: 14 over 2 RTX 3090 (the global batch: 7 per GPU)

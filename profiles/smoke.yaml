@@ -12,6 +12,7 @@ split:
   candidates: 20
 train:
   input_size: 32             # the smallest YOLOX input (stride 32): the stages' compute is a small share of the run
+  crop: null                 # whole frames
   epochs: 1
   batch: 4
   warmup_epochs: 0.5

@@ -1,5 +1,5 @@
 """Synthetic per-seed results for the reporting tests: metrics and bootstrap JSONs of variants x training seeds, as
-``evaluate@<variant>-<seed>`` writes them, in memory (``seeded``) or on disk (``write_seeded``)."""
+``evaluate@<variant>`` writes them (one file per seed), in memory (``seeded``) or on disk (``write_seeded``)."""
 
 from __future__ import annotations
 

@@ -240,7 +240,7 @@ def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     missing.unlink()
     assert stage.main(argv) == 2
     err = capsys.readouterr().err
-    assert f"ordinal/seed{seeds[-1]}.json" in err and f"run evaluate@ordinal-{seeds[-1]}" in err
+    assert f"ordinal/seed{seeds[-1]}.json" in err and "run evaluate@ordinal" in err and "evaluate@ordinal-" not in err
     missing.write_text(kept.replace(f'"training_seed": {seeds[-1]}', '"training_seed": 99'))
     assert stage.main(argv) == 2
     assert "a stale file" in capsys.readouterr().err

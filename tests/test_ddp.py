@@ -26,7 +26,7 @@ AUG = AugmentConfig(hflip=0.5, translate=0.1, brightness=0.1, contrast=0.1)
 
 
 def _cfg(**kw) -> TrainConfig:
-    base = dict(input_size=64, epochs=2, batch=4, lr_per_image=0.01 / 4, warmup_epochs=0.5, no_aug_epochs=1,
+    base = dict(input_size=64, crop=None, epochs=2, batch=4, lr_per_image=0.01 / 4, warmup_epochs=0.5, no_aug_epochs=1,
                 augment=AUG, seed=3, workers=0, device="cpu", dist_timeout_s=60.0)
     return TrainConfig(**{**base, **kw})
 

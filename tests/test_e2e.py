@@ -77,7 +77,7 @@ def test_changing_the_depth_bins_reruns_every_stage_that_uses_them(smoke_repo, p
     # notice the edit; the curation stages before split do not use the bins and must not re-run
     expected = {f"{stage}@{s}" for stage in ("detector", "features") for s in seeds}
     expected |= {f"train@{v}-{s}" for v in params["depth_variants"] for s in seeds}
-    expected |= {f"evaluate@{v}-{s}" for v in params["variants"] for s in seeds}
+    expected |= {f"evaluate@{v}" for v in params["variants"]}          # one stage per variant, every seed
     expected |= {f"runtime@{r}" for r in rows} | {"tables"}
     assert not expected - changed, f"stages that did not notice the edit: {sorted(expected - changed)}"
     assert not changed & {"download", "ingest", "fix_labels", "subsample"}, sorted(changed)

@@ -5,6 +5,7 @@ clear errors."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pyarrow as pa
@@ -273,7 +274,7 @@ def test_cli_json_is_the_stages_evaluation_json(tmp_path, monkeypatch, capsys, m
     quarantined = f"part1_{FLIGHT_A}_000005"     # holds the Bird, never predicted
     _project(tmp_path, monkeypatch, quarantined)
     _params(tmp_path, f", matching: {matching}")
-    assert stage.main(dvc_argv("evaluate@cls_sa_sl1-0")) == 0
+    assert stage.main(dvc_argv("evaluate@cls_sa_sl1")) == 0   # params seeds: [0]
     written = (tmp_path / "results" / "plots" / "cls_sa_sl1" / "seed0" / "evaluation.json").read_text()
     capsys.readouterr()
     pred = ["--predictions", "results/predictions/cls_sa_sl1/seed0/test.parquet"]
@@ -309,34 +310,83 @@ def test_quarantined_frames_are_not_evaluated(tmp_path):
         _evaluate(tmp_path, "cls_sa_sl1")
 
 
+def _stage_folders(inputs, outputs=None) -> list[str]:
+    """The stage's folder options: inputs under ``inputs``, its three output folders under ``outputs`` (or there)."""
+    outputs = inputs if outputs is None else outputs
+    return ([f"--{name}={inputs / folder}" for name, folder in (
+                ("curated", "curated"), ("shards", "shards"), ("predictions", "pred"))]
+            + [f"--{name}-out={outputs / name}" for name in ("metrics", "plots", "bootstrap")])
+
+
+def _written_files(root) -> dict[str, bytes]:
+    return {str(f.relative_to(root)): f.read_bytes() for f in sorted(root.rglob("*")) if f.is_file()}
+
+
+def test_stage_main_scores_every_seed_in_one_run_as_one_run_per_seed(tmp_path, capsys):
+    """evaluate@<variant> scores every seed of params seeds; its files are byte for byte those of one run per seed
+    (--seeds S), and one run's line per seed names it."""
+    from stages import evaluate as stage
+
+    _curated(tmp_path)
+    _manifest(tmp_path, 3)
+    preds = {0: _predictions(tmp_path / "pred" / "cls_sa_sl1" / "seed0" / "test.parquet")}
+    preds[2] = tmp_path / "pred" / "cls_sa_sl1" / "seed2" / "test.parquet"
+    table = read_predictions(preds[0])           # seed 2: another model (its Drone scored higher)
+    write_predictions(preds[2], table.set_column(table.column_names.index("score"), "score",
+                                                 pa.array([0.9, 0.7, 0.8])))
+    params = _params(tmp_path)
+    params.write_text("seeds: [0, 2]\n" + params.read_text())
+    folders = _stage_folders(tmp_path)
+    assert stage.main(["--variant", "cls_sa_sl1", "--params", str(params), *folders]) == 0
+    out = capsys.readouterr().out
+    assert out.index("evaluate@cls_sa_sl1-0: ") < out.index("evaluate@cls_sa_sl1-2: ")
+    together = {k: v for k, v in _written_files(tmp_path).items() if k.startswith(("metrics", "plots", "bootstrap"))}
+    assert {k for k in together if k.endswith(".json") and "/seed" in k} >= {
+        "metrics/cls_sa_sl1/seed0.json", "metrics/cls_sa_sl1/seed2.json", "bootstrap/cls_sa_sl1/seed0.json",
+        "bootstrap/cls_sa_sl1/seed2.json", "plots/cls_sa_sl1/seed0/evaluation.json",
+        "plots/cls_sa_sl1/seed2/evaluation.json"}
+    assert together["metrics/cls_sa_sl1/seed0.json"] != together["metrics/cls_sa_sl1/seed2.json"]
+    for seed in (0, 2):
+        alone = tmp_path / f"alone{seed}"
+        assert stage.main(["--variant", "cls_sa_sl1", "--seeds", str(seed), "--params", str(params),
+                           *_stage_folders(tmp_path, alone)]) == 0
+        mine = {k: v for k, v in together.items() if f"seed{seed}" in k}
+        assert _written_files(alone) == mine, f"seed {seed}: one run per seed wrote other bytes"
+    assert "evaluate@cls_sa_sl1-2: " in capsys.readouterr().out
+
+
 def test_stage_main_writes_metrics_and_refuses_bad_params(tmp_path, monkeypatch, capsys):
     from stages import evaluate as stage
 
     _curated(tmp_path)
     _manifest(tmp_path, 3)
     _predictions(tmp_path / "pred" / "ordinal" / "seed2" / "test.parquet")
-    folders = [f"--{name}={tmp_path / folder}" for name, folder in (
-        ("curated", "curated"), ("shards", "shards"), ("predictions", "pred"), ("metrics-out", "metrics"),
-        ("plots-out", "plots"), ("bootstrap-out", "bootstrap"))]
+    folders = _stage_folders(tmp_path)
     params = tmp_path / "params.yaml"
     params.write_text("seeds: [0, 2]\nvariants:\n  ordinal: {depth: {head: ordinal}}\n"
                       "evaluate: {interpolate_variants: [], bootstrap: {samples: 20, seed: 3}}\n")
-    assert stage.main(["--variant", "ordinal", "--seed", "2", "--params", str(params), *folders]) == 0
+    assert stage.main(["--variant", "ordinal", "--seeds", "2", "--params", str(params), *folders]) == 0
     m = json.loads((tmp_path / "metrics" / "ordinal" / "seed2.json").read_text())
     assert m["fitness"] == 1.0 and m["bootstrap_samples"] == 20 and m["training_seed"] == 2
     assert (tmp_path / "bootstrap" / "ordinal" / "seed2.json").is_file()
     assert (tmp_path / "plots" / "ordinal" / "seed2" / "evaluation.json").is_file()
     assert "evaluate@ordinal-2:" in (out := capsys.readouterr().out) and "95 % over 20 resamples of 1 flights" in out
-    # a seed params.yaml does not list (the tables stage would never read it), or whose predictions are missing
-    assert stage.main(["--variant", "ordinal", "--seed", "1", "--params", str(params), *folders]) == 2
-    assert "--seed 1 is not one of params seeds [0, 2]" in capsys.readouterr().err
-    assert stage.main(["--variant", "ordinal", "--seed", "0", "--params", str(params), *folders]) == 2
+    # a seed params.yaml does not list (the tables stage would never read it), or named twice
+    assert stage.main(["--variant", "ordinal", "--seeds", "2", "1", "--params", str(params), *folders]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("evaluate@ordinal-0: error: ") and "ordinal/seed0/test.parquet" in err
+    assert err.startswith("evaluate@ordinal: error: ") and "--seeds 1 not in params seeds [0, 2]" in err
+    assert stage.main(["--variant", "ordinal", "--seeds", "2", "2", "--params", str(params), *folders]) == 2
+    assert "--seeds 2 2: a seed is named twice" in capsys.readouterr().err
+    # every seed by default: seed 0's predictions are missing, so the run fails before it scores seed 2
+    shutil.rmtree(tmp_path / "metrics")
+    assert stage.main(["--variant", "ordinal", "--params", str(params), *folders]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("evaluate@ordinal: error: ") and "no predictions of variant 'ordinal', training seed 0" in err
+    assert "ordinal/seed0/test.parquet" in err and not (tmp_path / "metrics").exists()
     params.write_text("variants:\n  ordinal: {depth: {head: ordinal}}\nevaluate: {bootstrap: {sample: 20}}\n")
-    assert stage.main(["--variant", "ordinal", "--seed", "0", "--params", str(params), *folders]) == 2
+    assert stage.main(["--variant", "ordinal", "--params", str(params), *folders]) == 2
     assert "evaluate.bootstrap: unknown key(s) ['sample']" in capsys.readouterr().err
-    assert stage.main(["--variant", "nope", "--seed", "0", "--params", str(params), *folders]) == 2
+    assert stage.main(["--variant", "nope", "--params", str(params), *folders]) == 2
     assert "unknown variant 'nope'" in capsys.readouterr().err
 
 

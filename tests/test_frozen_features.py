@@ -15,7 +15,7 @@ from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.model_fixtures import one_torch_thread  # noqa: F401
 from tests.shard_tree import make_tree
 
-TINY = {"input_size": 64, "epochs": 1, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 0, "workers": 0,
+TINY = {"input_size": 64, "crop": 32, "val_every": 1, "epochs": 1, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 0, "workers": 0,
         "device": "cpu"}
 FINETUNE = {"epochs": 2, "warmup_epochs": 0.1, "no_aug_epochs": 0, "trainable": "depth_head"}
 CKPT = "results/checkpoints/2d_only/seed0"

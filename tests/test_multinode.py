@@ -39,7 +39,7 @@ VARIANT = "2d_only"
 CKPT = Path("results/checkpoints") / VARIANT / "seed0" / "last.pt"
 DIST_TIMEOUT_S = 20.0
 # 15 train frames, 4 iterations of 4 an epoch; 3 epochs leave an interruption after epoch 1 time to land
-TRAIN = {"input_size": 64, "epochs": 3, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
+TRAIN = {"input_size": 64, "crop": None, "epochs": 3, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
          "device": "cpu", "val_split": None, "dist_timeout_s": DIST_TIMEOUT_S}
 RUN_TIMEOUT_S = 240     # any one launch; a hang fails the test instead of the CI job
 

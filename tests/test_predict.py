@@ -83,6 +83,56 @@ def test_hflip_mirrors_boxes():
     assert np.array_equal(lb.image[:48], sample.image[:, ::-1])
 
 
+def test_crop_window_holds_an_object_at_native_scale_and_maps_back_to_the_frame():
+    from models.data import crop_window, prepare, sample_rng
+
+    sample = blob_samples(1, h=268, w=320, seed=4)[0]
+    labels = object_labels(sample.meta)
+    lb = letterbox(sample.image, labels, 320)
+    held = set()
+    for i in range(40):
+        c = crop_window(lb, 160, sample_rng(0, 0, i, stream=1))
+        assert c.image.shape == (160, 160) and c.ratio == lb.ratio   # same scale: ranges stay true
+        ox, oy = (-int(v) for v in c.offset)
+        assert np.array_equal(c.image, lb.image[oy:oy + 160, ox:ox + 160])
+        whole = [j for j, row in enumerate(labels)
+                 if ox <= row[1] - row[3] / 2 and row[1] + row[3] / 2 <= ox + 160
+                 and oy <= row[2] - row[4] / 2 and row[2] + row[4] / 2 <= oy + 160]
+        assert whole, "every window holds one object whole"
+        held.update(whole)
+        # boxes come back to the frame through the crop's offset, as predictions do
+        back = to_frame_pixels(cxcywh_to_xyxy(torch.from_numpy(c.labels[:, 1:5]).double()), c.ratio, c.offset,
+                               c.frame_wh)
+        for j in whole:
+            o = sample.meta["objects"][j]
+            want = torch.tensor([o["x"], o["y"], o["x"] + o["w"], o["y"] + o["h"]], dtype=torch.float64)
+            assert (back - want).abs().max(dim=1).values.min() < 1e-4
+    assert held == set(range(len(labels))), "each object is the chosen one of some window"
+    # its own RNG stream: the augmentation draws of the same sample are the same with and without the crop
+    aug = AugmentConfig(hflip=0.5, translate=0.1, brightness=0.1, contrast=0.2)
+    full = prepare(sample, 3, 320, aug=aug, seed=1, epoch=2)
+    cut = prepare(sample, 3, 320, aug=aug, seed=1, epoch=2, crop=160)
+    ox, oy = (int(full.offset[k] - cut.offset[k]) for k in (0, 1))
+    assert np.array_equal(cut.image, full.image[oy:oy + 160, ox:ox + 160])
+    again = prepare(sample, 3, 320, aug=aug, seed=1, epoch=2, crop=160)
+    assert np.array_equal(again.image, cut.image) and np.array_equal(again.labels, cut.labels, equal_nan=True)
+
+
+def test_crop_window_of_a_frame_without_objects_and_of_a_larger_object():
+    from models.data import crop_window
+
+    empty = letterbox(np.full((268, 320), 90, np.uint8), object_labels({}), 320)
+    c = crop_window(empty, 96, np.random.default_rng(0))
+    assert c.image.shape == (96, 96) and len(c.labels) == 0
+    big = {"objects": [{"class": "Helicopter", "x": 20.0, "y": 30.0, "w": 200.0, "h": 50.0, "range_m": 300.0}]}
+    lb = letterbox(np.full((268, 320), 90, np.uint8), object_labels(big), 320)
+    c = crop_window(lb, 160, np.random.default_rng(0))
+    # centred on the box, which is cut to the window; its range is kept
+    assert c.offset[0] == -40.0 and c.labels[0, 3] == pytest.approx(160.0) and c.labels[0, 5] == 300.0
+    with pytest.raises(ValueError, match="crop must be in"):
+        crop_window(lb, 400, np.random.default_rng(0))
+
+
 def test_postprocess_decodes_one_confident_anchor():
     anchors = make_anchors((64, 64), (8, 16, 32))
     raw = torch.full((1, len(anchors.strides), 4 + 1 + 6 + 1), -10.0)

@@ -36,7 +36,7 @@ def test_every_variant_and_seed_is_read_and_a_missing_or_stale_file_is_named(tmp
     run = read_seeded(metrics, boot, ["a", "b"], SEEDS)
     assert run.seeds == SEEDS and run.variants == ["a", "b"] and run.flights() == 4 and run.samples() == R
     with pytest.raises(AOTFormatError, match=r"metrics/a/seed3.json: no metrics of variant 'a', training seed 3.*"
-                                             r"run evaluate@a-3"):
+                                             r"run evaluate@a(?!-)"):
         read_seeded(metrics, boot, ["a", "b"], (0, 3))
     path = boot / "b" / "seed1.json"
     data = json.loads(path.read_text())

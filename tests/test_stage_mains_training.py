@@ -16,7 +16,7 @@ from tests.stage_cmds import dvc_argv
 
 PREDICT_ARGV = ["--variant", "2d_only", "--shards", "data/shards", "--checkpoints", "results/checkpoints/2d_only/seed0",
                 "--out", "results/predictions/2d_only/seed0"]
-TINY_TRAIN = {"input_size": 64, "epochs": 2, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
+TINY_TRAIN = {"input_size": 64, "crop": 32, "val_every": 1, "epochs": 2, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
               "device": "cpu"}
 
 

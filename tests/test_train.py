@@ -26,7 +26,7 @@ ONE_EPOCH_THEN_STOP = FitOptions(progress=False, stop_after_epochs=1)   # an int
 
 
 def _cfg(**kw) -> TrainConfig:
-    base = dict(input_size=SIZE, epochs=2, batch=2, lr_per_image=0.01 / 4, warmup_epochs=0.5, no_aug_epochs=1,
+    base = dict(input_size=SIZE, crop=None, epochs=2, batch=2, lr_per_image=0.01 / 4, warmup_epochs=0.5, no_aug_epochs=1,
                 augment=AugmentConfig(hflip=0.5, translate=0.1, brightness=0.1, contrast=0.1), seed=3, workers=1)
     return TrainConfig(**{**base, **kw})
 
@@ -258,8 +258,9 @@ def _weights_digest(model) -> str:
     return h.hexdigest()
 
 
-def _train_digest(tmp_path, name, *, workers, n=6, epochs=2, size=32, batch=2, channels_last=False) -> str:
-    cfg = _cfg(input_size=size, epochs=epochs, batch=batch, workers=workers, channels_last=channels_last)
+def _train_digest(tmp_path, name, *, workers, n=6, epochs=2, size=32, batch=2, channels_last=False,
+                  crop=None) -> str:
+    cfg = _cfg(input_size=size, epochs=epochs, batch=batch, workers=workers, channels_last=channels_last, crop=crop)
     torch.manual_seed(0)
     model = build_yolox()
     fit(model, list_source(blob_samples(n, seed=9), cfg.seed), cfg, tmp_path / name, QUIET)
@@ -270,6 +271,21 @@ def test_training_bytes_do_not_depend_on_the_number_of_workers(tmp_path):
     # augmentation is seeded per sample, never per worker: 0 (in process), 1 and 2 worker processes agree exactly
     digests = {w: _train_digest(tmp_path, f"w{w}", workers=w, n=4) for w in (0, 2)}
     assert digests[0] == digests[2]
+
+
+def test_training_on_crops_is_seeded_per_sample_and_learns_from_the_windows(tmp_path):
+    """train.crop: 32 px windows of the 64 px input; the window is drawn per sample (not per worker), and the
+    loss over the windows falls as the network fits them."""
+    digests = {w: _train_digest(tmp_path, f"c{w}", workers=w, n=4, size=64, crop=32) for w in (0, 2)}
+    assert digests[0] == digests[2] != _train_digest(tmp_path, "whole", workers=0, n=4, size=64)
+    cfg = _cfg(input_size=64, crop=32, epochs=30, batch=4, no_aug_epochs=0, warmup_epochs=0.0, workers=0,
+               augment=AugmentConfig(hflip=0.0, translate=0.0, brightness=0.0, contrast=0.0))
+    torch.manual_seed(0)
+    summary = fit(build_yolox(), list_source(blob_samples(4, seed=2), cfg.seed), cfg, tmp_path / "fit", QUIET)
+    losses = [h["total"] for h in summary["history"]]   # 10.4 -> 6.3 when written: a new window every epoch
+    assert sum(losses[-3:]) / 3 < 0.75 * sum(losses[:3]) / 3, losses
+    with pytest.raises(ValueError, match="crop must be null or a positive multiple of 32 up to input_size"):
+        TrainConfig.from_params({"input_size": 64, "crop": 96})
 
 
 @pytest.mark.slow  # 2 x 200 steps per layout: about a minute or two each on 2 shared cores

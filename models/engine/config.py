@@ -15,10 +15,11 @@ from pipeline.core.params import ParamsError, config_from_section
 @dataclass(frozen=True)
 class TrainConfig:
     input_size: int = 320
-    epochs: int = 2
+    crop: int | None = 160        # train on crop x crop windows of the input_size letterbox (around an object); None: whole
+    epochs: int = 5
     batch: int = 8                # the GLOBAL batch: split over the ranks under torchrun
     lr_per_image: float = 0.00015625
-    warmup_epochs: float = 0.5
+    warmup_epochs: float = 1.0
     no_aug_epochs: int = 1        # final epochs: no augmentation, L1 loss on
     min_lr_ratio: float = 0.05
     weight_decay: float = 5e-4
@@ -36,7 +37,12 @@ class TrainConfig:
     launcher: str = "python"      # dvc.yaml runs `<launcher> -m stages.train` (e.g. torchrun ...)
     dist_timeout_s: float = 600.0  # a collective waiting longer than this fails the run
     val_split: str | None = "val"  # scored after epochs (models.engine.validation) for the curves; None: never
-    val_every: int = 1            # validate after every N-th epoch (and always after the last)
+    val_every: int = 2            # validate after every N-th epoch (and always after the last)
+
+    @property
+    def train_side(self) -> int:
+        """The side of the training batches' images: the crop, or the whole input."""
+        return self.input_size if self.crop is None else self.crop
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any] | None, *, file: str = "params.yaml") -> "TrainConfig":
@@ -44,6 +50,8 @@ class TrainConfig:
                                   nested={"augment": lambda v: AugmentConfig.from_params(v, file=file)})
         checks = (
             (cfg.input_size > 0 and cfg.input_size % 32 == 0, "input_size must be a positive multiple of 32"),
+            (cfg.crop is None or (0 < cfg.crop <= cfg.input_size and cfg.crop % 32 == 0),
+             "crop must be null or a positive multiple of 32 up to input_size"),
             (cfg.epochs >= 1, "epochs must be >= 1"),
             (cfg.batch >= 1, "batch must be >= 1"),
             (cfg.workers >= 0, "workers must be >= 0"),
@@ -63,5 +71,5 @@ class TrainConfig:
 
 def _values(cfg: TrainConfig) -> str:
     d = asdict(cfg)
-    return ", ".join(f"{k}={d[k]!r}" for k in ("input_size", "epochs", "batch", "workers", "no_aug_epochs",
+    return ", ".join(f"{k}={d[k]!r}" for k in ("input_size", "crop", "epochs", "batch", "workers", "no_aug_epochs",
                                                  "trainable", "resize", "precision"))

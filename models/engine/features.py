@@ -46,7 +46,7 @@ MANIFEST = "manifest.json"
 TRAIN_DTYPES = {"fp32": np.float32, "fp16": np.float16}
 # What decides the batches a fine-tune sees, and (precision, layout) the numbers the detector gives for them: the
 # frozen variants must agree on these for one cache to serve them all.
-CACHE_KEYS = ("input_size", "epochs", "batch", "augment", "no_aug_epochs", "resize", "seed", "precision",
+CACHE_KEYS = ("input_size", "crop", "epochs", "batch", "augment", "no_aug_epochs", "resize", "seed", "precision",
               "channels_last")
 LOSS_TERMS = ("iou", "obj", "cls", "l1")
 
@@ -136,15 +136,16 @@ def cache_train(model: torch.nn.Module, train_shards: Path, cfg: TrainConfig, ou
     model = to_device(model, device, cfg.channels_last).eval()
     source = shard_source(str(train_shards), cfg.seed)
     per_epoch = padded_epoch_length(source.num_samples, cfg.batch, 1)
-    stems_out = _memmaps(out / "train", per_epoch * cfg.epochs, _levels(model, cfg.input_size), dtype)
-    anchors = make_anchors((cfg.input_size, cfg.input_size), model.strides, device=device)
+    stems_out = _memmaps(out / "train", per_epoch * cfg.epochs, _levels(model, cfg.train_side), dtype)
+    anchors = make_anchors((cfg.train_side, cfg.train_side), model.strides, device=device)
     num_classes = model.config.num_classes
     batches, fg_rows, fg_range, losses = [], [], [], []
     row = fg_start = 0
     bar = tqdm(total=per_epoch * cfg.epochs, unit="img", desc="features train", disable=not progress)
     for epoch in range(cfg.epochs):
         final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
-        plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed, cfg.resize)
+        plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed, cfg.resize,
+                         cfg.crop)
         for batch in epoch_loader(source, plan, World(), workers=cfg.workers, pin_memory=device.type == "cuda"):
             images = images_to_device(batch.images, device, cfg.channels_last)
             with captured_stems(model) as stems, precision.autocast():

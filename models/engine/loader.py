@@ -30,6 +30,12 @@ class EpochPlan:
     aug: AugmentConfig | None
     seed: int
     resize: str = "letterbox"
+    crop: int | None = None    # a crop x crop window of the size x size input per sample (models.data.crop_window)
+
+    @property
+    def input_side(self) -> int:
+        """The side of the batch's images."""
+        return self.size if self.crop is None else self.crop
 
 
 class EpochBatches(IterableDataset):
@@ -62,7 +68,7 @@ class EpochBatches(IterableDataset):
         mine = [positions[j] for j in batch_positions(len(positions), self.world)]
         samples = [source.load(refs[i]) for i in mine]
         items = [prepare(s, i, plan.size, aug=plan.aug, seed=plan.seed, epoch=plan.epoch, resize=plan.resize,
-                         file=source.name) for i, s in zip(mine, samples)]
+                         file=source.name, crop=plan.crop) for i, s in zip(mine, samples)]
         return collate(items, [s.key for s in samples], grey=True)
 
 

@@ -95,7 +95,7 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
         resume(state, ckpt_path, cfg, world)
     check_same_start(state, ckpt_path, world)
     train_model = _wrap_ddp(state.model, cfg, device, world)
-    anchors = make_anchors((cfg.input_size, cfg.input_size), unwrap(state.model).strides, device=device)
+    anchors = make_anchors((cfg.train_side, cfg.train_side), unwrap(state.model).strides, device=device)
     bar = tqdm(total=cfg.epochs * iters_per_epoch, initial=state.epoch * iters_per_epoch, unit="it",
                disable=not (options.progress and world.is_main), dynamic_ncols=True)
     epochs = _Epochs(cfg, options, source, device, train_model, anchors, iters_per_epoch, bar)
@@ -136,7 +136,8 @@ def train_epoch(epochs: _Epochs, state: TrainState, epoch: int) -> tuple[dict[st
     model, codec = state.model, options.codec
     num_classes = unwrap(model).config.num_classes
     final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
-    plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed, cfg.resize)
+    plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed, cfg.resize,
+                     cfg.crop)
     set_train_mode(model, cfg.trainable)
     sums = dict.fromkeys(LOSS_KEYS, 0.0)
     n_iter, images_seen = 0, 0

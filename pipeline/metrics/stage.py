@@ -1,6 +1,8 @@
-"""What the ``evaluate@<variant>-<seed>`` stage computes and writes, as functions a test can call.
+"""What the ``evaluate@<variant>`` stage computes and writes, as functions a test can call.
 
-One evaluation is one variant trained with one training seed: its predictions are
+The stage scores every training seed of one variant in one process (``evaluate_seeds``: the ground truth and the
+constant predictor, the same for every seed, are read once). One evaluation is one variant trained with one
+training seed: its predictions are
 ``results/predictions/<variant>/seed<S>/<split>.parquet``. The metrics JSON is the small DVC metrics file
 (``results/metrics/<variant>/seed<S>.json``: ``dvc metrics show`` lists every variant's and seed's Fitness, mAP,
 MALE and their 95 % flight intervals); the full evaluation (grid, per-bin MALE and recall, confusion, every
@@ -18,6 +20,7 @@ shard stage quarantined (``data/shards/<split>/manifest.json``); their number mu
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,6 +55,15 @@ class VariantResult:
     evaluation: Evaluation
     bootstrap: dict[str, Any] | None = None   # results/bootstrap/<variant>/seed<S>.json
     seed: int | None = None                   # the training seed (None: the seedless layout of ``aotdepth``)
+
+
+@dataclass(frozen=True)
+class SplitTruth:
+    """What every seed of a variant is scored against: read once per stage run, shared by its seeds."""
+
+    gt: GroundTruth              # the frames scored and their objects
+    n_quarantined: int | None    # None: every curated frame of the split (no shard manifest read)
+    constant_m: float | None     # the median training range (depth models only)
 
 
 @dataclass(frozen=True)
@@ -91,18 +103,25 @@ def read_any_predictions(path: Path, *, curated: Path, split: str, coco_gt: Path
     return read_predictions(path)
 
 
-def load_inputs(predictions: Path, cfg: EvaluateConfig, *, curated: Path, shards_dir: Path | None,
-                has_depth: bool, coco_gt: Path | None = None) -> EvaluationInputs:
+def load_truth(cfg: EvaluateConfig, *, curated: Path, shards_dir: Path | None, has_depth: bool) -> SplitTruth:
     """``shards_dir``: the frames that were predicted (the split's shard manifest, quarantined frames left out);
-    None: every curated frame of the split, so a quarantined frame's objects count as misses. ``predictions``:
-    Parquet or COCO results JSON (``read_any_predictions``)."""
+    None: every curated frame of the split, so a quarantined frame's objects count as misses."""
     if shards_dir is None:
         gt, n_quarantined = load_groundtruth(curated, cfg.split), None
     else:
         gt, n_quarantined = predicted_groundtruth(curated, shards_dir, cfg.split)
-    table = read_any_predictions(predictions, curated=curated, split=cfg.split, coco_gt=coco_gt)
     constant = train_median_range(curated) if has_depth else None
-    return EvaluationInputs(predictions, table, gt, n_quarantined, constant)
+    return SplitTruth(gt, n_quarantined, constant)
+
+
+def load_inputs(predictions: Path, cfg: EvaluateConfig, *, curated: Path, shards_dir: Path | None,
+                has_depth: bool, coco_gt: Path | None = None, truth: SplitTruth | None = None) -> EvaluationInputs:
+    """``predictions``: Parquet or COCO results JSON (``read_any_predictions``) scored against ``truth``
+    (``load_truth`` of ``shards_dir`` when None)."""
+    if truth is None:
+        truth = load_truth(cfg, curated=curated, shards_dir=shards_dir, has_depth=has_depth)
+    table = read_any_predictions(predictions, curated=curated, split=cfg.split, coco_gt=coco_gt)
+    return EvaluationInputs(predictions, table, truth.gt, truth.n_quarantined, truth.constant_m)
 
 
 def _common(inputs: EvaluationInputs, cfg: EvaluateConfig) -> dict[str, Any]:
@@ -129,12 +148,27 @@ def evaluation_json(variant: str, evaluation: Evaluation) -> dict[str, Any]:
     return {"variant": variant, **evaluation.summary}
 
 
+def evaluate_seeds(variant: str, cfg: EvaluateConfig, seeds: Sequence[int], *, curated: Path,
+                   predictions_dir: Path, shards_dir: Path, has_depth: bool) -> Iterator[VariantResult]:
+    """``evaluate_variant`` of each seed in turn, against one ``load_truth``. Every seed's predictions file must
+    exist before any is scored: a missing one fails the run at once, naming it."""
+    paths = [predictions_path(predictions_dir, variant, cfg.split, s) for s in seeds]
+    for seed, path in zip(seeds, paths):
+        if not path.is_file():
+            raise AOTFormatError(f"no predictions of variant {variant!r}, training seed {seed}", file=str(path))
+    truth = load_truth(cfg, curated=curated, shards_dir=shards_dir, has_depth=has_depth)
+    for seed in seeds:
+        yield evaluate_variant(variant, cfg, curated=curated, predictions_dir=predictions_dir,
+                               shards_dir=shards_dir, has_depth=has_depth, seed=seed, truth=truth)
+
+
 def evaluate_variant(variant: str, cfg: EvaluateConfig, *, curated: Path, predictions_dir: Path, shards_dir: Path,
-                     has_depth: bool, seed: int | None = None) -> VariantResult:
+                     has_depth: bool, seed: int | None = None, truth: SplitTruth | None = None) -> VariantResult:
     """``has_depth`` from the variant registry (``is_2d_only``): a 2D-only model has no Fitness even when it
-    found nothing. ``seed``: the training seed whose predictions are scored (recorded as ``training_seed``)."""
+    found nothing. ``seed``: the training seed whose predictions are scored (recorded as ``training_seed``).
+    ``truth``: ``load_truth``'s result when the caller scores several seeds (read here when None)."""
     inputs = load_inputs(predictions_path(predictions_dir, variant, cfg.split, seed), cfg, curated=curated,
-                         shards_dir=shards_dir, has_depth=has_depth)
+                         shards_dir=shards_dir, has_depth=has_depth, truth=truth)
     gt, table, constant, common = inputs.gt, inputs.table, inputs.constant_m, _common(inputs, cfg)
     boot = (cfg.bootstrap.samples, cfg.bootstrap.seed)
     main = main_evaluation(inputs, cfg, has_depth=has_depth)

@@ -66,7 +66,7 @@ def seed_file(folder: str | Path, variant: str, seed: int) -> Path:
 def _read(path: Path, what: str, variant: str, seed: int) -> dict:
     if not path.is_file():
         raise AOTFormatError(f"no {what} of variant {variant!r}, training seed {seed} (params seeds): run "
-                             f"evaluate@{variant}-{seed}", file=str(path))
+                             f"evaluate@{variant}", file=str(path))
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except ValueError as exc:
@@ -76,7 +76,7 @@ def _read(path: Path, what: str, variant: str, seed: int) -> dict:
     recorded = data.get("training_seed", seed)
     if recorded != seed or data.get("variant", variant) != variant:
         raise AOTFormatError(f"records variant {data.get('variant')!r}, training seed {recorded!r}, not "
-                             f"{variant!r}, {seed}: a stale file; rerun evaluate@{variant}-{seed}", file=str(path))
+                             f"{variant!r}, {seed}: a stale file; rerun evaluate@{variant}", file=str(path))
     return data
 
 
