@@ -527,9 +527,36 @@ stages:
             cache: false                    # heat map, depth error and confusion (CSV, PNG)
         - results/bootstrap/${key}:         # seed<S>.json: every flight resample's values (paired)
             cache: false
+  runtime_table:                        # table 02 and results/RUNTIME.md: measured, so kept out of tables' outputs
+    cmd: >-
+      python -m stages.runtime_table --runtime results/runtime --tables-out results/runtime_table
+      --report-out results/RUNTIME.md
+    deps:
+      - stages/runtime_table.py
+      - pipeline/reporting
+      - pipeline/__init__.py
+      - stages/__init__.py
+      - stages/common.py
+      - pipeline/core
+      - pipeline/depthbins.py
+      - pipeline/interpolation.py
+      - pipeline/metrics                 # the claims' paired differences (pipeline/reporting/seeded.py)
+      - pipeline/aot
+      - pipeline/curation/__init__.py
+      - pipeline/curation/splits_file.py
+      - results/runtime                  # results/runtime/<row>.json of every runtime@<row>
+    params:
+      - runtime.models              # table 02's rows (name -> variant, interpolation)
+      - variants                    # the rows' 2D-only rule
+      - tables.sinfit_runtime       # checked against the rows
+    outs:
+      - results/runtime_table:          # 02_performance.{tex,md,csv}
+          cache: false
+      - results/RUNTIME.md:
+          cache: false
   tables:
     cmd: >-
-      python -m stages.tables --metrics results/metrics --bootstrap results/bootstrap --runtime results/runtime
+      python -m stages.tables --metrics results/metrics --bootstrap results/bootstrap
       --curves results/curves --figures results/figures --datasheet results/datasheet.md
       --tables-out results/tables --per-range-out results/per_range --curves-out results/learning_curves
       --report-out results/REPORT.md
@@ -548,7 +575,6 @@ stages:
       - pipeline/aot
       - results/metrics
       - results/bootstrap
-      - results/runtime
       - results/curves                  # the training curves' section of REPORT.md
       - results/figures
       - results/datasheet.md
@@ -560,7 +586,6 @@ stages:
       - train.trainable
       - seeds                       # the seed dimension: every variant's metrics of every seed
       - depth_variants
-      - runtime.models              # table 02's rows (name -> variant, interpolation)
     outs:
       - results/tables:
           cache: false

@@ -351,8 +351,9 @@ evaluate:
     samples: 1000          # resamples (the same draws for every variant: paired comparisons)
     seed: 0
 
-# tables: the paper's tables 00_results, 01_results_interpolation, 02_performance and results/REPORT.md.
+# tables: the paper's tables 00_results, 01_results_interpolation and results/REPORT.md (stage tables); table
+# 02_performance and results/RUNTIME.md come from stage runtime_table (measured, so kept out of REPORT.md).
 tables:
   interpolation_variant: cls_sa_sl1      # the model of table 01 (the paper's SA/SL1)
-  sinfit_runtime: cls_sa_sl1_sinfit      # results/runtime/<name>.json of table 02's "SA/SL1 & SinFit" row
+  sinfit_runtime: cls_sa_sl1_sinfit      # runtime_table: the runtime.models row of table 02's "SA/SL1 & SinFit"
   latex_intervals: false   # true: also results/tables/<table>_pm.tex with the 95 % half-widths as \pm

@@ -1,14 +1,15 @@
-"""DVC stage ``tables``: the paper's three tables, the per-range and learning-curve figures and results/REPORT.md
-from the run's results over every training seed.
+"""DVC stage ``tables``: the paper's tables 00 and 01, the per-range and learning-curve figures and
+results/REPORT.md from the run's results over every training seed.
 
 Reads every registered variant x seed of params ``seeds``: ``<metrics>/<variant>/seed<S>.json`` and
-``<bootstrap>/<variant>/seed<S>.json`` (a missing one is an error naming it), the runtime JSONs, the training curves
+``<bootstrap>/<variant>/seed<S>.json`` (a missing one is an error naming it), the training curves
 ``<curves>/<variant>/seed<S>/``, the figures and the datasheet (the paths dvc.yaml's cmd passes) and params.yaml
-(``tables``, ``seeds``, ``variants``, ``runtime.models``: table 02's rows). Every value is the mean over the seeds
-with its 95 % interval over seeds x flights, every comparison and claim a paired difference over the same seeds
-and flight resamples (``pipeline.metrics.hierarchical``). Writes ``{00_results,01_results_interpolation,
-02_performance}.{tex,md,csv}`` (with ``tables.latex_intervals`` also ``*_pm.tex``), ``per_range.{csv,png}``,
-``learning_curves.{csv,png}`` and REPORT.md (its Acceptance section first: PASS or FAIL per target).
+(``tables``, ``seeds``, ``variants``). Every value is the mean over the seeds with its 95 % interval over seeds x
+flights, every comparison and claim a paired difference over the same seeds and flight resamples
+(``pipeline.metrics.hierarchical``). Writes ``{00_results,01_results_interpolation}.{tex,md,csv}`` (with
+``tables.latex_intervals`` also ``*_pm.tex``), ``per_range.{csv,png}``, ``learning_curves.{csv,png}`` and REPORT.md
+(its Acceptance section first: PASS or FAIL per target). No runtime JSON is read, so the outputs are
+byte-reproducible: table 02 and the runtime claim are measured, and stage ``runtime_table`` writes them.
 """
 
 from __future__ import annotations
@@ -25,15 +26,14 @@ from pipeline.reporting.render import write_table
 from pipeline.reporting.report import render_report
 from stages.common import add_paths, run_stage, stage_parser
 
-INPUTS = ("metrics", "bootstrap", "runtime", "curves", "figures", "datasheet")
+INPUTS = ("metrics", "bootstrap", "curves", "figures", "datasheet")
 OUTPUTS = ("tables-out", "per-range-out", "curves-out", "report-out")
 
 
 def run(args) -> int:
     params = load_params(args.params)
     cfg = tables_config(params.get("tables"), file=args.params)
-    inputs = read_table_inputs(params, cfg, metrics=args.metrics, bootstrap=args.bootstrap, runtime=args.runtime,
-                               file=args.params)
+    inputs = read_table_inputs(params, cfg, metrics=args.metrics, bootstrap=args.bootstrap, file=args.params)
     tables = build_tables(inputs)
     report = read_report_inputs(params, cfg, tables, inputs, curves=args.curves, figures=args.figures,
                                 datasheet=args.datasheet, per_range_png=args.per_range_out / PER_RANGE_PNG,

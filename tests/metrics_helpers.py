@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 
 from pipeline.aot.classes import CLASS_INDEX
@@ -65,3 +68,12 @@ def runtime_jsons(rows, **common) -> dict[str, dict]:
     """One results/runtime/<name>.json per row, as the runtime stage writes it (name, variant, timings)."""
     return {r.name: {"name": r.name, "variant": r.variant, "parameters": 5_000_000, "gflops": 1.5,
                      "inference_ms": 10.0 + i, "postprocess_ms": 1.0, **common} for i, r in enumerate(rows)}
+
+
+def write_runtime_jsons(folder, rows, **common) -> dict[str, dict]:
+    """``runtime_jsons`` written as ``<folder>/<name>.json`` (the runtime_table stage's input); returns them."""
+    records = runtime_jsons(rows, **common)
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    for name, record in records.items():
+        (Path(folder) / f"{name}.json").write_text(json.dumps(record, indent=2, sort_keys=True), encoding="utf-8")
+    return records

@@ -14,7 +14,7 @@ from pipeline.metrics.evaluate import evaluate
 from pipeline.reporting.paper_tables import TableInputs, build_tables
 from pipeline.reporting.render import to_csv, to_markdown, write_table
 from pipeline.reporting.report import ReportInputs, render_report
-from tests.metrics_helpers import make_gt, make_predictions, project_runtime_rows, runtime_jsons
+from tests.metrics_helpers import make_gt, make_predictions
 
 LN_K = math.log(NUM_CLASSES)
 
@@ -52,8 +52,7 @@ def test_regression_predictions_have_no_entropy():
 
 
 def _inputs(metrics):
-    rows = project_runtime_rows()
-    return TableInputs(metrics=metrics, runtime=runtime_jsons(rows), runtime_rows=rows)
+    return TableInputs(metrics=metrics)
 
 
 def test_entropy_table_beside_table_01(tmp_path):
@@ -70,8 +69,7 @@ def test_entropy_table_beside_table_01(tmp_path):
     assert written == ["01_bin_entropy.csv", "01_bin_entropy.md", "01_results_interpolation.csv",
                        "01_results_interpolation.md", "01_results_interpolation.tex"]   # no LaTeX of it
     assert "entropy" not in (tmp_path / "01_results_interpolation.tex").read_text()
-    report = render_report(ReportInputs(tables=tables, metrics=metrics, runtime=_inputs(metrics).runtime,
-                                        params={}))
+    report = render_report(ReportInputs(tables=tables, metrics=metrics, params={}))
     assert md in report and report.index("Table 2: bin interpolation") < report.index("Mean entropy of the bin")
 
 

@@ -1,18 +1,19 @@
 """The paper's claims: crafted per-seed metrics that satisfy / violate / cannot decide each kind get the right verdict
 over seeds x flights (and one disagreeing seed changes it); claims.yaml names only registered variants; the tables
-stage main reads every variant x seed, writes tables, figures and REPORT.md with the claims and the acceptance
-section, and refuses a missing file or a layout naming an unknown variant."""
+stage main reads every variant x seed, writes tables, figures and REPORT.md with the claims (every kind but the
+measured runtime one: stage runtime_table's) and the acceptance section, and refuses a missing file or a layout
+naming an unknown variant."""
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pipeline.reporting.claims import FAILS, HOLDS, UNDECIDED, RunResults, check_claims, load_claims
+from pipeline.reporting.claims import (COMPUTED_KINDS, FAILS, HOLDS, MEASURED_KINDS, UNDECIDED, RunResults,
+                                       check_claims, load_claims)
 from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.config import evaluate_config
 from pipeline.core.params import ParamsError, project_section
@@ -20,7 +21,6 @@ from pipeline.reporting.config import TablesConfig, tables_config
 from pipeline.reporting.paper_tables import TableInputs, build_tables
 from pipeline.reporting.render import to_markdown
 from pipeline.reporting.seeded import SeededResults
-from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 from tests.seeded_run import R, boot_json, project_run, seeded, write_seeded
 
 
@@ -123,6 +123,12 @@ def test_claims_file_names_registered_variants_and_is_checked():
     assert {c["kind"] for c in claims} == {"best", "beats", "unchanged", "runtime"} and len(claims) == 8
     with pytest.raises(AOTFormatError, match=r"unknown variant\(s\) \['sigmoid_sl1'\]"):
         load_claims(variants=variants - {"sigmoid_sl1"})
+    # REPORT.md checks the computed kinds, RUNTIME.md the measured one: together every claim, once
+    measured, computed = load_claims(kinds=MEASURED_KINDS), load_claims(kinds=COMPUTED_KINDS)
+    assert [c["id"] for c in measured] == ["depth_head_costs_4ms"] and len(computed) == 7
+    assert sorted(c["id"] for c in measured + computed) == sorted(c["id"] for c in claims)
+    with pytest.raises(AOTFormatError, match=r"unknown variant\(s\) \['2d_only'\]"):   # checked before filtering
+        load_claims(variants=variants - {"2d_only"}, kinds=COMPUTED_KINDS)
 
 
 def test_code_defaults_equal_params_yaml():
@@ -143,8 +149,7 @@ def test_code_defaults_equal_params_yaml():
 
 
 def _tables(**kw):
-    rows = project_runtime_rows()
-    return build_tables(TableInputs(runtime=runtime_jsons(rows), runtime_rows=rows, **kw))
+    return build_tables(TableInputs(**kw))
 
 
 def test_bold_only_where_distinguishable_over_seeds_and_unknown_layout_variants_fail():
@@ -198,12 +203,9 @@ def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     run = project_run(list(registry), depth, seeds)
     write_seeded(results, run)
     _write_curves(results / "curves", ["2d_only", "sigmoid_sl1"], seeds)
-    (results / "runtime").mkdir()
-    for name, r in runtime_jsons(project_runtime_rows(), device="cpu", machine="x86_64 test-cpu", threads=2).items():
-        (results / "runtime" / f"{name}.json").write_text(json.dumps(r))
     params, text = _project_params(tmp_path)
     argv = ["--params", str(params)] + [f"--{option}={results / name}" for option, name in (   # as dvc.yaml's cmd
-        ("metrics", "metrics"), ("bootstrap", "bootstrap"), ("runtime", "runtime"), ("curves", "curves"),
+        ("metrics", "metrics"), ("bootstrap", "bootstrap"), ("curves", "curves"),
         ("figures", "figures"), ("datasheet", "datasheet.md"), ("tables-out", "tables"),
         ("per-range-out", "per_range"), ("curves-out", "learning_curves"), ("report-out", "REPORT.md"))]
     assert stage.main(argv) == 0
@@ -220,7 +222,9 @@ def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     assert "Curves found for 6 of 48 trainings" in report
     assert "![learning curves](learning_curves/learning_curves.png)" in report
     assert "`results/metrics/sigmoid_sl1/seed*.json`" in report
-    assert "| sigmoid_sl1 | 20.0 % | " not in report and "x86_64 test-cpu" in report and "9 frames evaluated" in report
+    assert "| sigmoid_sl1 | 20.0 % | " not in report and "9 frames evaluated" in report
+    assert "4 ms" not in report and "[results/RUNTIME.md](RUNTIME.md)" in report   # measured: runtime_table's
+    assert sorted(p.name for p in (results / "tables").glob("02_*")) == []
     assert "![per_range](per_range/per_range.png)" in report
     assert (results / "tables" / "00_results_pm.tex").exists()
     lc = (results / "learning_curves" / "learning_curves.csv").read_text().splitlines()
@@ -245,16 +249,6 @@ def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     assert stage.main(argv) == 2
     assert "a stale file" in capsys.readouterr().err
     missing.write_text(kept)
-    # table 02's rows are runtime.models: a JSON of an undeclared row, or a declared row without one, fails
-    (results / "runtime" / "old_row.json").write_text(json.dumps({"inference_ms": 1.0}))
-    assert stage.main(argv) == 2
-    err = capsys.readouterr().err
-    assert "runtime/old_row.json" in err and "not a row of table 02" in err
-    (results / "runtime" / "old_row.json").unlink()
-    (results / "runtime" / "ordinal.json").unlink()
-    assert stage.main(argv) == 2
-    err = capsys.readouterr().err
-    assert "runtime/ordinal.json" in err and "no runtime measurement for table 02's row 'ordinal'" in err
 
 
 ROOT_PARAMS = __import__("pipeline.core.params", fromlist=["PROJECT_PARAMS"]).PROJECT_PARAMS

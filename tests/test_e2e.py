@@ -78,7 +78,7 @@ def test_changing_the_depth_bins_reruns_every_stage_that_uses_them(smoke_repo, p
     expected = {f"{stage}@{s}" for stage in ("detector", "features") for s in seeds}
     expected |= {f"train@{v}-{s}" for v in params["depth_variants"] for s in seeds}
     expected |= {f"evaluate@{v}" for v in params["variants"]}          # one stage per variant, every seed
-    expected |= {f"runtime@{r}" for r in rows} | {"tables"}
+    expected |= {f"runtime@{r}" for r in rows} | {"runtime_table", "tables"}
     assert not expected - changed, f"stages that did not notice the edit: {sorted(expected - changed)}"
     assert not changed & {"download", "ingest", "fix_labels", "subsample"}, sorted(changed)
     assert _status(smoke_repo) == {}
@@ -202,9 +202,11 @@ def test_every_runtime_row_is_timed(smoke_repo, params):
 
 
 def test_the_tables_hold_every_variant_with_its_metrics(smoke_repo, params):
-    for stem in ("00_results", "01_results_interpolation", "02_performance"):
+    for folder, stem in (("tables", "00_results"), ("tables", "01_results_interpolation"),
+                         ("runtime_table", "02_performance")):     # table 02 is measured: stage runtime_table's
         for ext in ("tex", "md", "csv"):
-            assert (smoke_repo / "results/tables" / f"{stem}.{ext}").stat().st_size > 0
+            assert (smoke_repo / "results" / folder / f"{stem}.{ext}").stat().st_size > 0
+    assert not (smoke_repo / "results/tables/02_performance.csv").exists()
     with open(smoke_repo / "results/tables/00_results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert sorted(r["variant"] for r in rows) == sorted(params["variants"])
@@ -217,14 +219,20 @@ def test_the_tables_hold_every_variant_with_its_metrics(smoke_repo, params):
         else:
             mean_fit = sum(m["fitness"] for m in per_seed) / len(per_seed)
             assert float(row["fitness_percent"]) == pytest.approx(100 * mean_fit, abs=0.051), row
-    with open(smoke_repo / "results/tables/02_performance.csv", newline="") as fh:
+    with open(smoke_repo / "results/runtime_table/02_performance.csv", newline="") as fh:
         perf = list(csv.DictReader(fh))
     assert len(perf) == len(params["runtime"]["models"]) and all(float(r["inference_ms"]) > 0 for r in perf)
 
     report = (smoke_repo / "results/REPORT.md").read_text()
     assert "synthetic" in report and f"seed {params['download']['synthetic']['seed']}" in report
-    for stem in ("00_results", "01_results_interpolation", "02_performance"):   # the report shows the tables
+    for stem in ("00_results", "01_results_interpolation"):   # the report shows the tables
         assert (smoke_repo / "results/tables" / f"{stem}.md").read_text().strip() in report, stem
+    # ... but no measured millisecond: table 02 and the runtime claim are in RUNTIME.md, which it links
+    runtime_md = (smoke_repo / "results/RUNTIME.md").read_text()
+    assert (smoke_repo / "results/runtime_table/02_performance.md").read_text().strip() in runtime_md
+    assert "](RUNTIME.md)" in report and " ms" not in report and "results/runtime/2d_only.json" not in report
+    assert "A depth head costs about 4 ms of inference" in runtime_md
+    assert all(f"`results/runtime/{row}.json`" in runtime_md for row in params["runtime"]["models"])
     for fig in ("01_class_data.dat", "02_depth_data.dat", "01_class_histograms.png", "02_depth_histograms.png"):
         assert (smoke_repo / "results/figures" / fig).stat().st_size > 0
         assert fig.endswith(".dat") or f"figures/{fig}" in report

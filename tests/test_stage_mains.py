@@ -119,7 +119,7 @@ def test_a_typo_in_a_curation_section_is_refused(work: Path, capsys):
 
 
 STAGES = ("download", "ingest", "fix_labels", "subsample", "split", "shard", "histograms", "train", "predict",
-          "evaluate", "runtime", "tables")
+          "evaluate", "runtime", "runtime_table", "tables")
 
 
 @pytest.mark.parametrize("name", STAGES)

@@ -1,6 +1,7 @@
 """The paper's three tables: fed the paper's own numbers they reproduce the paper's LaTeX rows (bold included);
 compile-free checks (columns per row, row labels); CSV and Markdown agree with the LaTeX; missing rows print --;
-REPORT.md's sections over the training seeds (bootstrap line, curves and seed variance per seed)."""
+REPORT.md's sections over the training seeds (bootstrap line, curves and seed variance per seed). Tables 00 and 01
+are ``build_tables``' (stage tables), table 02 ``runtime_table``'s (stage runtime_table)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from pipeline.core.params import ParamsError, project_section
 from pipeline.reporting.paper_tables import TableInputs, build_tables, results_table
 from pipeline.reporting.render import to_csv, to_latex, to_markdown
 from pipeline.reporting.report import ReportInputs, render_report
-from pipeline.reporting.runtime_table import check_runtime_files, runtime_rows, runtime_table
+from pipeline.reporting.runtime_table import check_runtime_files, check_sinfit_row, runtime_rows, runtime_table
 from pipeline.reporting.seeded import SeededResults
 from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 
@@ -59,7 +60,7 @@ PAPER_ROW_LABELS = ["2D Only", "Direct", "Inverse", "Log", "Sigmoid", "ReLU-like
 
 
 def _paper_inputs() -> TableInputs:
-    """The paper's numbers as our metrics/runtime JSONs would hold them (fractions for percentages)."""
+    """The paper's numbers as our metrics JSONs would hold them (fractions for percentages)."""
     rows = {"direct_sl1": (42.2, 26.7, 52.7), "direct_mse": (43.0, 26.9, 50.3), "direct_berhu": (43.4, 24.7, 49.6),
             "inverse_sl1": (39.9, 26.4, 92.8), "inverse_mse": (35.0, 25.5, 94.7), "log_sl1": (48.2, 27.0, 35.5),
             "log_mse": (46.7, 26.6, 38.0), "sigmoid_sl1": (51.6, 25.7, 28.9), "sigmoid_mse": (50.4, 25.3, 32.4),
@@ -70,13 +71,23 @@ def _paper_inputs() -> TableInputs:
     metrics["cls_sa_sl1"]["interpolation"] = {n: {"male": v} for n, v in zip(
         ("equiangular", "parabola", "sinfit", "maxfit", "sinatanfit"), (31.1, 32.5, 30.1, 30.1, 34.6))}
     metrics["shard"] = {"frames": 10}   # other stages' metrics in the same folder are ignored
+    return TableInputs(metrics=metrics)
+
+
+def _paper_runtime() -> dict[str, dict]:
+    """The paper's table 02 as our runtime JSONs would hold it."""
     rt = {"2d_only": (5034321, 56.1, 21.5, 1.5), "sigmoid_sl1": (5200690, 66.5, 25.9, 1.7),
           "cls_sa_sl1": (5201369, 66.5, 25.4, 2.9), "cls_sa_sl1_sinfit": (5201369, 66.5, 25.5, 3.0),
           "ordinal": (5201951, 66.6, 25.7, 3.0)}
     runtime = {k: {"parameters": p, "gflops": g, "inference_ms": i, "postprocess_ms": q, "input_size": 2464,
                    "device": "NVIDIA GeForce RTX 3090", "precision": "fp16",
                    "gflops_convention": "multiply-adds at 1232 x 1232"} for k, (p, g, i, q) in rt.items()}
-    return TableInputs(metrics=metrics, runtime=runtime, runtime_rows=project_runtime_rows())
+    return runtime
+
+
+def _paper_tables(inputs: TableInputs | None = None) -> list:
+    """Tables 00, 01 (stage tables) and 02 (stage runtime_table) of the paper's numbers."""
+    return [*build_tables(inputs or _paper_inputs()), runtime_table(_paper_runtime(), project_runtime_rows())]
 
 
 def _norm(text: str) -> list[str]:
@@ -114,12 +125,12 @@ def _split_cells(row: str) -> list[str]:
 
 @pytest.mark.parametrize("index,paper", [(0, PAPER_00), (1, PAPER_01), (2, PAPER_02)])
 def test_paper_numbers_reproduce_the_paper_rows(index, paper):
-    table = build_tables(_paper_inputs())[index]
+    table = _paper_tables()[index]
     assert _norm(_body(to_latex(table))) == _norm(paper)
 
 
 def test_latex_structure_is_the_papers():
-    for table, n_cols, spec in zip(build_tables(_paper_inputs()), (5, 2, 5), ("l l c c c", "l c", "l c c c c")):
+    for table, n_cols, spec in zip(_paper_tables(), (5, 2, 5), ("l l c c c", "l c", "l c c c c")):
         latex = to_latex(table)
         assert latex.startswith(r"\begin{table}[t]") and latex.rstrip().endswith(r"\end{table}")
         assert rf"\begin{{tabular}}{{{spec}}}" in latex and r"\toprule" in latex and r"\label{tab:" in latex
@@ -143,9 +154,8 @@ def _numbers_from_latex(cell: str) -> str:
 @pytest.mark.parametrize("drop", [(), ("sigmoid_mse", "cls_ce", "2d_only")])
 def test_csv_and_markdown_agree_with_latex(drop):
     inputs = _paper_inputs()
-    inputs = TableInputs({k: v for k, v in inputs.metrics.items() if k not in drop}, inputs.runtime,
-                         runtime_rows=inputs.runtime_rows)
-    for table in build_tables(inputs):
+    inputs = TableInputs({k: v for k, v in inputs.metrics.items() if k not in drop})
+    for table in _paper_tables(inputs):
         latex_rows = [_split_cells(r) for r in _body(to_latex(table)).splitlines()]
         csv_rows = list(csv.reader(io.StringIO(to_csv(table))))
         md_rows = [[c.strip() for c in ln.strip("|").split("|")] for ln in to_markdown(table).splitlines()[2:]]
@@ -169,9 +179,7 @@ def test_csv_and_markdown_agree_with_latex(drop):
 
 
 def test_ties_are_all_bold_and_missing_tables_print_dashes():
-    rows = project_runtime_rows()
-    empty = build_tables(TableInputs(runtime=runtime_jsons(rows), runtime_rows=rows))[:2]
-    empty.append(runtime_table({}, rows))
+    empty = [*build_tables(TableInputs()), runtime_table({}, project_runtime_rows())]
     for table in empty:
         assert r"\textbf{\SI" not in to_latex(table) and "--" in to_markdown(table)
     interp = to_markdown(build_tables(_paper_inputs())[1])
@@ -183,14 +191,16 @@ def test_report_gathers_tables_figures_datasheet_without_absolute_paths():
     tables = build_tables(inputs)
     params = {"download": {"source": "synthetic", "synthetic": {"seed": 7, "parts": ["part1"], "flights": 4,
                                                                 "seconds": 30}}}
-    report = render_report(ReportInputs(tables=tables, metrics=inputs.metrics, runtime=inputs.runtime, params=params,
+    report = render_report(ReportInputs(tables=tables, metrics=inputs.metrics, params=params,
                                         figures=["figures/02_depth_histograms.png"],
                                         datasheet="# Datasheet\n\n| split | frames |\n|---|---|\n| test | 10 |\n"))
     assert "synthetic AOT-format tree (seed 7" in report
     assert "![02_depth_histograms](figures/02_depth_histograms.png)" in report
     assert "## Datasheet\n" in report and "### Datasheet" in report and "| test | 10 |" in report
-    assert "`results/metrics/sigmoid_sl1/seed*.json`" in report and "`results/runtime/cls_sa_sl1_sinfit.json`" in report
-    assert "**53.6 %**" in report and "NVIDIA GeForce RTX 3090" in report
+    assert "`results/metrics/sigmoid_sl1/seed*.json`" in report and "**53.6 %**" in report
+    # table 3 is measured: the report links RUNTIME.md beside it and prints no runtime number or machine
+    assert "[results/RUNTIME.md](RUNTIME.md)" in report and "02_performance.tex" not in report
+    assert "`results/runtime/cls_sa_sl1_sinfit.json`" not in report and " ms" not in report
     assert "/work/" not in report and "/tmp/" not in report
 
 
@@ -199,7 +209,7 @@ def test_report_sets_each_depth_model_against_the_constant_predictor():
     metrics = dict(inputs.metrics)
     metrics["sigmoid_sl1"] = {**metrics["sigmoid_sl1"], "male": 30.0, "male_constant": 120.0,
                               "constant_range_m": 310.0, "male_pairs": 40}
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics,
                                         params={}))
     assert "| sigmoid_sl1 | 30.0 m | 120.0 m (310 m) | 0.25 | 40 | `results/metrics/sigmoid_sl1/seed*.json` |" in report
     # variants without a constant baseline in their metrics are not listed
@@ -220,7 +230,7 @@ def test_report_breaks_the_2d_map_down_by_class_and_shares_a_frozen_detectors_ro
     metrics["ordinal"] = {**metrics["ordinal"], "map": 0.15, "map50": 0.3, "map_class_agnostic": 0.21,
                           "map50_class_agnostic": 0.45, "map_by_class": {**by_class, "Airplane": {
                               "ap": 0.033, "ap50": 0.02, "truths": 107, "detections": 99}}}
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics,
                                         params={}))
     section = report[report.index("## 2D detection by class"):report.index("## Seed variance")]
     assert "| variants | mAP / mAP@.5 | class-agnostic | Airplane (107) | Helicopter (291) |" in section
@@ -229,7 +239,7 @@ def test_report_breaks_the_2d_map_down_by_class_and_shares_a_frozen_detectors_ro
     assert "| true class | Airplane | Helicopter | missed |" in section
     assert "| Airplane | 0 | 79 | 28 |" in section and "IoU >= 0.5" in section
     # without per-class metrics (an older run) the section says so instead of failing
-    bare = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+    bare = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics,
                                       params={}))
     assert "(no variant evaluated with per-class AP)" in bare
 
@@ -283,7 +293,7 @@ def test_runtime_rows_come_from_params_in_order_with_the_registrys_2d_only_rule(
                   "cls_sa_sl1_sinfit": {"variant": "cls_sa_sl1", "interpolation": "sinfit"}})
     runtime = runtime_jsons(rows)
     runtime["baseline"]["inference_ms"] = runtime["baseline"]["postprocess_ms"] = 0.5   # fastest, yet a reference
-    table = build_tables(TableInputs(runtime=runtime, runtime_rows=rows))[2]
+    table = runtime_table(runtime, rows)
     assert [[r.variant for g in s for r in g] for s in table.sections] == [
         ["baseline"], ["2d_only", "odd", "cls_sa_sl1_sinfit"]]
     assert [r.labels[0] for r in table.rows] == ["2D Only", r"Sigmoid \& Smooth L1", r"direct\_sl1 \& SinFit",
@@ -307,8 +317,9 @@ def test_runtime_files_must_be_the_declared_rows():
     stale = {**runtime, "ordinal": {**runtime["ordinal"], "variant": "cls_ce"}}
     with pytest.raises(AOTFormatError, match=r"ordinal.json.*variant 'cls_ce'.*says 'ordinal'"):
         check_runtime_files(rows, stale)
+    check_sinfit_row(rows, "cls_sa_sl1_sinfit")
     with pytest.raises(AOTFormatError, match=r"tables.sinfit_runtime 'nope'.*cls_sa_sl1_sinfit"):
-        build_tables(TableInputs(runtime=runtime, runtime_rows=rows, sinfit_runtime="nope"))
+        check_sinfit_row(rows, "nope")
 
 
 @pytest.mark.parametrize("models,message", [
@@ -340,7 +351,7 @@ def test_report_names_the_split_the_bootstrap_resamples(split):
     boot = {v: {s: {"seed": 0, "samples": 5, "flights": ["a", "b"], "split": split, "values": {}} for s in (0, 3)}
             for v in ("sigmoid_sl1", "ordinal")}
     run = SeededResults((0, 3), {v: {s: metrics[v] for s in (0, 3)} for v in boot}, boot)
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics, runtime=inputs.runtime,
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=metrics,
                                         params={}, results=run))
     assert f"a bootstrap over {split} flights, 5 resamples of 2 {split} flights (seed 0)" in report
     assert "Every value is the mean over the training seeds 0, 3 (params `seeds`)" in report
@@ -364,7 +375,7 @@ def test_report_shows_the_learning_curve_and_every_variants_last_epoch_per_seed(
     assert curves["2d_only"][1]["val/map"] == [(1, pytest.approx(0.11)), (2, pytest.approx(0.12))]
     inputs = _paper_inputs()
     run = SeededResults((0, 1), {}, {})
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics,
                                         params={}, curves=curves, results=run))
     assert "`2d_only`, seed 1, per epoch:" in report
     assert "| 2 | 3.000 | 1.00e-03 | 12.0 % | 4.0 % | -- | -- |" in report    # seed 1's learning curve
@@ -391,12 +402,12 @@ def test_seed_variance_is_this_runs_own_seeds():
                 "male_constant": [100.0, 120.0, 100.0]}
     metrics = {"sigmoid_sl1": {s: {k: v[i] for k, v in per_seed.items()} for i, s in enumerate((0, 1, 2))}}
     run = SeededResults((0, 1, 2), metrics, {})
-    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+    report = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics,
                                         params={}, results=run))
     section = report.split("## Seed variance")[1].split("\n## ")[0]
     assert "training seed (0, 1, 2; params.yaml `seeds`)" in section and "bench" not in section
     assert ("| sigmoid_sl1 | 12.0 +- 2.0 % (10.0, 14.0, 12.0) | 25.0 +- 5.0 % (30.0, 20.0, 25.0) "
             "| 96.7 +- 50.3 m (50.0, 150.0, 90.0) | 2 of 3 |") in section
-    bare = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics, runtime=inputs.runtime,
+    bare = render_report(ReportInputs(tables=build_tables(inputs), metrics=inputs.metrics,
                                       params={}))
     assert "(no per-seed results)" in bare and "(no per-seed results: nothing to accept)" in bare

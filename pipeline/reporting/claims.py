@@ -25,6 +25,10 @@ KINDS = {"best": ("candidates", "rivals", "metric", "better"), "beats": ("a", "b
          "unchanged": ("a", "b", "metric", "tolerance"), "runtime": ("a", "b", "paper_ms", "tolerance_ms")}
 COMMON = ("id", "text", "kind", "paper")
 OPTIONAL = ("paper_conditions",)
+# Kinds whose verdicts rest on measured timings (results/runtime/): checked in results/RUNTIME.md (stage
+# runtime_table), never in REPORT.md, so that REPORT.md's bytes do not change with a machine's milliseconds.
+MEASURED_KINDS = frozenset({"runtime"})
+COMPUTED_KINDS = frozenset(KINDS) - MEASURED_KINDS
 
 
 @dataclass(frozen=True)
@@ -43,8 +47,10 @@ class Verdict:
     paper: str            # the paper's
 
 
-def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None) -> list[dict[str, Any]]:
-    """The claims, checked: known kind, its keys and no others, subjects from the variant registry."""
+def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None,
+                kinds: frozenset[str] | None = None) -> list[dict[str, Any]]:
+    """The claims, checked: known kind, its keys and no others, subjects from the variant registry. ``kinds``:
+    return only the claims of those kinds (every claim is still checked), e.g. ``MEASURED_KINDS``."""
     file = str(path)
     claims = (yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}).get("claims") or []
     for i, c in enumerate(claims):
@@ -63,7 +69,7 @@ def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None
             unknown = sorted(set(named) - variants)
             if unknown:
                 raise AOTFormatError(f"{where}: unknown variant(s) {unknown}", file=file)
-    return claims
+    return claims if kinds is None else [c for c in claims if c["kind"] in kinds]
 
 
 def point(run: RunResults, subject: str, metric: str) -> float | None:

@@ -1,5 +1,6 @@
-# The paper's findings that REPORT.md checks against this run (pipeline/reporting/claims.py), with the paper's own numbers
-# (its tables 00_results, 01_results_interpolation and 02_performance, AOT test split).
+# The paper's findings checked against this run (pipeline/reporting/claims.py): REPORT.md checks every kind but
+# runtime, RUNTIME.md the runtime kind; with the paper's own numbers (its tables 00_results,
+# 01_results_interpolation and 02_performance, AOT test split).
 #
 # Subjects are variant names of params.yaml `variants`; `<variant>@<interpolation>` is that variant's depth
 # re-decoded with a bin interpolation. `better`: higher | lower. Kinds and their verdicts (95 % paired
@@ -12,6 +13,7 @@
 #   does not hold: one lies wholly outside; undecided otherwise, and always when the detector was frozen.
 # - runtime: mean inference_ms of the `a` rows (results/runtime/<name>.json) less the `b` row's, against
 #   `paper_ms` +- `tolerance_ms`; only decided when measured as the paper (same device kind, precision, input).
+#   Measured, so checked in results/RUNTIME.md (stage runtime_table), not in REPORT.md.
 claims:
   - id: sigmoid_best_regression
     text: Sigmoid is the best regression encoding (lowest MALE)

@@ -1,23 +1,22 @@
 """What the ``tables`` stage reads, gathered for ``build_tables`` (``TableInputs``) and ``render_report``
 (``ReportInputs``): every registered variant's metrics and bootstrap JSON of every training seed (params ``seeds``),
-the runtime JSONs, the claims checked, the training curves of every seed, the figures and the datasheet.
+the claims checked (every kind but the measured ones), the training curves of every seed, the figures and the
+datasheet. No runtime JSON: measured milliseconds are the ``runtime_table`` stage's (results/RUNTIME.md).
 Everything is read before anything is written, and a missing variant x seed file is an error naming it.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 from pipeline.core.variants import frozen_variants, is_2d_only, training_seeds
-from pipeline.reporting.claims import RunResults, check_claims, load_claims
+from pipeline.reporting.claims import COMPUTED_KINDS, RunResults, check_claims, load_claims
 from pipeline.reporting.config import TablesConfig
 from pipeline.reporting.curves import read_seed_curves
 from pipeline.reporting.paper_tables import TableInputs
 from pipeline.reporting.report import ReportInputs
-from pipeline.reporting.runtime_table import runtime_rows
 from pipeline.reporting.seeded import aggregate_all, read_seeded
 from pipeline.reporting.table import Table
 
@@ -25,25 +24,14 @@ from pipeline.reporting.table import Table
 REPORT_PARAMS = ("download", "profile", "seeds")
 
 
-def load_json_dir(path: str | Path) -> dict[str, dict[str, Any]]:
-    """Every ``<name>.json`` of a folder by name (sorted); a missing folder is empty (rows print "--")."""
-    folder = Path(path)
-    if not folder.is_dir():
-        return {}
-    return {p.stem: json.loads(p.read_text(encoding="utf-8")) for p in sorted(folder.glob("*.json"))}
-
-
-def read_table_inputs(params: dict[str, Any], cfg: TablesConfig, *, metrics: Path, bootstrap: Path, runtime: Path,
+def read_table_inputs(params: dict[str, Any], cfg: TablesConfig, *, metrics: Path, bootstrap: Path,
                       file: str = "params.yaml") -> TableInputs:
-    """The three tables' inputs: every registered variant x seed's metrics and bootstrap JSON (the draws checked
-    to be paired), folded per variant over its seeds; every runtime JSON, and table 02's rows (``runtime.models``)."""
+    """Tables 00 and 01's inputs: every registered variant x seed's metrics and bootstrap JSON (the draws checked
+    to be paired), folded per variant over its seeds."""
     variants = params.get("variants") or {}
     results = read_seeded(metrics, bootstrap, list(variants), training_seeds(params, file=file))
-    rows = runtime_rows(params.get("runtime"), variants, file=file)
-    return TableInputs(metrics=aggregate_all(results), runtime=load_json_dir(runtime), metrics_dir=str(metrics),
-                       runtime_dir=str(runtime),
-                       interpolation_variant=cfg.interpolation_variant, sinfit_runtime=cfg.sinfit_runtime,
-                       variants=variants, results=results, runtime_rows=rows)
+    return TableInputs(metrics=aggregate_all(results), metrics_dir=str(metrics),
+                       interpolation_variant=cfg.interpolation_variant, variants=variants, results=results)
 
 
 def read_report_inputs(params: dict[str, Any], cfg: TablesConfig, tables: list[Table], inputs: TableInputs, *,
@@ -51,15 +39,15 @@ def read_report_inputs(params: dict[str, Any], cfg: TablesConfig, tables: list[T
                        report: Path) -> ReportInputs:
     """REPORT.md's inputs; the figures' paths relative to the ``report``'s folder."""
     variants = params.get("variants") or {}
-    claims = load_claims(variants=set(variants))
-    run = RunResults(inputs.results, inputs.runtime, frozen_variants(params))
+    claims = load_claims(variants=set(variants), kinds=COMPUTED_KINDS)
+    run = RunResults(inputs.results, frozen=frozen_variants(params))
     two_d = tuple(v for v in variants if is_2d_only(variants, v))
 
     def linked(path: Path) -> str:
         return os.path.relpath(path, report.parent)
 
     return ReportInputs(
-        tables=tables, metrics=inputs.metrics, runtime=inputs.runtime,
+        tables=tables, metrics=inputs.metrics,
         params={key: params[key] for key in REPORT_PARAMS if key in params},
         figures=sorted(linked(p) for p in figures.glob("*.png")),
         datasheet=datasheet.read_text(encoding="utf-8") if datasheet.exists() else None,

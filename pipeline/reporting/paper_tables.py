@@ -1,5 +1,6 @@
 """The paper's tables 00 (results) and 01 (interpolation, with the bin-entropy table beside it) from the metrics
-JSONs, and ``build_tables``: all three (table 02 is ``pipeline.reporting.runtime_table``'s) from one ``TableInputs``.
+JSONs, and ``build_tables``: both from one ``TableInputs``. Table 02 (runtime) is measured, not computed: the
+``runtime_table`` stage writes it (``pipeline.reporting.runtime_table``), so nothing here reads a runtime JSON.
 
 Rows come from the variant registry (params.yaml ``variants``): a layout naming a variant the registry lacks is an
 error, and a registered variant the paper's layout does not place gets a row of its own in a last section.
@@ -19,7 +20,6 @@ from typing import Any
 from pipeline.core.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES
 from pipeline.reporting.render import latex_escape
-from pipeline.reporting.runtime_table import RuntimeRow, check_runtime_files, runtime_table
 from pipeline.reporting.seeded import SeededResults, difference
 from pipeline.reporting.table import Cell, Row, Table, bold_best
 
@@ -161,19 +161,15 @@ def bin_entropy_table(metrics: dict[str, dict], metrics_dir: str = "results/metr
     )
 
 
-# ---------------------------------------------------------------- all three
+# ---------------------------------------------------------------- both
 
 @dataclass(frozen=True)
 class TableInputs:
     metrics: dict[str, dict] = field(default_factory=dict)   # per variant: its seeds' aggregate (or one run)
-    runtime: dict[str, dict] = field(default_factory=dict)
     metrics_dir: str = "results/metrics"
-    runtime_dir: str = "results/runtime"
     interpolation_variant: str = "cls_sa_sl1"
-    sinfit_runtime: str = "cls_sa_sl1_sinfit"
     variants: dict[str, Any] | None = None        # the params.yaml registry (None: the layout is not checked)
     results: SeededResults | None = None          # every variant x seed (None: no paired data, the paper's rule)
-    runtime_rows: tuple[RuntimeRow, ...] = ()     # table 02's rows: params.yaml runtime.models (runtime_rows)
 
 
 def distinguishable(results: SeededResults):
@@ -188,18 +184,11 @@ def distinguishable(results: SeededResults):
 
 
 def build_tables(inputs: TableInputs) -> list[Table]:
-    """Tables 00, 01 and 02. Table 02's rows are ``inputs.runtime_rows``: a runtime JSON missing for one of them,
-    or one that none of them declares, is an error naming the file."""
+    """Tables 00 and 01 (table 02: ``pipeline.reporting.runtime_table``, stage ``runtime_table``)."""
     if inputs.variants is not None:
         check_layout([inputs.interpolation_variant], inputs.variants, "tables.interpolation_variant")
-    sinfit = [r.name for r in inputs.runtime_rows if r.interpolation == "sinfit"]
-    if inputs.sinfit_runtime not in sinfit:   # the rows come from runtime.models; this name must agree with them
-        raise AOTFormatError(f"tables.sinfit_runtime {inputs.sinfit_runtime!r} is not a row of runtime.models with "
-                             f"interpolation sinfit ({', '.join(sinfit) or 'none'})", file="params.yaml")
-    check_runtime_files(inputs.runtime_rows, inputs.runtime, inputs.runtime_dir)
     distinct = distinguishable(inputs.results) if inputs.results is not None else None
     return [
         results_table(inputs.metrics, inputs.metrics_dir, inputs.variants, distinct),
         interpolation_table(inputs.metrics, inputs.interpolation_variant, inputs.metrics_dir, distinct),
-        runtime_table(inputs.runtime, inputs.runtime_rows, inputs.runtime_dir),
     ]

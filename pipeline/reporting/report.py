@@ -1,10 +1,11 @@
-"""``results/REPORT.md``: the three tables (Markdown), the figures and the datasheet, with where they came from.
+"""``results/REPORT.md``: tables 1 and 2 (Markdown), the figures and the datasheet, with where they came from.
 
 Every number in it is read from a file it names (results/metrics/<variant>/seed<S>.json,
-results/bootstrap/<variant>/seed<S>.json, results/runtime/<name>.json, results/curves/<variant>/seed<S>/,
-results/datasheet.md): per variant the mean over the training seeds (params ``seeds``), with intervals and verdicts
-over seeds x flights. No wall-clock time, no absolute path and nothing about the machine that runs ``tables``: the
-same inputs give the same bytes. The machine of each runtime measurement is the one its runtime JSON records.
+results/bootstrap/<variant>/seed<S>.json, results/curves/<variant>/seed<S>/, results/datasheet.md): per variant the
+mean over the training seeds (params ``seeds``), with intervals and verdicts over seeds x flights. No wall-clock
+time, no absolute path, no measured runtime and nothing about the machine that runs ``tables``: the same inputs give
+the same bytes, so a fresh ``dvc repro`` reproduces them. Table 3 (runtime) is measured: its section only links
+``RUNTIME.md`` (stage ``runtime_table``, ``pipeline.reporting.runtime_table``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pipeline.reporting.render import to_markdown
 from pipeline.reporting.report_blocks import (against_constant, bootstrap_line, by_class, claims_table,
                                               class_confusion, demote, entropy_block, matchings, operating_points,
                                               paired_comparisons, sources_line, training_curves)
-from pipeline.reporting.runtime_table import where_measured
+from pipeline.reporting.runtime_table import RUNTIME_REPORT
 from pipeline.reporting.seeded import SeededResults
 from pipeline.reporting.seeds import seed_section
 from pipeline.reporting.table import Table
@@ -55,9 +56,8 @@ def describe_source(params: dict[str, Any]) -> str:
 class ReportInputs:
     """Everything REPORT.md reads. Paths in it (``figures``, ``per_range``) are relative to the report's folder."""
 
-    tables: list[Table]                    # build_tables: 00_results, 01_results_interpolation, 02_performance
+    tables: list[Table]                    # build_tables: 00_results, 01_results_interpolation
     metrics: dict[str, dict]               # per variant: its seeds' aggregate (pipeline.reporting.seeded)
-    runtime: dict[str, dict]               # results/runtime/<name>.json
     params: dict[str, Any]                 # the params sections it shows (download, profile, seeds)
     figures: list[str] = field(default_factory=list)    # e.g. figures/02_depth_histograms.png
     datasheet: str | None = None           # the text of results/datasheet.md (None: not found)
@@ -68,6 +68,7 @@ class ReportInputs:
     learning_curves: str | None = None     # the learning-curve figure (pipeline.reporting.learning_curves)
     detectors: tuple[str, ...] | None = None        # the registry's 2D-only variants (None: from the metrics)
     depth_variants: tuple[str, ...] | None = None   # the registry's depth variants (None: from the metrics)
+    runtime_report: str = RUNTIME_REPORT   # table 3's file (stage runtime_table), relative to the report's folder
 
     @property
     def variants(self) -> list[str]:
@@ -261,16 +262,14 @@ def _interpolation(r: ReportInputs) -> list[str]:
 
 
 def _runtime(r: ReportInputs) -> list[str]:
-    perf = r.tables[2]
     return [
         "## Table 3: runtime (paper table 02_performance)",
         "",
-        to_markdown(perf),
-        sources_line(perf),
-        "",
-        "Where each runtime row was measured (its own JSON):",
-        "",
-        *where_measured(r.runtime),
+        f"Table 02, where each of its rows was measured and the paper's runtime claim are in "
+        f"[results/{Path(r.runtime_report).name}]({r.runtime_report}) (stage `runtime_table`, from "
+        "`results/runtime/<row>.json`). They are measurements of the machine that ran `runtime@<row>`, so they "
+        "differ between runs and machines; kept apart, they leave this report's bytes to the run's results alone, "
+        "and a fresh `dvc repro` reproduces them.",
         "",
     ]
 

@@ -1,6 +1,11 @@
-"""Table 02 (runtime): its rows from params.yaml ``runtime.models`` (``runtime_rows``), in their order, labelled as
-the paper does where it has the (variant, interpolation); the runtime JSONs checked against those rows (a JSON
-missing for a row, or one no row declares, is an error naming the file); and where each row was measured.
+"""Table 02 (runtime) and results/RUNTIME.md, the ``runtime_table`` stage's: its rows from params.yaml
+``runtime.models`` (``runtime_rows``), in their order, labelled as the paper does where it has the (variant,
+interpolation); the runtime JSONs checked against those rows (a JSON missing for a row, or one no row declares, is
+an error naming the file); where each row was measured; and the paper's runtime claims (claims.yaml kind
+``runtime``).
+
+Measured milliseconds differ between runs and machines, so none of this is in REPORT.md (stage ``tables``): that
+report stays byte-reproducible and links RUNTIME.md (``RUNTIME_REPORT``, beside it).
 
 Bold: the best inference and post-processing among the depth models (the paper does not bold the 2D-only
 reference), by ``pipeline.reporting.table.bold_best``.
@@ -8,13 +13,18 @@ reference), by ``pipeline.reporting.table.bold_best``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from pipeline.core.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES, INTERPOLATIONS
 from pipeline.core.params import ParamsError
-from pipeline.reporting.render import latex_escape, plain_text
+from pipeline.reporting.claims import MEASURED_KINDS, HOLDS, RunResults, Verdict, check_claims, load_claims
+from pipeline.reporting.config import TablesConfig
+from pipeline.reporting.render import latex_escape, plain_text, to_markdown
+from pipeline.reporting.report_blocks import claims_table, sources_line
 from pipeline.reporting.table import Cell, Row, Table, bold_best
 from pipeline.core.variants import is_2d_only
 
@@ -31,8 +41,10 @@ RUNTIME_ROW_KEYS = ("variant", "interpolation")
 # Where table 02's rows live in params.yaml (dotted: a bare module-like name string would read as an import of
 # the models package to tests/test_layering.py).
 RUNTIME_ROWS_PARAM = "runtime.models"
-# What a runtime JSON records about where it was measured (REPORT.md's "Where each runtime row was measured").
+# What a runtime JSON records about where it was measured (RUNTIME.md's "Where each row was measured").
 MEASUREMENT_KEYS = ("variant", "device", "precision", "input_size", "machine", "threads", "torch")
+# The runtime report's file name, beside REPORT.md: REPORT.md links it so (dvc.yaml's runtime_table --report-out).
+RUNTIME_REPORT = "RUNTIME.md"
 
 
 @dataclass(frozen=True)
@@ -86,6 +98,33 @@ def runtime_rows(section: Any, variants: dict[str, Any], file: str = "params.yam
     return tuple(rows)
 
 
+def check_sinfit_row(rows: tuple[RuntimeRow, ...], sinfit_runtime: str) -> None:
+    """params.yaml ``tables.sinfit_runtime`` must name a row of ``runtime.models`` timed with SinFit (the paper's
+    "SA/SL1 & SinFit" row): the two sections must agree, or the name points at a file that is not that row."""
+    sinfit = [r.name for r in rows if r.interpolation == "sinfit"]
+    if sinfit_runtime not in sinfit:
+        raise AOTFormatError(f"tables.sinfit_runtime {sinfit_runtime!r} is not a row of runtime.models with "
+                             f"interpolation sinfit ({', '.join(sinfit) or 'none'})", file="params.yaml")
+
+
+def read_runtime_dir(runtime_dir: str | Path) -> dict[str, dict[str, Any]]:
+    """Every ``<name>.json`` of the folder by name (sorted); a missing folder is empty (``check_runtime_files`` then
+    names the first row without its file); a file that is not a JSON object is an error naming it."""
+    folder = Path(runtime_dir)
+    if not folder.is_dir():
+        return {}
+    out: dict[str, dict[str, Any]] = {}
+    for path in sorted(folder.glob("*.json")):
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise AOTFormatError(f"not JSON ({exc}); rerun runtime@{path.stem}", file=str(path)) from None
+        if not isinstance(record, dict):
+            raise AOTFormatError(f"expected a JSON object, got {type(record).__name__}", file=str(path))
+        out[path.stem] = record
+    return out
+
+
 def check_runtime_files(rows: tuple[RuntimeRow, ...], runtime: dict[str, dict],
                         runtime_dir: str = "results/runtime") -> None:
     """Every declared row has its JSON and every JSON is a declared row (a renamed row must fail, not print --
@@ -122,16 +161,16 @@ def measurement_conditions(runtime: dict[str, dict]) -> str:
             rf"{esc('precision')} using PyTorch on {esc('device')}. GFLOPs: {esc('gflops_convention')}.")
 
 
-def where_measured(runtime: dict[str, dict]) -> list[str]:
-    """REPORT.md's Markdown table of where each runtime row was timed, from its own JSON (older files may lack the
+def where_measured(runtime: dict[str, dict], runtime_dir: str = "results/runtime") -> list[str]:
+    """RUNTIME.md's Markdown table of where each runtime row was timed, from its own JSON (older files may lack the
     newer keys: shown as --)."""
     if not runtime:
-        return ["(no results/runtime/*.json)"]
+        return [f"(no {runtime_dir}/*.json)"]
     lines = ["| name | " + " | ".join(MEASUREMENT_KEYS) + " | source |",
              "| :--- | " + " | ".join(":---" for _ in MEASUREMENT_KEYS) + " | :--- |"]
     for name, r in runtime.items():
         cells = ["--" if r.get(k) is None else str(r.get(k)).replace("|", "/") for k in MEASUREMENT_KEYS]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | `results/runtime/{name}.json` |")
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | `{runtime_dir}/{name}.json` |")
     return lines
 
 
@@ -174,3 +213,68 @@ def runtime_table(runtime: dict[str, dict], rows: tuple[RuntimeRow, ...],
     depth_model = lambda row: not row.two_d  # noqa: E731  (the registry's rule, through the row's variant)
     table = bold_best(table, 2, "min", depth_model)
     return bold_best(table, 3, "min", depth_model)
+
+
+# ---------------------------------------------------------------- results/RUNTIME.md
+
+@dataclass(frozen=True)
+class RuntimeInputs:
+    """Everything the ``runtime_table`` stage reads: table 02's rows, their JSONs (checked against the rows) and
+    the runtime claims' verdicts on them."""
+
+    rows: tuple[RuntimeRow, ...]
+    runtime: dict[str, dict]                      # results/runtime/<name>.json by name
+    runtime_dir: str = "results/runtime"
+    claims: list[Verdict] = field(default_factory=list)
+
+
+def read_runtime_inputs(params: dict[str, Any], cfg: TablesConfig, runtime_dir: str | Path,
+                        file: str = "params.yaml") -> RuntimeInputs:
+    """params ``runtime.models`` (the rows), ``variants`` (their 2D-only rule) and ``tables.sinfit_runtime``
+    (checked against the rows); every JSON of ``runtime_dir``, which must be exactly the declared rows; the
+    claims of ``MEASURED_KINDS`` checked on them."""
+    variants = params.get("variants") or {}
+    rows = runtime_rows(params.get("runtime"), variants, file=file)
+    check_sinfit_row(rows, cfg.sinfit_runtime)
+    runtime = read_runtime_dir(runtime_dir)
+    check_runtime_files(rows, runtime, str(runtime_dir))
+    claims = load_claims(variants=set(variants), kinds=MEASURED_KINDS)
+    return RuntimeInputs(rows, runtime, str(runtime_dir), check_claims(claims, RunResults(runtime=runtime)))
+
+
+def render_runtime_report(table: Table, inputs: RuntimeInputs, tables_dir: str = "results/runtime_table") -> str:
+    """RUNTIME.md: table 02 with the files it was read from, where each row was measured, and the runtime claims.
+    Its numbers are measurements, so (unlike REPORT.md) its bytes change from run to run."""
+    sources = sources_line(table, latex=False) + f" LaTeX: `{tables_dir}/{table.name}.tex`."
+    lines = [
+        "# aotdepth runtime",
+        "",
+        "Regenerated by `dvc repro` (stage `runtime_table`) from the JSONs of the `runtime@<row>` stages. These are "
+        "measurements of the machine that ran them, so they differ between runs and between machines; that is why "
+        "they are here and not in [REPORT.md](REPORT.md), whose bytes a fresh `dvc repro` reproduces.",
+        "",
+        "## Table 3: runtime (paper table 02_performance)",
+        "",
+        to_markdown(table),
+        sources,
+        "",
+        "## Where each row was measured",
+        "",
+        "From each row's own JSON:",
+        "",
+        *where_measured(inputs.runtime, inputs.runtime_dir),
+        "",
+        "## The paper's runtime claims, checked",
+        "",
+        "Claims and the paper's numbers: `pipeline/reporting/claims.yaml` (kind `runtime`: decided only when timed "
+        "under the paper's conditions, the same device kind, precision and input size).",
+        "",
+        *claims_table(inputs.claims),
+    ]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def runtime_summary(inputs: RuntimeInputs) -> str:
+    """The stage's closing line: rows and claims that hold."""
+    held = sum(v.verdict == HOLDS for v in inputs.claims)
+    return f"{len(inputs.rows)} rows; {held} of {len(inputs.claims)} runtime claims hold"
