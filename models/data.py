@@ -153,16 +153,20 @@ def _shift_and_clip(labels: np.ndarray, ox: int, oy: int, visible: tuple[int, in
     return out[(out[:, 3] >= MIN_BOX_PX) & (out[:, 4] >= MIN_BOX_PX)]
 
 
-def crop_window(lb: Letterboxed, crop: int, rng: np.random.Generator) -> Letterboxed:
-    """A ``crop`` x ``crop`` window of the canvas that holds one of its objects, drawn uniformly (the whole box when
-    it fits, at a uniform position; centred on it when it is larger), or a uniform window on a frame without one.
-    Labels follow the window (other objects' boxes clipped to it); the scale is unchanged, so are the ranges."""
+def crop_window(lb: Letterboxed, crop: int, rng: np.random.Generator, small_power: float = 0.0) -> Letterboxed:
+    """A ``crop`` x ``crop`` window of the canvas that holds one of its objects (the whole box when it fits, at a
+    uniform position; centred on it when it is larger), or a uniform window on a frame without one. The object is
+    drawn with probability proportional to ``side ** -small_power`` (side: the square root of its box area, at
+    least 1 px; 0: uniformly). Labels follow the window (other objects' boxes clipped to it); the scale is
+    unchanged, so are the ranges."""
     size = lb.image.shape[0]
     if not 0 < crop <= size:
         raise ValueError(f"crop must be in (0, {size}], got {crop}")
+    if not small_power >= 0:
+        raise ValueError(f"small_power must be >= 0, got {small_power}")
     top = size - crop
     if len(lb.labels):
-        cx, cy, bw, bh = lb.labels[int(rng.integers(len(lb.labels))), 1:5]
+        cx, cy, bw, bh = lb.labels[_window_object(lb.labels, small_power, rng), 1:5]
         x0 = _window_start(cx - bw / 2, cx + bw / 2, crop, top, rng)
         y0 = _window_start(cy - bh / 2, cy + bh / 2, crop, top, rng)
     else:
@@ -171,6 +175,15 @@ def crop_window(lb: Letterboxed, crop: int, rng: np.random.Generator) -> Letterb
     offset = (lb.offset[0] - x0, lb.offset[1] - y0)
     return Letterboxed(np.ascontiguousarray(lb.image[y0:y0 + crop, x0:x0 + crop]), labels, lb.ratio, offset,
                        lb.frame_wh)
+
+
+def _window_object(labels: np.ndarray, small_power: float, rng: np.random.Generator) -> int:
+    """The index of the object a window is drawn around: uniform, or favouring small boxes (``crop_window``)."""
+    if small_power == 0:
+        return int(rng.integers(len(labels)))
+    side = np.sqrt(np.maximum(labels[:, 3] * labels[:, 4], 1.0))
+    weight = side ** -small_power
+    return int(rng.choice(len(labels), p=weight / weight.sum()))
 
 
 def _window_start(lo: float, hi: float, crop: int, top: int, rng: np.random.Generator) -> int:
@@ -204,9 +217,11 @@ def collate(items: list[Letterboxed], keys: list[str], *, grey: bool = False) ->
 
 
 def prepare(sample: SampleLike, index: int, size: int, *, aug: AugmentConfig | None, seed: int, epoch: int,
-            resize: str = "letterbox", file: str = "", crop: int | None = None) -> Letterboxed:
+            resize: str = "letterbox", file: str = "", crop: int | None = None,
+            crop_small_power: float = 0.0) -> Letterboxed:
     """One sample -> network input: decoded (when it holds PNG bytes; ``file`` names where they came from in an
-    error), resized, augmented by its own seeded RNG, then cut to a ``crop`` window (``crop_window``) if given."""
+    error), resized, augmented by its own seeded RNG, then cut to a ``crop`` window (``crop_window``, its object
+    drawn with ``crop_small_power``) if given."""
     image = sample.image
     if isinstance(image, (bytes, bytearray)):
         from pipeline.shards.reader import decode_png
@@ -216,7 +231,7 @@ def prepare(sample: SampleLike, index: int, size: int, *, aug: AugmentConfig | N
     boxed = letterbox(image, object_labels(sample.meta), size, aug=aug, rng=rng, resize=resize)
     if crop is None:
         return boxed
-    return crop_window(boxed, crop, sample_rng(seed, epoch, index, stream=CROP_STREAM))
+    return crop_window(boxed, crop, sample_rng(seed, epoch, index, stream=CROP_STREAM), crop_small_power)
 
 
 def iter_batches(samples: Iterable[SampleLike], batch_size: int, size: int, *, aug: AugmentConfig | None = None,

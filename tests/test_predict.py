@@ -133,6 +133,31 @@ def test_crop_window_of_a_frame_without_objects_and_of_a_larger_object():
         crop_window(lb, 400, np.random.default_rng(0))
 
 
+
+
+def test_crop_window_favours_small_objects_by_the_power_of_their_side():
+    """train.crop_small_power p: the window's object is drawn with probability ~ side^-p (side = sqrt(w h)); a
+    6 x 6 bird beside a 96 x 24 helicopter (side 48) gets 8^p times the helicopter's share of the windows."""
+    from models.data import crop_window
+
+    meta = {"objects": [{"class": "Helicopter", "x": 10.0, "y": 20.0, "w": 96.0, "h": 24.0, "range_m": 300.0},
+                        {"class": "Bird", "x": 250.0, "y": 200.0, "w": 6.0, "h": 6.0, "range_m": 900.0}]}
+    lb = letterbox(np.full((268, 320), 90, np.uint8), object_labels(meta), 320)
+
+    def bird_share(power: float, n: int = 900) -> float:
+        rng = np.random.default_rng(7)
+        hits = 0
+        for _ in range(n):
+            c = crop_window(lb, 160, rng, small_power=power)
+            hits += any(row[5] == 900.0 and row[3] == 6.0 for row in c.labels)   # the bird whole in the window
+        return hits / n
+
+    # the two objects are 240 px apart: a 160 px window holds the one it was drawn around, never both whole
+    assert bird_share(0.0) == pytest.approx(0.5, abs=0.06)
+    assert bird_share(1.0) == pytest.approx(8 / 9, abs=0.04)
+    assert bird_share(2.0) == pytest.approx(64 / 65, abs=0.02)
+    with pytest.raises(ValueError, match="small_power must be >= 0"):
+        crop_window(lb, 160, np.random.default_rng(0), small_power=-1.0)
 def test_postprocess_decodes_one_confident_anchor():
     anchors = make_anchors((64, 64), (8, 16, 32))
     raw = torch.full((1, len(anchors.strides), 4 + 1 + 6 + 1), -10.0)

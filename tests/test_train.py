@@ -278,14 +278,18 @@ def test_training_on_crops_is_seeded_per_sample_and_learns_from_the_windows(tmp_
     loss over the windows falls as the network fits them."""
     digests = {w: _train_digest(tmp_path, f"c{w}", workers=w, n=4, size=64, crop=32) for w in (0, 2)}
     assert digests[0] == digests[2] != _train_digest(tmp_path, "whole", workers=0, n=4, size=64)
-    cfg = _cfg(input_size=64, crop=32, epochs=30, batch=4, no_aug_epochs=0, warmup_epochs=0.0, workers=0,
-               augment=AugmentConfig(hflip=0.0, translate=0.0, brightness=0.0, contrast=0.0))
+    # uniform windows (crop_small_power 0, the default): at 1 the windows favour the smallest blob and the loss
+    # falls less in 30 epochs (10.4 -> 8.2)
+    cfg = _cfg(input_size=64, crop=32, crop_small_power=0.0, epochs=30, batch=4, no_aug_epochs=0, warmup_epochs=0.0,
+               workers=0, augment=AugmentConfig(hflip=0.0, translate=0.0, brightness=0.0, contrast=0.0))
     torch.manual_seed(0)
     summary = fit(build_yolox(), list_source(blob_samples(4, seed=2), cfg.seed), cfg, tmp_path / "fit", QUIET)
     losses = [h["total"] for h in summary["history"]]   # 10.4 -> 6.3 when written: a new window every epoch
     assert sum(losses[-3:]) / 3 < 0.75 * sum(losses[:3]) / 3, losses
     with pytest.raises(ValueError, match="crop must be null or a positive multiple of 32 up to input_size"):
         TrainConfig.from_params({"input_size": 64, "crop": 96})
+    with pytest.raises(ValueError, match="crop_small_power must be >= 0"):
+        TrainConfig.from_params({"crop_small_power": -0.5})
 
 
 @pytest.mark.slow  # 2 x 200 steps per layout: about a minute or two each on 2 shared cores

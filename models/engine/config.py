@@ -16,7 +16,8 @@ from pipeline.core.params import ParamsError, config_from_section
 class TrainConfig:
     input_size: int = 320
     crop: int | None = 160        # train on crop x crop windows of the input_size letterbox (around an object); None: whole
-    epochs: int = 5
+    crop_small_power: float = 0.0  # the window's object is drawn with probability ~ (box side)^-p; 0: uniformly
+    epochs: int = 6
     batch: int = 8                # the GLOBAL batch: split over the ranks under torchrun
     lr_per_image: float = 0.00015625
     warmup_epochs: float = 1.0
@@ -52,6 +53,7 @@ class TrainConfig:
             (cfg.input_size > 0 and cfg.input_size % 32 == 0, "input_size must be a positive multiple of 32"),
             (cfg.crop is None or (0 < cfg.crop <= cfg.input_size and cfg.crop % 32 == 0),
              "crop must be null or a positive multiple of 32 up to input_size"),
+            (cfg.crop_small_power >= 0, "crop_small_power must be >= 0"),
             (cfg.epochs >= 1, "epochs must be >= 1"),
             (cfg.batch >= 1, "batch must be >= 1"),
             (cfg.workers >= 0, "workers must be >= 0"),

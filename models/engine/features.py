@@ -37,7 +37,7 @@ from models.device import Precision, images_to_device, resolve_device, to_device
 from models.engine.config import TrainConfig
 from models.engine.distributed import World, padded_epoch_length
 from models.engine.identity import fingerprinted
-from models.engine.loader import EpochPlan, epoch_loader
+from models.engine.loader import epoch_loader, epoch_plan
 from models.losses import assign_targets, detector_losses
 from models.predict import PredictConfig, detection_rows, inference_model, memory_format_of, postprocess
 
@@ -46,8 +46,8 @@ MANIFEST = "manifest.json"
 TRAIN_DTYPES = {"fp32": np.float32, "fp16": np.float16}
 # What decides the batches a fine-tune sees, and (precision, layout) the numbers the detector gives for them: the
 # frozen variants must agree on these for one cache to serve them all.
-CACHE_KEYS = ("input_size", "crop", "epochs", "batch", "augment", "no_aug_epochs", "resize", "seed", "precision",
-              "channels_last")
+CACHE_KEYS = ("input_size", "crop", "crop_small_power", "epochs", "batch", "augment", "no_aug_epochs", "resize", "seed",
+              "precision", "channels_last")
 LOSS_TERMS = ("iou", "obj", "cls", "l1")
 
 
@@ -144,8 +144,7 @@ def cache_train(model: torch.nn.Module, train_shards: Path, cfg: TrainConfig, ou
     bar = tqdm(total=per_epoch * cfg.epochs, unit="img", desc="features train", disable=not progress)
     for epoch in range(cfg.epochs):
         final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
-        plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed, cfg.resize,
-                         cfg.crop)
+        plan = epoch_plan(cfg, epoch)
         for batch in epoch_loader(source, plan, World(), workers=cfg.workers, pin_memory=device.type == "cuda"):
             images = images_to_device(batch.images, device, cfg.channels_last)
             with captured_stems(model) as stems, precision.autocast():

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import torch
@@ -20,6 +21,9 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 
 from models.data import AugmentConfig, Batch, SampleSource, collate, prepare
 from models.engine.distributed import World, batch_positions
+
+if TYPE_CHECKING:
+    from models.engine.config import TrainConfig
 
 
 @dataclass(frozen=True)
@@ -31,11 +35,20 @@ class EpochPlan:
     seed: int
     resize: str = "letterbox"
     crop: int | None = None    # a crop x crop window of the size x size input per sample (models.data.crop_window)
+    crop_small_power: float = 0.0  # how much the window's object favours small boxes (models.data.crop_window)
 
     @property
     def input_side(self) -> int:
         """The side of the batch's images."""
         return self.size if self.crop is None else self.crop
+
+
+def epoch_plan(cfg: TrainConfig, epoch: int) -> EpochPlan:
+    """The batches of ``epoch`` under ``cfg`` (the training loop's and the feature cache's: they must agree); the
+    final ``no_aug_epochs`` see no augmentation."""
+    final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
+    return EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed, cfg.resize,
+                     cfg.crop, cfg.crop_small_power)
 
 
 class EpochBatches(IterableDataset):
@@ -68,7 +81,8 @@ class EpochBatches(IterableDataset):
         mine = [positions[j] for j in batch_positions(len(positions), self.world)]
         samples = [source.load(refs[i]) for i in mine]
         items = [prepare(s, i, plan.size, aug=plan.aug, seed=plan.seed, epoch=plan.epoch, resize=plan.resize,
-                         file=source.name, crop=plan.crop) for i, s in zip(mine, samples)]
+                         file=source.name, crop=plan.crop, crop_small_power=plan.crop_small_power)
+                 for i, s in zip(mine, samples)]
         return collate(items, [s.key for s in samples], grey=True)
 
 

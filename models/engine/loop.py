@@ -33,7 +33,7 @@ from models.engine.curves import write_curves
 from models.engine.distributed import World, barrier, padded_epoch_length
 from models.engine.ema import unwrap
 from models.engine.identity import fingerprint
-from models.engine.loader import EpochPlan, epoch_loader
+from models.engine.loader import epoch_loader, epoch_plan
 from models.engine.schedule import learning_rate, set_train_mode
 from models.engine.state import TrainState, check_same_start, new_state, resume, save
 from models.losses import yolox_loss
@@ -135,9 +135,8 @@ def train_epoch(epochs: _Epochs, state: TrainState, epoch: int) -> tuple[dict[st
     cfg, options, world = epochs.cfg, epochs.options, epochs.options.world
     model, codec = state.model, options.codec
     num_classes = unwrap(model).config.num_classes
-    final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs
-    plan = EpochPlan(epoch, cfg.batch, cfg.input_size, None if final_phase else cfg.augment, cfg.seed, cfg.resize,
-                     cfg.crop)
+    final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs   # no augmentation (epoch_plan), the L1 loss on
+    plan = epoch_plan(cfg, epoch)
     set_train_mode(model, cfg.trainable)
     sums = dict.fromkeys(LOSS_KEYS, 0.0)
     n_iter, images_seen = 0, 0
