@@ -22,12 +22,13 @@ shard:
 train:
   input_size: 2464           # 2448 x 2048 frames up-sampled and slightly stretched to a square multiple of 32
   crop: null                 # whole frames, as the paper trains
-  val_every: 1
   resize: stretch            # the paper stretches (each axis on its own); predict maps boxes back exactly
   epochs: 15
   batch: 14                  # the paper: 14 over 2 RTX 3090 (the global batch: 7 per GPU)
   warmup_epochs: 1
   no_aug_epochs: 2
+  ema_decay: 0.9998          # YOLOX's EMA, made for runs of 10^4-10^5 steps like this one
+  ema_ramp: 2000
   workers: 8                 # data-loader processes per GPU: decoding 2448 x 2048 PNGs keeps up with the GPU
   device: auto               # each torchrun rank takes its own GPU (LOCAL_RANK)
   precision: fp16            # autocast + GradScaler; the loss (SimOTA, IoU, depth) stays fp32

@@ -25,7 +25,8 @@ class TrainConfig:
     min_lr_ratio: float = 0.05
     weight_decay: float = 5e-4
     momentum: float = 0.9
-    ema_decay: float = 0.9998
+    ema_decay: float = 0.99
+    ema_ramp: float = 100.0       # the EMA's decay after n steps: ema_decay * (1 - exp(-n / ema_ramp)); YOLOX: 0.9998, 2000
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     seed: int = 0
     workers: int = 0              # data-loader worker processes per rank (0: prepare batches in the training process)
@@ -61,6 +62,8 @@ class TrainConfig:
             (cfg.warmup_epochs >= 0, "warmup_epochs must be >= 0"),
             (cfg.dist_timeout_s > 0, "dist_timeout_s must be > 0"),
             (cfg.val_every >= 1, "val_every must be >= 1"),
+            (0 <= cfg.ema_decay < 1, "ema_decay must be in [0, 1)"),
+            (cfg.ema_ramp > 0, "ema_ramp must be > 0"),
             (cfg.trainable in TRAINABLE, f"trainable must be one of {TRAINABLE}"),
             (cfg.resize in RESIZE_MODES, f"resize must be one of {RESIZE_MODES}"),
             (cfg.precision in PRECISIONS, f"precision must be one of {PRECISIONS}"),

@@ -17,14 +17,17 @@ def unwrap(model: nn.Module) -> nn.Module:
 class ModelEMA:
     """Exponential moving average of all float state (weights and BN statistics), YOLOX's ramped decay."""
 
-    def __init__(self, model: nn.Module, decay: float, updates: int = 0, only: tuple[str, ...] | None = None):
-        """``only``: the state-name prefixes that learn (a frozen detector's weights are kept as they are, bit for
+    def __init__(self, model: nn.Module, decay: float, updates: int = 0, only: tuple[str, ...] | None = None,
+                 ramp: float = 2000.0):
+        """The decay after ``n`` updates is ``decay * (1 - exp(-n / ramp))`` (YOLOX: ramp 2000, for runs of 10^5
+        steps; a run of a few hundred steps at that ramp averages almost nothing). ``only``: the state-name prefixes that learn (a frozen detector's weights are kept as they are, bit for
         bit, instead of being averaged with themselves to float rounding)."""
         self.ema = copy.deepcopy(unwrap(model)).eval()
         self.only = only
         for p in self.ema.parameters():
             p.requires_grad_(False)
         self.decay = decay
+        self.ramp = ramp
         self.updates = updates
         self._pairs: tuple[int, list, list, list, list] | None = None
 
@@ -46,7 +49,7 @@ class ModelEMA:
     @torch.no_grad()
     def update(self, model: nn.Module) -> None:
         self.updates += 1
-        d = self.decay * (1 - math.exp(-self.updates / 2000))
+        d = self.decay * (1 - math.exp(-self.updates / self.ramp))
         floats, float_src, others, other_src = self._state_pairs(unwrap(model))
         for v, src in zip(others, other_src):
             v.copy_(src)
