@@ -24,22 +24,27 @@ def _walk(decay: float, ramp: float, values: list[float]) -> float:
 
 @pytest.mark.parametrize("ramp", [2000.0, 100.0, 10.0])
 def test_the_decay_follows_the_ramp(ramp: float) -> None:
+    values = [float(i % 7) for i in range(1, 301)]
+    assert _ema_of_ramp(ramp, values) == pytest.approx(_walk(0.99, ramp, values), rel=1e-5)
+
+
+def _ema_of_ramp(ramp: float, values: list[float]) -> float:
+    """ModelEMA's weight after a one-weight model took each of ``values`` in turn."""
     model = nn.Linear(1, 1, bias=False)
     with torch.no_grad():
         model.weight.zero_()
     ema = ModelEMA(model, decay=0.99, ramp=ramp)
-    values = [float(i % 7) for i in range(1, 301)]
     for v in values:
         with torch.no_grad():
             model.weight.fill_(v)
         ema.update(model)
-    assert ema.ema.weight.item() == pytest.approx(_walk(0.99, ramp, values), rel=1e-5)
+    return ema.ema.weight.item()
 
 
 def test_a_short_ramp_averages_more_of_a_short_run() -> None:
     """At YOLOX's ramp a 300-step run's EMA is almost the last weights; at a ramp of 30 it averages many steps."""
     values = [float(i) for i in range(300)]
-    long_ramp, short_ramp = _walk(0.99, 2000.0, values), _walk(0.99, 30.0, values)
+    long_ramp, short_ramp = _ema_of_ramp(2000.0, values), _ema_of_ramp(30.0, values)
     assert values[-1] - long_ramp < 2.0 < values[-1] - short_ramp
 
 
