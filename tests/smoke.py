@@ -39,6 +39,23 @@ def make_scratch_copy(dest: Path, root: Path = ROOT) -> Path:
     return dest
 
 
+def copy_finished_run(src: Path, dest: Path) -> Path:
+    """A second working copy of a finished smoke run, for a test that re-runs its data stages.
+
+    The training checkpoints (~40 MB each, ~1.4 GB in all) stay behind: such a test never reaches the training
+    stages, and a full copy ran CI's disk out. The DVC cache is hard-linked, not copied: DVC never writes a cache
+    file in place (it writes a new one and renames it), so the two repositories cannot disturb each other's."""
+    shutil.copytree(src, dest, symlinks=True,
+                    ignore=lambda folder, names: [n for n in names if _left_behind(src, Path(folder) / n)])
+    shutil.copytree(src / ".dvc" / "cache", dest / ".dvc" / "cache", symlinks=True, copy_function=os.link)
+    return dest
+
+
+def _left_behind(src: Path, path: Path) -> bool:
+    rel = path.relative_to(src).as_posix()
+    return rel in (".dvc/cache", "results/checkpoints")
+
+
 def smoke_env(dest: Path) -> dict[str, str]:
     """The environment of the smoke run's stages.
 

@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from tests.accounting import check_curation_accounting
-from tests.smoke import run_smoke, smoke_env
+from tests.smoke import copy_finished_run, run_smoke, smoke_env
 from tests.stage_cmds import dvc_argv
 
 pytestmark = pytest.mark.slow
@@ -280,10 +280,7 @@ def test_a_decision_on_a_suspect_changes_exactly_that_object(smoke_repo, tmp_pat
     The smoke data is clean once the default's rules ran (its queue is empty), so the copy runs the paper's rule
     for glitch runs (`glitch_runs: flag`: only the sub-10 m ranges go) and the model-free queue then finds the
     glitch ranges left in, as a reviewer of the paper's data would."""
-    import shutil
-
-    repo = tmp_path / "repo"
-    shutil.copytree(smoke_repo, repo, symlinks=True)
+    repo = copy_finished_run(smoke_repo, tmp_path / "repo")
     params_file = repo / "params.yaml"
     params_file.write_text(params_file.read_text().replace("glitch_runs: drop_range", "glitch_runs: flag"))
     _dvc(repo, "repro", "histograms")
