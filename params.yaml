@@ -259,19 +259,24 @@ variants:
   #   Their loss at init is mostly an offset of the output; codec.initial_bias() on the fresh head removes it.
   # - Inverse: 1/d in metres is ~0.003 with far ranges 0.0017 apart; scale_m: 100 (y = 100 m / d) gives targets
   #   in (0.14, 10) (the paper's 1/d in metres left a toy head at > 800 m MAE). Then SL1 0.33 -> 3, MSE 1.47 -> 1.
+  # Then tuned on val Fitness as the paper tunes w_DE (the head-only fine-tune's gradient is w_de * dL_DE, so w_de is
+  # the head's learning rate): each w_de above against 4x it, mean val Fitness of seeds 0 and 1 (the test split and
+  # seed 2 unseen); 4x kept where it gained >= 1 pp (log_mse, sigmoid_sl1, relu_mse, cls_ce). Direct's weights must
+  # grow to metre scale in 141 steps: w_de 1 left it worse than the constant (val MALE 161 m); Direct was swept
+  # over 1-800x, and the value one doubling below the best is kept, since 4x the best diverged (NaN or collapse).
   direct_sl1:
     depth: {head: regression, encoding: direct, loss: sl1}
-    w_de: 1.0
+    w_de: 100.0              # val Fitness (seeds 0, 1) 20.5 % at 1, 26.8 at 50, 27.2 at 100, 27.4 at 200, 400 collapsed
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   direct_mse:
     depth: {head: regression, encoding: direct, loss: mse}
-    w_de: 0.002
+    w_de: 0.2                # val Fitness 21.0 % at 0.002, 24.6 at 0.1, 26.2 at 0.2, 26.6 at 0.4; 0.8 gave NaN
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   direct_berhu:
     depth: {head: regression, encoding: direct, loss: berhu, c_fraction: 0.2}
-    w_de: 0.4
+    w_de: 40.0               # val Fitness 21.2 % at 0.4, 24.5 at 20, 27.8 at 40, 28.2 at 80; 160 collapsed
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   inverse_sl1:
@@ -292,12 +297,12 @@ variants:
     train: *depth_finetune
   log_mse:
     depth: {head: regression, encoding: log, loss: mse}
-    w_de: 0.3
+    w_de: 1.2                # val Fitness 26.9 % at 0.3, 28.3 at 1.2
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   sigmoid_sl1:
     depth: {head: regression, encoding: sigmoid, loss: sl1, d_min: 0.0, d_max: 700.0}
-    w_de: 1.0
+    w_de: 4.0                # val Fitness 25.5 % at 1, 27.4 at 4
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   sigmoid_mse:
@@ -312,12 +317,12 @@ variants:
     train: *depth_finetune
   relu_mse:
     depth: {head: regression, encoding: relu, loss: mse, a: 100.0, b: 350.0}
-    w_de: 0.25
+    w_de: 1.0                # val Fitness 24.5 % at 0.25, 26.9 at 1
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   cls_ce:
     depth: {head: classification, encoding: bins, loss: ce}
-    w_de: 0.5
+    w_de: 2.0                # val Fitness 25.3 % at 0.5, 29.7 at 2
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   # Soft-Argmax (softmax(beta * raw), beta = 3, as the paper writes it): its gradient vanishes on a one-hot

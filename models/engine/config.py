@@ -26,7 +26,7 @@ class TrainConfig:
     weight_decay: float = 5e-4
     momentum: float = 0.9
     ema_decay: float = 0.99
-    ema_ramp: float = 100.0       # the EMA's decay after n steps: ema_decay * (1 - exp(-n / ema_ramp)); YOLOX: 0.9998, 2000
+    ema_ramp: float = 100.0       # decay after n steps: ema_decay * (1 - exp(-n / ema_ramp)); YOLOX: 0.9998, 2000
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     seed: int = 0
     workers: int = 0              # data-loader worker processes per rank (0: prepare batches in the training process)

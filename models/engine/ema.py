@@ -20,8 +20,9 @@ class ModelEMA:
     def __init__(self, model: nn.Module, decay: float, updates: int = 0, only: tuple[str, ...] | None = None,
                  ramp: float = 2000.0):
         """The decay after ``n`` updates is ``decay * (1 - exp(-n / ramp))`` (YOLOX: ramp 2000, for runs of 10^5
-        steps; a run of a few hundred steps at that ramp averages almost nothing). ``only``: the state-name prefixes that learn (a frozen detector's weights are kept as they are, bit for
-        bit, instead of being averaged with themselves to float rounding)."""
+        steps; a run of a few hundred steps at that ramp averages almost nothing). ``only``: the state-name prefixes
+        that learn (a frozen detector's weights are kept as they are, bit for bit, instead of being averaged with
+        themselves to float rounding)."""
         self.ema = copy.deepcopy(unwrap(model)).eval()
         self.only = only
         for p in self.ema.parameters():

@@ -42,7 +42,8 @@ def new_state(model: nn.Module, cfg: TrainConfig, device: torch.device, precisio
     optimizer = torch.optim.SGD(param_groups(model, cfg.weight_decay), lr=0.0, momentum=cfg.momentum,
                                 nesterov=True)
     only = DEPTH_HEAD_PREFIXES if cfg.trainable == "depth_head" else None
-    return TrainState(model, optimizer, ModelEMA(model, cfg.ema_decay, only=only, ramp=cfg.ema_ramp), precision, identity, init_report)
+    ema = ModelEMA(model, cfg.ema_decay, only=only, ramp=cfg.ema_ramp)
+    return TrainState(model, optimizer, ema, precision, identity, init_report)
 
 
 def resume(state: TrainState, ckpt_path: Path, cfg: TrainConfig, world: World) -> None:
