@@ -45,15 +45,11 @@ def copy_finished_run(src: Path, dest: Path) -> Path:
     The training checkpoints (~40 MB each, ~1.4 GB in all) stay behind: such a test never reaches the training
     stages, and a full copy ran CI's disk out. The DVC cache is hard-linked, not copied: DVC never writes a cache
     file in place (it writes a new one and renames it), so the two repositories cannot disturb each other's."""
+    cache, left_behind = src / ".dvc" / "cache", {src / ".dvc" / "cache", src / "results" / "checkpoints"}
     shutil.copytree(src, dest, symlinks=True,
-                    ignore=lambda folder, names: [n for n in names if _left_behind(src, Path(folder) / n)])
-    shutil.copytree(src / ".dvc" / "cache", dest / ".dvc" / "cache", symlinks=True, copy_function=os.link)
+                    ignore=lambda folder, names: [n for n in names if Path(folder) / n in left_behind])
+    shutil.copytree(cache, dest / ".dvc" / "cache", symlinks=True, copy_function=os.link)
     return dest
-
-
-def _left_behind(src: Path, path: Path) -> bool:
-    rel = path.relative_to(src).as_posix()
-    return rel in (".dvc/cache", "results/checkpoints")
 
 
 def smoke_env(dest: Path) -> dict[str, str]:
