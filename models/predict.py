@@ -4,6 +4,7 @@ rows of the predictions table (pipeline.predictions, docs/CONTRACTS.md)."""
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
+import contextlib
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,11 +52,13 @@ class Detections:
     boxes: torch.Tensor
     scores: torch.Tensor
     classes: torch.Tensor
-    depth_raw: torch.Tensor   # [N, D] (D = 0 without a depth head)
+    depth_raw: torch.Tensor   # [N, D] (D = 0 without a depth head, or before ``with_depth``)
+    anchors: torch.Tensor | None = None   # [N] the anchor (forward's order) each detection was decoded from
 
 
 def postprocess(raw: torch.Tensor, anchors: Anchors, num_classes: int, cfg: PredictConfig) -> list[Detections]:
-    """Per image: score = objectness * best class probability, threshold, class-aware NMS, top max_detections."""
+    """Per image: score = objectness * best class probability, threshold, class-aware NMS, top max_detections
+    (the depth channels of ``raw``, if it has them, ride along)."""
     out = decode_outputs(raw, anchors, num_classes)
     result = []
     for b in range(raw.shape[0]):
@@ -63,10 +66,19 @@ def postprocess(raw: torch.Tensor, anchors: Anchors, num_classes: int, cfg: Pred
         scores = out["obj"][b] * cls_prob
         keep = scores >= cfg.conf_threshold
         boxes = cxcywh_to_xyxy(out["boxes"][b][keep])
-        scores, cls_idx, depth = scores[keep], cls_idx[keep], out["depth_raw"][b][keep]
+        scores, cls_idx, depth, index = scores[keep], cls_idx[keep], out["depth_raw"][b][keep], keep.nonzero()[:, 0]
         kept = batched_nms(boxes, scores, cls_idx, cfg.nms_iou)[: cfg.max_detections]
-        result.append(Detections(boxes[kept], scores[kept], cls_idx[kept], depth[kept]))
+        result.append(Detections(boxes[kept], scores[kept], cls_idx[kept], depth[kept], index[kept]))
     return result
+
+
+def with_depth(dets: list[Detections], head: torch.nn.Module, stems: list[torch.Tensor]) -> list[Detections]:
+    """``dets`` of one batch with the depth head's raw outputs at their anchors (YOLOXHead.depth_at on the batch's
+    stem outputs): the head runs on a few windows per frame instead of every anchor of the maps."""
+    index = torch.cat([torch.stack((torch.full_like(d.anchors, b), d.anchors), 1) for b, d in enumerate(dets)])
+    depth = head.depth_at(stems, index.to(stems[0].device)).float().cpu()
+    parts = depth.split([len(d.anchors) for d in dets])
+    return [dataclasses.replace(d, depth_raw=part) for d, part in zip(dets, parts)]
 
 
 def detection_rows(key: str, det: Detections, ratio: tuple[float, float], offset: tuple[float, float],
@@ -103,15 +115,32 @@ def predict_samples(model: torch.nn.Module, samples: Iterable[SampleLike], cfg: 
         workers = prefetch_depth(device)
     anchors = make_anchors((cfg.input_size, cfg.input_size), model.strides)  # post-processing runs on the CPU
     num_classes = model.config.num_classes
+    has_depth = model.config.depth_outputs > 0
     memory_format = memory_format_of(model)
     bar = tqdm(total=total, unit="img", disable=not progress, dynamic_ncols=True, desc="predict")
     for batch in prefetch(iter_batches(samples, cfg.batch, cfg.input_size, resize=cfg.resize), workers):
-        raw = model(batch.images.to(device, memory_format=memory_format)).float().cpu()
+        with captured_stems(model) as stems:
+            raw = model(batch.images.to(device, memory_format=memory_format), with_depth=False).float().cpu()
         dets = postprocess(raw, anchors, num_classes, cfg)
+        if has_depth:
+            dets = with_depth(dets, model.head, stems)
         for key, det, ratio, offset, wh in zip(batch.keys, dets, batch.ratios, batch.offsets, batch.frame_whs):
             yield from detection_rows(key, det, ratio, offset, wh, codec)
         bar.update(len(batch.keys))
     bar.close()
+
+
+@contextlib.contextmanager
+def captured_stems(model: torch.nn.Module) -> Iterator[list[torch.Tensor | None]]:
+    """The head's stem outputs of the last forward, one per level (forward hooks: the network stays as it is)."""
+    stems: list[torch.Tensor | None] = [None] * len(model.head.stems)
+    handles = [stem.register_forward_hook(lambda _m, _i, out, k=k: stems.__setitem__(k, out))
+               for k, stem in enumerate(model.head.stems)]
+    try:
+        yield stems
+    finally:
+        for h in handles:
+            h.remove()
 
 
 def memory_format_of(model: torch.nn.Module) -> torch.memory_format:

@@ -128,3 +128,57 @@ def test_fused_model_computes_the_same_outputs_without_batchnorm():
         expected, got = model(x), fused(x)
     assert torch.allclose(got, expected, rtol=1e-4, atol=1e-4)
     assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())  # the original is untouched
+
+
+@pytest.mark.parametrize("depthwise", [False, True])
+@pytest.mark.parametrize("channels_last", [False, True])
+def test_depth_at_the_kept_anchors_is_the_full_maps_depth(depthwise, channels_last):
+    """YOLOXHead.depth_at on each anchor's window gives forward's depth channels at every anchor of every level,
+    the map's borders (zero padding) included; a forward without depth keeps the 2D channels as they are."""
+    from torch import nn
+
+    from models.network.yolox import YOLOX, NetworkConfig
+    from models.predict import captured_stems, inference_model
+
+    torch.manual_seed(0)
+    model = YOLOX(NetworkConfig(depth_outputs=3, depthwise=depthwise)).eval()
+    for bn in (m for m in model.modules() if isinstance(m, nn.BatchNorm2d)):
+        bn.running_mean.uniform_(-0.5, 0.5)
+        bn.running_var.uniform_(0.5, 2.0)
+    fused = inference_model(model, channels_last=channels_last)
+    x = torch.rand(2, 3, 96, 128) * 255           # 12 x 16, 6 x 8 and 3 x 4 cells
+    with torch.no_grad(), captured_stems(fused) as stems:
+        full = fused(x)
+        without = fused(x, with_depth=False)
+    assert without.shape[-1] == full.shape[-1] - 3 and torch.equal(without, full[..., :-3])
+    n = full.shape[1]
+    anchors = torch.stack(torch.meshgrid(torch.arange(2), torch.arange(n), indexing="ij"), -1).reshape(-1, 2)
+    anchors = anchors[torch.randperm(len(anchors), generator=torch.Generator().manual_seed(1))]   # any order
+    with torch.no_grad():
+        got = fused.head.depth_at(stems, anchors)
+    expected = full[anchors[:, 0], anchors[:, 1], -3:]
+    assert expected.abs().max() > 0.01
+    assert torch.allclose(got, expected, rtol=1e-5, atol=1e-6)
+    assert fused.head.depth_at(stems, anchors[:0]).shape == (0, 3)
+
+
+def test_with_depth_gives_each_detection_its_anchors_depth():
+    """predict's order of work (2D forward, NMS, then the depth head at the kept anchors) keeps the rows the full
+    forward's depth channels give."""
+    from models.decode import make_anchors
+    from models.predict import PredictConfig, captured_stems, inference_model, postprocess, with_depth
+
+    torch.manual_seed(0)
+    fused = inference_model(build_yolox(8))
+    x = torch.rand(3, 3, 64, 64) * 255
+    with torch.no_grad(), captured_stems(fused) as stems:
+        full = fused(x)
+        raw2d = fused(x, with_depth=False)
+    cfg = PredictConfig(input_size=64, conf_threshold=0.0, max_detections=5)
+    anchors = make_anchors((64, 64), fused.strides)
+    expected = postprocess(full, anchors, 6, cfg)
+    with torch.no_grad():
+        got = with_depth(postprocess(raw2d, anchors, 6, cfg), fused.head, stems)
+    for e, g in zip(expected, got, strict=True):
+        assert len(g.anchors) == 5 and torch.equal(e.anchors, g.anchors) and torch.equal(e.boxes, g.boxes)
+        assert g.depth_raw.shape == (5, 8) and torch.allclose(g.depth_raw, e.depth_raw, rtol=1e-5, atol=1e-6)

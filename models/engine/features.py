@@ -19,10 +19,9 @@ Layout of ``out`` (numpy ``.npy``: memory-mappable, byte-deterministic), every f
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,8 @@ from models.engine.distributed import World, padded_epoch_length
 from models.engine.identity import fingerprinted
 from models.engine.loader import epoch_loader, epoch_plan
 from models.losses import assign_targets, detector_losses
-from models.predict import PredictConfig, detection_rows, inference_model, memory_format_of, postprocess
+from models.predict import (PredictConfig, Detections, captured_stems, detection_rows, inference_model,
+                            memory_format_of)
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -76,19 +76,6 @@ def shared_frozen_config(configs: Mapping[str, TrainConfig]) -> TrainConfig:
             raise FeatureCacheError(f"the frozen variants {names[0]} and {name} train on different batches ({shown});"
                                     f" one feature cache serves only variants that agree on {', '.join(CACHE_KEYS)}")
     return configs[names[0]]
-
-
-@contextlib.contextmanager
-def captured_stems(model: torch.nn.Module) -> Iterator[list[torch.Tensor | None]]:
-    """The head's stem outputs of the last forward, one per level (forward hooks: the network stays as it is)."""
-    stems: list[torch.Tensor | None] = [None] * len(model.head.stems)
-    handles = [stem.register_forward_hook(lambda _m, _i, out, k=k: stems.__setitem__(k, out))
-               for k, stem in enumerate(model.head.stems)]
-    try:
-        yield stems
-    finally:
-        for h in handles:
-            h.remove()
 
 
 def load_detector(checkpoint: str | Path) -> torch.nn.Module:
@@ -218,12 +205,11 @@ def cache_eval(model: torch.nn.Module, shard_dir: Path, spec: EvalSpec, out: Pat
     return n
 
 
-def rows_of_batch(raw: torch.Tensor, info: Mapping[str, Any], cfg: PredictConfig, num_classes: int, anchors,
-                  codec: Any = None) -> list[dict[str, Any]]:
-    """Prediction rows of one batch's raw outputs, as predict_samples makes them."""
+def rows_of_batch(dets: list[Detections], info: Mapping[str, Any], codec: Any = None) -> list[dict[str, Any]]:
+    """Prediction rows of one batch's detections (info: the cached frames' keys and letterbox), as predict_samples
+    makes them."""
     rows = []
-    for key, det, ratio, offset, wh in zip(info["keys"], postprocess(raw, anchors, num_classes, cfg), info["ratios"],
-                                           info["offsets"], info["frame_whs"]):
+    for key, det, ratio, offset, wh in zip(info["keys"], dets, info["ratios"], info["offsets"], info["frame_whs"]):
         rows.extend(detection_rows(key, det, tuple(ratio), tuple(offset), tuple(wh), codec))
     return rows
 

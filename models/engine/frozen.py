@@ -35,7 +35,7 @@ from models.engine.loop import LOSS_KEYS, FitOptions
 from models.engine.schedule import learning_rate, set_train_mode
 from models.engine.state import check_same_start, new_state, resume, save
 from models.losses import depth_loss
-from models.predict import PredictConfig, inference_model, memory_format_of
+from models.predict import PredictConfig, inference_model, memory_format_of, postprocess, with_depth
 
 
 @dataclass(frozen=True)
@@ -132,13 +132,10 @@ def _depth_channels_first(head: nn.Module, stems: list[torch.Tensor]) -> torch.T
     return torch.cat([m.flatten(2) for m in maps], dim=2)
 
 
-def _as_head_output(raw2d: torch.Tensor, depth_cf: torch.Tensor | None = None) -> torch.Tensor:
-    """[B, A, 5 + C (+ D)] laid out as YOLOXHead.forward returns it (a permuted [B, channels, A]): element-wise
-    kernels (the sigmoids of decoding) round by layout, and the rows must be predict_split's to the bit."""
-    cf = raw2d.transpose(1, 2)
-    if depth_cf is not None:
-        cf = torch.cat((cf, depth_cf.float().cpu()), dim=1)
-    return cf.contiguous().permute(0, 2, 1)
+def _as_head_output(raw2d: torch.Tensor) -> torch.Tensor:
+    """[B, A, 5 + C] laid out as YOLOXHead.forward returns it (a permuted [B, channels, A]): element-wise kernels
+    (the sigmoids of decoding) round by layout, and the rows must be predict_split's to the bit."""
+    return raw2d.transpose(1, 2).contiguous().permute(0, 2, 1)
 
 
 def _to(stems: list[torch.Tensor], device: torch.device, channels_last: bool) -> list[torch.Tensor]:
@@ -149,7 +146,8 @@ def _to(stems: list[torch.Tensor], device: torch.device, channels_last: bool) ->
 @torch.no_grad()
 def predict_cached(model: nn.Module, folder: str | Path, cfg: PredictConfig, *, codec: Any = None) -> list[dict]:
     """The rows predict_samples gives for ``model`` (an inference model: fused, eval) on the cached frames of
-    ``folder``: the cached raw 2D outputs, plus the model's depth head on the cached stems when it has one."""
+    ``folder``: the cached raw 2D outputs, plus the model's depth head on the cached stems at the kept
+    detections when it has one (models.predict.with_depth, as predict_samples runs it)."""
     folder = Path(folder)
     frames = json.loads((folder / "frames.json").read_text(encoding="utf-8"))
     raw_all = np.load(folder / "raw.npy", mmap_mode="r")
@@ -161,13 +159,11 @@ def predict_cached(model: nn.Module, folder: str | Path, cfg: PredictConfig, *, 
     step, n, rows = int(frames["batch"]), len(frames["keys"]), []
     for start in range(0, n, step):
         sl = slice(start, min(start + step, n))
-        depth = None
+        raw = _as_head_output(torch.from_numpy(np.array(raw_all[sl])))
+        dets = postprocess(raw, anchors, model.config.num_classes, cfg)
         if has_depth:
-            s = _to([torch.from_numpy(np.array(m[sl])) for m in stems], device, nhwc)
-            depth = _depth_channels_first(model.head, s)
-        raw = _as_head_output(torch.from_numpy(np.array(raw_all[sl])), depth)
-        info = {k: frames[k][sl] for k in ("keys", "ratios", "offsets", "frame_whs")}
-        rows.extend(rows_of_batch(raw, info, cfg, model.config.num_classes, anchors, codec))
+            dets = with_depth(dets, model.head, _to([torch.from_numpy(np.array(m[sl])) for m in stems], device, nhwc))
+        rows.extend(rows_of_batch(dets, {k: frames[k][sl] for k in ("keys", "ratios", "offsets", "frame_whs")}, codec))
     return rows
 
 

@@ -33,9 +33,10 @@ class YOLOX(nn.Module):
     def strides(self) -> tuple[int, ...]:
         return self.head.strides
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
-        """images [B, 3, S, S] (0-255 floats, S a multiple of 32) -> raw outputs [B, A, 5 + C + D]."""
-        return self.head(self.backbone(images))
+    def forward(self, images: torch.Tensor, with_depth: bool = True) -> torch.Tensor:
+        """images [B, 3, S, S] (0-255 floats, S a multiple of 32) -> raw outputs [B, A, 5 + C + D] (D = 0 when
+        not ``with_depth``)."""
+        return self.head(self.backbone(images), with_depth)
 
     def forward_levels(self, images: torch.Tensor) -> list[torch.Tensor]:
         return self.head.forward_levels(self.backbone(images))
