@@ -14,4 +14,13 @@ def test_every_way_of_the_forward_pass_agrees_with_the_plain_model(capsys):
     for r in result.values():
         assert r["images_per_s"] > 0 and r["max_abs_diff"] < 1e-3
     assert bench_inference.main(["--batch", "1", "--size", "64", "--rounds", "1"]) == 0
-    assert "what predict@ runs" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "what predict@ runs" in out and "depth at the kept (predict@)" in out
+
+
+def test_both_ways_of_predicting_give_the_kept_detections_the_same_depth():
+    result = bench_inference.measure_predict(bench_inference.trained_like(), batch=2, size=64, rounds=1,
+                                             detections=5)
+    assert list(result) == list(bench_inference.PREDICT_WAYS)
+    for r in result.values():
+        assert r["images_per_s"] > 0 and r["kept_per_frame"] == 5 and r["max_abs_diff"] < 1e-5
