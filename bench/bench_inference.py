@@ -3,9 +3,8 @@ repeated 5 x 5 pools) against the network as trained (NCHW, BN layers, SPP's par
 in one run: the ways alternate round by round on the same batch and weights, so load drift on a shared machine
 enters every ratio alike. Prints images/s, the ratio to the plain model and the largest output difference.
 
-Then predict's whole batch (forward, decode, class-aware NMS, the depth head) both ways: the depth head on every
-anchor's maps, or only at the detections NMS keeps (``YOLOXHead.depth_at``, what predict@ runs), with
-``--detections`` kept per frame (the weights are random, so every anchor passes a score threshold of 0).
+Then the depth head both ways: on every anchor's maps (the forward as trained), or only at the detections NMS keeps
+(``YOLOXHead.depth_at`` after a forward without it, what predict@ runs), ``--detections`` anchors per frame.
 
     python -m bench.bench_inference                 # batch 8 at 320 px, 6 rounds, a depth-head network
     python -m bench.bench_inference --batch 1 --size 640 --rounds 10
@@ -24,7 +23,7 @@ from torch import nn
 
 WAYS = ("as trained (NCHW, BN, parallel SPP pools)", "SPP as repeated 5x5 pools", "+ channels_last",
         "+ BN folded (what predict@ runs)")
-PREDICT_WAYS = ("depth head on the whole maps, then NMS", "NMS, then depth at the kept (predict@)")
+PREDICT_WAYS = ("depth head on the whole maps", "only at the kept detections (predict@)")
 
 
 def trained_like(depth_outputs: int = 8, seed: int = 0) -> nn.Module:
@@ -89,37 +88,37 @@ def measure(model: nn.Module, *, batch: int, size: int, rounds: int) -> dict[str
 @torch.no_grad()
 def measure_predict(model: nn.Module, *, batch: int, size: int, rounds: int,
                     detections: int) -> dict[str, dict[str, float]]:
-    """predict's work on one batch, fused and NHWC, both PREDICT_WAYS, alternating round by round; the largest
-    difference of the kept detections' raw depth outputs between the two."""
+    """The fused NHWC forward with its depth head on the whole maps, against the forward without it plus the head
+    at ``detections`` anchors per frame (drawn at random: decode and NMS, the same both ways, are left out),
+    alternating round by round; the largest difference of those anchors' raw depth outputs."""
     import copy
 
-    from models.decode import make_anchors
-    from models.predict import PredictConfig, captured_stems, inference_model, postprocess, with_depth
+    from models.predict import captured_stems, inference_model
 
     fused = inference_model(_set_spp_cascade(copy.deepcopy(model), True))
     x = (torch.rand(batch, 3, size, size, generator=torch.Generator().manual_seed(1)) * 255).contiguous(
         memory_format=torch.channels_last)
-    cfg = PredictConfig(input_size=size, conf_threshold=0.0, max_detections=detections)
-    anchors, classes = make_anchors((size, size), fused.strides), fused.config.num_classes
+    n_anchors = sum((size // s) ** 2 for s in fused.strides)
+    pick = torch.randperm(n_anchors, generator=torch.Generator().manual_seed(2))[:detections]
+    kept = torch.stack((torch.arange(batch).repeat_interleave(len(pick)), pick.repeat(batch)), 1)
 
     def whole_maps():
-        return postprocess(fused(x).float(), anchors, classes, cfg)
+        return fused(x)
 
     def kept_only():
         with captured_stems(fused) as stems:
-            raw = fused(x, with_depth=False).float()
-        return with_depth(postprocess(raw, anchors, classes, cfg), fused.head, stems)
+            fused(x, with_depth=False)
+        return fused.head.depth_at(stems, kept)
 
     ways = dict(zip(PREDICT_WAYS, (whole_maps, kept_only)))
-    dets = {name: fn() for name, fn in ways.items()}   # also the warm-up run of each
-    diff = max(float((a.depth_raw - b.depth_raw).abs().max()) for a, b in zip(*dets.values()))
+    full, at_kept = (fn() for fn in ways.values())   # also the warm-up run of each
+    diff = float((full[kept[:, 0], kept[:, 1], -at_kept.shape[1]:] - at_kept).abs().max())
     times: dict[str, list[float]] = {name: [] for name in ways}
     for _ in range(rounds):
         for name, fn in ways.items():
             times[name].append(_seconds(fn))
-    kept = sum(len(d.scores) for d in dets[PREDICT_WAYS[1]]) / batch
-    return {name: {"images_per_s": batch / statistics.median(t), "max_abs_diff": diff, "kept_per_frame": kept}
-            for name, t in times.items()}
+    return {name: {"images_per_s": batch / statistics.median(t), "max_abs_diff": diff,
+                   "kept_per_frame": float(len(pick))} for name, t in times.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,8 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     result = measure_predict(trained_like(), batch=args.batch, size=args.size, rounds=args.rounds,
                              detections=args.detections)
     base = result[PREDICT_WAYS[0]]["images_per_s"]
-    print(f"predict's batch (forward, decode, NMS, depth head), {result[PREDICT_WAYS[1]]['kept_per_frame']:.0f} "
-          f"detections kept per frame")
+    print(f"the forward's depth head, {result[PREDICT_WAYS[1]]['kept_per_frame']:.0f} detections kept per frame")
     for name, r in result.items():
         print(f"  {name:44s} {r['images_per_s']:6.2f} images/s  {r['images_per_s'] / base:4.2f}x  "
               f"max |diff| {r['max_abs_diff']:.2e}")

@@ -15,7 +15,7 @@ def test_every_way_of_the_forward_pass_agrees_with_the_plain_model(capsys):
         assert r["images_per_s"] > 0 and r["max_abs_diff"] < 1e-3
     assert bench_inference.main(["--batch", "1", "--size", "64", "--rounds", "1"]) == 0
     out = capsys.readouterr().out
-    assert "what predict@ runs" in out and "depth at the kept (predict@)" in out
+    assert "what predict@ runs" in out and "only at the kept detections (predict@)" in out
 
 
 def test_both_ways_of_predicting_give_the_kept_detections_the_same_depth():
