@@ -127,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=320, help="square input side, a multiple of 32")
     parser.add_argument("--rounds", type=int, default=6, help="timed rounds of each way (median)")
     parser.add_argument("--detections", type=int, default=10,
-                        help="detections kept per frame in predict's batch (the default's test frames keep about 7)")
+                        help="anchors per frame the depth head runs at, as if NMS kept them (the default's test frames "
+                             "keep about 7)")
     args = parser.parse_args(argv)
     from models.device import set_cpu_threads
 
