@@ -154,8 +154,13 @@ def test_depth_at_the_kept_anchors_is_the_full_maps_depth(depthwise, channels_la
     n = full.shape[1]
     anchors = torch.stack(torch.meshgrid(torch.arange(2), torch.arange(n), indexing="ij"), -1).reshape(-1, 2)
     anchors = anchors[torch.randperm(len(anchors), generator=torch.Generator().manual_seed(1))]   # any order
+    layouts = []   # each block's input: in the stems' layout, as the full maps run
+    hook = fused.head.depth_convs[0].register_forward_pre_hook(lambda m, a: layouts.append(
+        a[0].is_contiguous(memory_format=torch.channels_last) and not a[0].is_contiguous()))
     with torch.no_grad():
         got = fused.head.depth_at(stems, anchors)
+    hook.remove()
+    assert layouts == [channels_last] * len(stems)
     expected = full[anchors[:, 0], anchors[:, 1], -3:]
     assert expected.abs().max() > 0.01
     assert torch.allclose(got, expected, rtol=1e-5, atol=1e-6)

@@ -106,8 +106,8 @@ class YOLOXHead(nn.Module):
         offsets = torch.arange(size, device=stem.device)
         rows, cols = y[:, None] + offsets, x[:, None] + offsets          # in the map padded by ``radius``
         padded = torch.nn.functional.pad(stem, (radius,) * 4)
-        weight = self.depth_pred.weight
-        layout = torch.channels_last if not weight.is_contiguous() and weight.is_contiguous(
+        # The windows in the stem's layout, as the full maps run (a 1x1 weight cannot tell NHWC from NCHW)
+        layout = torch.channels_last if not stem.is_contiguous() and stem.is_contiguous(
             memory_format=torch.channels_last) else torch.contiguous_format
         z = padded[image[:, None, None], :, rows[:, :, None], cols[:, None, :]]     # [N, size, size, C]
         z = z.permute(0, 3, 1, 2).contiguous(memory_format=layout)
