@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from itertools import combinations
 
 from pipeline.metrics.hierarchical import kendall_tau
+from pipeline.reporting.agreement import ranking_agreement
 from pipeline.reporting.claims import Verdict
 from pipeline.reporting.curves import Curve
 from pipeline.reporting.learning_curves import DEPTH_METRIC, DETECTOR_METRIC
@@ -103,7 +104,26 @@ def kendall_block(run: SeededResults, depth_variants: list[str], t: Targets = TA
     ok = None if worst is None else worst >= t.kendall_tau
     return lines + ["", f"- Kendall's tau of the {len(depth_variants)}-variant MALE ranking >= {t.kendall_tau:.1f} "
                         f"between every pair of seeds: {verdict(ok)}"
-                        + ("" if worst is None else f" (lowest {worst:.2f}, mean {statistics.fmean(known):.2f})")]
+                        + ("" if worst is None else f" (lowest {worst:.2f}, mean {statistics.fmean(known):.2f})")
+                    ] + _agreement_line([p for p in per_variant if all(v is not None and v > 0 for v in p)],
+                                        len(seeds), t)
+
+
+def _agreement_line(rows: list[list[float]], seeds: int, t: Targets) -> list[str]:
+    """What the variants' spread against the seeds' allows a pair of seeds to agree on (ranking_agreement)."""
+    if len(rows) < 2:
+        return []
+    a = ranking_agreement(rows, t.kendall_tau)
+    if a["rho"] != a["rho"]:
+        return []
+    need = ("the seeds' spread already allows it" if a["sd_factor"] >= 1 else
+            "no seed spread would: the variants' own sd is estimated at 0" if a["sd_factor"] == 0 else
+            f"a seed sd {a['sd_factor']:.2f}x this run's, about {a['trainings']} trainings averaged per ranked value")
+    return [f"- What this spread allows (log MALE of {len(rows)} variants x {seeds} seeds; "
+            f"`pipeline/reporting/agreement.py`): the variants' own sd {a['between_sd']:.3f} against the seeds' "
+            f"{a['within_sd']:.3f}, so two seeds' values correlate by rho = {a['rho']:.2f} and their expected tau is "
+            f"(2/pi) asin(rho) = {a['expected_tau']:.2f}; tau >= {t.kendall_tau:.1f} needs rho >= "
+            f"{a['rho_needed']:.2f}: {need}"]
 
 
 def _class_aps(run: SeededResults, detector: str) -> dict[str, list[float | None]]:
