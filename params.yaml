@@ -1,6 +1,6 @@
 # The embedded default profile: a synthetic AOT tree and every variant over 3 training seeds, sized for a 2-core CPU
-# machine (47.6 min measured from an empty data/ on a 2-core AMD EPYC whose reference train step runs 8.68 images/s;
-# README gives the breakdown). profiles/paper.yaml records the paper's protocol.
+# machine (37.9 min measured from an empty data/ on a 2-core AMD EPYC whose reference train step ran a median 7.62
+# images/s in the same sitting; README gives the breakdown). profiles/paper.yaml records the paper's protocol.
 
 # The profile applied to this file (written by `python -m pipeline.core.profiles`, e.g. paper); null: the embedded
 # default. REPORT.md names it.
