@@ -76,7 +76,9 @@ def _free_port() -> int:
 def _torchrun(cwd: Path, *launcher: str) -> subprocess.Popen:
     """``torchrun <launcher> -m stages.train <detector@0's arguments in dvc.yaml>`` in ``cwd``; stdout and stderr
     to ``cwd/run.log``."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    scratch = cwd / "tmp"   # torchrun's own temporary files (torchelastic_*, error files) stay in the test's folder
+    scratch.mkdir(exist_ok=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT), "TMPDIR": str(scratch)}
     log = open(cwd / "run.log", "ab")
     try:
         return subprocess.Popen([sys.executable, "-m", "torch.distributed.run", *launcher, "-m", "stages.train",
