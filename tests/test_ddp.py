@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import os
 import socket
+import tempfile
 import time
 from pathlib import Path
+from unittest import mock
 
 import pytest
 import torch
@@ -132,8 +134,11 @@ def _rank_main(rank: int, world_size: int, port: int, out: str, job: dict) -> No
 def _launch(tmp: Path, name: str, job: dict, world_size: int = 2) -> list[dict]:
     out = tmp / name
     out.mkdir()
-    mp.start_processes(_rank_main, args=(world_size, _free_port(), str(out), job), nprocs=world_size,
-                       start_method=START_METHOD, join=True)
+    # start_processes leaves a rank's error file (pytorch-errorfile-*.pickle) in the temp folder when the rank
+    # fails, as some of these tests make it do: keep them in the test's folder, not /tmp
+    with mock.patch.object(tempfile, "tempdir", str(out)):
+        mp.start_processes(_rank_main, args=(world_size, _free_port(), str(out), job), nprocs=world_size,
+                           start_method=START_METHOD, join=True)
     return [torch.load(out / f"rank{r}.pt") for r in range(world_size)]
 
 
