@@ -18,7 +18,7 @@ def test_ranking_agreement_recovers_a_known_truth_and_greiners_tau():
     (2/pi) asin(rho), is the mean sample tau of two seeds."""
     rng = np.random.default_rng(0)
     sb, sw, n_var, n_seeds = 0.10, 0.20, 15, 3
-    between, within, taus, expected = [], [], [], []
+    between, within, taus = [], [], []
     for _ in range(3000):
         x = np.exp(4.0 + rng.normal(0, sb, n_var)[:, None] + rng.normal(0, sw, (n_var, n_seeds)))
         a = ranking_agreement(x, 0.6)
