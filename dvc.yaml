@@ -9,25 +9,211 @@ plots:
       x: bin_m
       y: male_m
       title: MALE per 100 m bin (every variant)
-# deps: every project file a stage's module imports (directly, lazily inside functions, or through a package
-# __init__) is listed, as the file or a folder above it; params: every params.yaml section its code reads.
-# tests/test_dvc_deps.py checks both, so a change of e.g. pipeline/depthbins.py re-runs every stage it feeds.
+# deps: a stage's code is its module's fingerprint data/code/<module>.txt (stage code_deps: the files of its import
+# closure and their hashes, pipeline/core/code_deps.py), so an edit re-runs exactly the stages that run the edited
+# file; then the data it reads. params: every params.yaml section its code reads (tests/test_dvc_deps.py checks it).
 stages:
+  code_deps:                            # every stage module's files and their hashes (data/code/<module>.txt)
+    cmd: python -m stages.code_deps --out data/code
+    deps:                               # every project file: `python -m stages.code_deps --update-dvc-yaml` writes it
+      - models/__init__.py
+      - models/assign/__init__.py
+      - models/assign/simota.py
+      - models/build.py
+      - models/checkpoint.py
+      - models/cli.py
+      - models/data.py
+      - models/decode.py
+      - models/depth/__init__.py
+      - models/depth/classification.py
+      - models/depth/codec.py
+      - models/depth/distance_losses.py
+      - models/depth/encodings.py
+      - models/depth/ordinal.py
+      - models/device.py
+      - models/engine/__init__.py
+      - models/engine/distributed.py
+      - models/engine/dvclive_log.py
+      - models/engine/ema.py
+      - models/engine/feature_cache.py
+      - models/engine/frozen.py
+      - models/engine/identity.py
+      - models/engine/loader.py
+      - models/engine/loop.py
+      - models/engine/run_record.py
+      - models/engine/schedule.py
+      - models/engine/state.py
+      - models/engine/train_config.py
+      - models/engine/validation.py
+      - models/info.py
+      - models/network/__init__.py
+      - models/network/blocks.py
+      - models/network/darknet.py
+      - models/network/fuse.py
+      - models/network/head.py
+      - models/network/pafpn.py
+      - models/network/yolox.py
+      - models/nms.py
+      - models/predict.py
+      - models/predict_cli.py
+      - models/runtime.py
+      - models/train.py
+      - models/yolox_loss.py
+      - pipeline/__init__.py
+      - pipeline/aot/__init__.py
+      - pipeline/aot/batches.py
+      - pipeline/aot/classes.py
+      - pipeline/aot/encounters.py
+      - pipeline/aot/groundtruth.py
+      - pipeline/aot/layout.py
+      - pipeline/aot/stream.py
+      - pipeline/cli.py
+      - pipeline/core/__init__.py
+      - pipeline/core/code_deps.py
+      - pipeline/core/errors.py
+      - pipeline/core/hashing.py
+      - pipeline/core/params.py
+      - pipeline/core/profiles.py
+      - pipeline/core/variants.py
+      - pipeline/core/yaml_roundtrip.py
+      - pipeline/curation/__init__.py
+      - pipeline/curation/audit.py
+      - pipeline/curation/columnar.py
+      - pipeline/curation/decisions.py
+      - pipeline/curation/divergence.py
+      - pipeline/curation/downloaded.py
+      - pipeline/curation/ingest.py
+      - pipeline/curation/ranges.py
+      - pipeline/curation/rules.py
+      - pipeline/curation/schemas.py
+      - pipeline/curation/split.py
+      - pipeline/curation/splits_file.py
+      - pipeline/curation/subsample.py
+      - pipeline/curation/validate.py
+      - pipeline/depthbins.py
+      - pipeline/export/__init__.py
+      - pipeline/export/card.py
+      - pipeline/export/cli.py
+      - pipeline/export/coco.py
+      - pipeline/export/coco_results.py
+      - pipeline/export/croissant.py
+      - pipeline/export/exports.py
+      - pipeline/export/images.py
+      - pipeline/export/split_tables.py
+      - pipeline/export/yolo.py
+      - pipeline/interpolation.py
+      - pipeline/metrics/__init__.py
+      - pipeline/metrics/ap.py
+      - pipeline/metrics/bootstrap.py
+      - pipeline/metrics/by_class.py
+      - pipeline/metrics/cli.py
+      - pipeline/metrics/coco.py
+      - pipeline/metrics/detections.py
+      - pipeline/metrics/entropy.py
+      - pipeline/metrics/evaluate.py
+      - pipeline/metrics/evaluate_config.py
+      - pipeline/metrics/fitness.py
+      - pipeline/metrics/groundtruth.py
+      - pipeline/metrics/hierarchical.py
+      - pipeline/metrics/male.py
+      - pipeline/metrics/matching.py
+      - pipeline/metrics/plots.py
+      - pipeline/metrics/predicted.py
+      - pipeline/metrics/stage.py
+      - pipeline/predictions.py
+      - pipeline/reporting/__init__.py
+      - pipeline/reporting/acceptance.py
+      - pipeline/reporting/agreement.py
+      - pipeline/reporting/claims.py
+      - pipeline/reporting/claims.yaml
+      - pipeline/reporting/comparisons.py
+      - pipeline/reporting/datasheet.py
+      - pipeline/reporting/figures.py
+      - pipeline/reporting/inputs.py
+      - pipeline/reporting/learning_figure.py
+      - pipeline/reporting/over_seeds.py
+      - pipeline/reporting/paper_tables.py
+      - pipeline/reporting/per_range.py
+      - pipeline/reporting/render.py
+      - pipeline/reporting/report.py
+      - pipeline/reporting/result_blocks.py
+      - pipeline/reporting/runtime_table.py
+      - pipeline/reporting/sample_size.py
+      - pipeline/reporting/seed_variance.py
+      - pipeline/reporting/table.py
+      - pipeline/reporting/tables_config.py
+      - pipeline/reporting/training_curves.py
+      - pipeline/review/__init__.py
+      - pipeline/review/audit_cli.py
+      - pipeline/review/model_checks.py
+      - pipeline/review/page.css
+      - pipeline/review/page.html
+      - pipeline/review/page.js
+      - pipeline/review/page.py
+      - pipeline/review/physics.py
+      - pipeline/review/queue.py
+      - pipeline/review/suspects.py
+      - pipeline/shards/__init__.py
+      - pipeline/shards/manifest.py
+      - pipeline/shards/parquet.py
+      - pipeline/shards/quarantine.py
+      - pipeline/shards/reader.py
+      - pipeline/shards/records.py
+      - pipeline/shards/tarwriter.py
+      - pipeline/shards/writer.py
+      - pipeline/sources/__init__.py
+      - pipeline/sources/dispatch.py
+      - pipeline/sources/download_cli.py
+      - pipeline/sources/journal.py
+      - pipeline/sources/local.py
+      - pipeline/sources/manifest.py
+      - pipeline/sources/s3/__init__.py
+      - pipeline/sources/s3/client.py
+      - pipeline/sources/s3/plan.py
+      - pipeline/sources/s3/source.py
+      - pipeline/sources/s3/transfer.py
+      - pipeline/sources/selection.py
+      - pipeline/sources/synthetic/__init__.py
+      - pipeline/sources/synthetic/backdrop.py
+      - pipeline/sources/synthetic/boxes.py
+      - pipeline/sources/synthetic/camera.py
+      - pipeline/sources/synthetic/cli.py
+      - pipeline/sources/synthetic/frames.py
+      - pipeline/sources/synthetic/generate.py
+      - pipeline/sources/synthetic/labels.py
+      - pipeline/sources/synthetic/raster.py
+      - pipeline/sources/synthetic/render.py
+      - pipeline/sources/synthetic/scene.py
+      - pipeline/sources/synthetic/shapes.py
+      - pipeline/sources/synthetic/trajectory.py
+      - pipeline/sources/verify.py
+      - requirements.lock
+      - stages/__init__.py
+      - stages/code_deps.py
+      - stages/common.py
+      - stages/detector.py
+      - stages/download.py
+      - stages/evaluate.py
+      - stages/export.py
+      - stages/features.py
+      - stages/fix_labels.py
+      - stages/histograms.py
+      - stages/ingest.py
+      - stages/review.py
+      - stages/runtime.py
+      - stages/shard.py
+      - stages/split.py
+      - stages/subsample.py
+      - stages/suspects.py
+      - stages/tables.py
+      - stages/train.py
+    outs:
+      - data/code:
+          cache: false
   download:
     cmd: python -m stages.download
     deps:
-      - stages/download.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/sources
-      - pipeline/aot
-      - pipeline/curation/__init__.py
-      - pipeline/curation/columnar.py   # the selection reads the ground truth's batches as columns, as ingest does
-      - pipeline/curation/downloaded.py
-      - pipeline/curation/schemas.py
-      - pipeline/curation/validate.py
+      - data/code/download.txt
     params:
       - download
     outs:
@@ -37,21 +223,7 @@ stages:
       python -m stages.ingest --manifest data/raw/manifest.parquet --out data/interim
       --metrics-out data/interim/ingest_metrics.json
     deps:
-      - stages/ingest.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/sources/__init__.py
-      - pipeline/sources/manifest.py
-      - pipeline/curation/__init__.py
-      - pipeline/aot
-      - pipeline/curation/ingest.py
-      - pipeline/curation/validate.py
-      - pipeline/curation/columnar.py
-      - pipeline/curation/downloaded.py
-      - pipeline/curation/schemas.py
-      - pipeline/curation/ranges.py
+      - data/code/ingest.txt
       - data/raw/manifest.parquet   # stands for the ground truth and valid-encounters files
     params:
       - ingest
@@ -68,17 +240,7 @@ stages:
       --ranges data/interim/ranges.parquet --objects-out data/interim/objects_fixed.parquet
       --fixes-out data/curated/label_fixes.parquet --metrics-out data/curated/fix_labels_metrics.json
     deps:
-      - stages/fix_labels.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/curation/__init__.py
-      - pipeline/curation/rules.py
-      - pipeline/curation/decisions.py
-      - pipeline/curation/ranges.py    # reads the full range tracks (keys as codes)
-      - pipeline/curation/schemas.py
-      - pipeline/aot   # decisions check parts, flight ids and classes
+      - data/code/fix_labels.txt
       - data/interim/frames.parquet
       - data/interim/objects.parquet
       - data/interim/ranges.parquet
@@ -96,14 +258,7 @@ stages:
       --frames-out data/curated/frames.parquet --objects-out data/curated/objects.parquet
       --metrics-out data/curated/subsample_metrics.json
     deps:
-      - stages/subsample.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/curation/__init__.py
-      - pipeline/curation/subsample.py
-      - pipeline/curation/schemas.py
+      - data/code/subsample.txt
       - data/interim/frames.parquet
       - data/interim/objects_fixed.parquet
     params:
@@ -118,18 +273,7 @@ stages:
       python -m stages.split --frames data/curated/frames.parquet --objects data/curated/objects.parquet
       --splits-out data/curated/splits.csv --metrics-out data/curated/split_metrics.json
     deps:
-      - stages/split.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/curation/splits_file.py
-      - pipeline/curation/__init__.py
-      - pipeline/curation/schemas.py
-      - pipeline/aot
-      - pipeline/curation/split.py
-      - pipeline/curation/divergence.py
-      - pipeline/depthbins.py
+      - data/code/split.txt
       - data/curated/frames.parquet
       - data/curated/objects.parquet
     params:
@@ -144,19 +288,7 @@ stages:
       python -m stages.shard --curated data/curated --manifest data/raw/manifest.parquet --out data/shards
       --metrics-out results/metrics/shard.json
     deps:
-      - stages/shard.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/aot
-      - pipeline/shards
-      - pipeline/export/__init__.py
-      - pipeline/export/croissant.py   # data/shards/croissant.json
-      - pipeline/export/card.py        # data/shards/README.md
-      - pipeline/curation/__init__.py
-      - pipeline/curation/rules.py     # the label rules, listed as provenance
-      - pipeline/curation/schemas.py
+      - data/code/shard.txt
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/splits.csv
@@ -179,25 +311,7 @@ stages:
       --splits data/curated/splits.csv --fixes data/curated/label_fixes.parquet --predictions results/predictions
       --queue-out results/review/suspects.parquet --page-out results/review/suspects.md
     deps:
-      - stages/suspects.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/curation/splits_file.py
-      - pipeline/aot
-      - pipeline/curation/__init__.py
-      - pipeline/curation/schemas.py
-      - pipeline/review/__init__.py
-      - pipeline/review/physics.py
-      - pipeline/review/model_checks.py
-      - pipeline/review/suspects.py
-      - pipeline/review/queue.py          # the queue's schema
-      - pipeline/predictions.py
-      - pipeline/metrics                  # matching.py (IoU); the package __init__ imports the rest
-      - pipeline/shards                   # ... and what pipeline/metrics imports
-      - pipeline/depthbins.py
-      - pipeline/interpolation.py
+      - data/code/suspects.txt
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/splits.csv
@@ -218,22 +332,7 @@ stages:
       --objects data/interim/objects_fixed.parquet --frames data/interim/frames.parquet
       --manifest data/raw/manifest.parquet --out results/review/page
     deps:
-      - stages/review.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/aot
-      - pipeline/curation/__init__.py
-      - pipeline/curation/audit.py        # the crops (_crop)
-      - pipeline/curation/rules.py
-      - pipeline/curation/schemas.py
-      - pipeline/review/__init__.py
-      - pipeline/review/page.py
-      - pipeline/review/queue.py          # reads the suspects queue
-      - pipeline/review/page.html         # the template, its CSS and script (inlined into index.html)
-      - pipeline/review/page.css
-      - pipeline/review/page.js
+      - data/code/review.txt
       - data/curated/label_fixes.parquet
       - ${fix_labels.decisions}           # a decision's own line is shown beside its audit rows
       - results/review/suspects.parquet
@@ -250,17 +349,7 @@ stages:
       python -m stages.histograms --shards data/shards --curated data/curated
       --raw-manifest data/raw/manifest.parquet --figures-out results/figures --datasheet-out results/datasheet.md
     deps:
-      - stages/histograms.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/shards          # reads the shards' objects
-      - pipeline/aot
-      - pipeline/reporting
-      - pipeline/depthbins.py
-      - pipeline/curation/__init__.py
-      - pipeline/curation/divergence.py
+      - data/code/histograms.txt
       - data/curated/objects.parquet      # placeholder boxes per distance bin
       - data/shards/train/manifest.json   # the manifests change whenever a shard does
       - data/shards/val/manifest.json
@@ -285,20 +374,7 @@ stages:
       python -m stages.export --curated data/curated --shards data/shards --manifest data/raw/manifest.parquet
       --out data/exports
     deps:
-      - stages/export.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/curation/splits_file.py
-      - pipeline/export
-      - pipeline/aot
-      - pipeline/curation/__init__.py
-      - pipeline/curation/schemas.py
-      - pipeline/metrics                  # groundtruth.py reads splits.csv (the package __init__ imports the rest)
-      - pipeline/shards                   # manifest.py: the quarantined frames
-      - pipeline/depthbins.py             # ... and what those two packages import
-      - pipeline/interpolation.py
+      - data/code/export.txt
       - data/curated/frames.parquet
       - data/curated/objects.parquet
       - data/curated/label_fixes.parquet
@@ -315,37 +391,10 @@ stages:
     foreach: ${seeds}
     do:
       cmd: >-
-        ${train.launcher} -m stages.train --variant 2d_only --seed ${item} --shards data/shards/train
-        --curated data/curated --checkpoints results/checkpoints/2d_only/seed${item}
-        --curves results/curves/2d_only/seed${item}
+        ${train.launcher} -m stages.detector --seed ${item} --shards data/shards/train --curated data/curated
+        --checkpoints results/checkpoints/2d_only --curves results/curves/2d_only
       deps:
-        - stages/train.py
-        - stages/predict.py                 # predict's settings (shared with train@ and features@)
-        - models
-        - stages/__init__.py
-        - stages/common.py
-        - pipeline/__init__.py
-        - pipeline/core
-        - pipeline/curation/__init__.py
-        - pipeline/curation/splits_file.py
-        - pipeline/shards          # decodes the training images
-        - pipeline/aot
-        - pipeline/depthbins.py    # bin targets and decoding
-        - pipeline/metrics/__init__.py      # validation after epochs (models/engine/validation.py): the
-        - pipeline/metrics/evaluate.py      # evaluation modules it imports, by file, so that a change of the
-        - pipeline/metrics/ap.py            # report-only modules (stage.py, the CLI) re-runs no training
-        - pipeline/metrics/bootstrap.py
-        - pipeline/metrics/hierarchical.py
-        - pipeline/metrics/coco.py
-        - pipeline/metrics/detections.py
-        - pipeline/metrics/entropy.py
-        - pipeline/metrics/fitness.py
-        - pipeline/metrics/groundtruth.py
-        - pipeline/metrics/predicted.py
-        - pipeline/metrics/male.py
-        - pipeline/metrics/matching.py
-        - pipeline/predictions.py
-        - pipeline/interpolation.py
+        - data/code/detector.txt
         - data/shards/train/manifest.json   # stands for the train shards
         - data/shards/val/manifest.json     # train.val_split's shards (the curves' val metrics)
         - data/curated/frames.parquet       # ... and their labels
@@ -373,21 +422,7 @@ stages:
         python -m stages.features --seed ${item} --checkpoints results/checkpoints/2d_only/seed${item}
         --shards data/shards --out data/features/seed${item} --predictions-out results/predictions/2d_only/seed${item}
       deps:
-        - stages/features.py
-        - stages/predict.py
-        - models
-        - stages/__init__.py
-        - stages/common.py
-        - pipeline/__init__.py
-        - pipeline/core
-        - pipeline/curation/__init__.py
-        - pipeline/curation/splits_file.py
-        - pipeline/metrics                  # the cached validation (models/engine/frozen.py)
-        - pipeline/shards
-        - pipeline/aot
-        - pipeline/depthbins.py
-        - pipeline/predictions.py
-        - pipeline/interpolation.py
+        - data/code/features.txt
         - results/checkpoints/2d_only/seed${item}
         - data/shards/train/manifest.json
         - data/shards/val/manifest.json
@@ -401,90 +436,60 @@ stages:
         - data/features/seed${item}:        # stem features + SimOTA assignments: regenerated, never cached
             cache: false
         - results/predictions/2d_only/seed${item}
-  train:                                # each depth variant x seed: its head from the cache (or, jointly trained
-    matrix:                             # in profiles/paper.yaml, the whole network), then its test predictions
-      variant: ${depth_variants}
-      seed: ${seeds}
-    cmd: >-
-      ${train.launcher} -m stages.train --variant ${item.variant} --seed ${item.seed} --shards data/shards/train
-      --curated data/curated --checkpoints results/checkpoints/${item.variant}/seed${item.seed}
-      --curves results/curves/${item.variant}/seed${item.seed} --features data/features/seed${item.seed}
-      --predictions-out results/predictions/${item.variant}/seed${item.seed}
-    deps:
-      - stages/train.py
-      - stages/predict.py
-      - models
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/__init__.py
-      - pipeline/core
-      - pipeline/curation/__init__.py
-      - pipeline/curation/splits_file.py
-      - pipeline/shards
-      - pipeline/aot
-      - pipeline/depthbins.py
-      - pipeline/metrics                    # validation after epochs (models/engine/validation.py)
-      - pipeline/predictions.py
-      - pipeline/interpolation.py
-      - data/features/seed${item.seed}
-      - results/checkpoints/2d_only/seed${item.seed}   # the init (and the frozen detector) of this seed
-      - data/shards/train/manifest.json
-      - data/shards/val/manifest.json
-      - data/shards/test/manifest.json
-      - data/curated/frames.parquet
-      - data/curated/objects.parquet
-      - data/curated/splits.csv
-    params:
-      - train
-      - predict
-      - variants.${item.variant}
-      - depth_variants
-    outs:
-      - results/checkpoints/${item.variant}/seed${item.seed}:
-          persist: true
-      - results/predictions/${item.variant}/seed${item.seed}
-    metrics:
-      - results/curves/${item.variant}/seed${item.seed}/metrics.json:
-          cache: false
-    plots:
-      - results/curves/${item.variant}/seed${item.seed}/plots/metrics:
-          cache: false
-          x: step
-  runtime:
-    foreach: ${runtime.models}          # the paper's representative rows of table 02
-    do:
+  train:                                # each depth variant over every seed: its head from the seed's cache (or,
+    foreach: ${depth_variants}          # in profiles/paper.yaml, the whole network), then its test predictions; a
+    do:                                 # seed whose record shows the same inputs is kept (inputs.json)
       cmd: >-
-        python -m stages.runtime --variant ${item.variant} --interpolation ${item.interpolation} --name ${key}
-        --shards data/shards/test --checkpoints results/checkpoints/${item.variant}/seed${runtime.seed}
-        --out results/runtime/${key}.json
+        ${train.launcher} -m stages.train --variant ${item} --shards data/shards/train --curated data/curated
+        --checkpoints results/checkpoints/${item} --curves results/curves/${item} --features data/features
+        --predictions-out results/predictions/${item}
       deps:
-        - stages/runtime.py
-        - models
-        - pipeline/core
-        - pipeline/interpolation.py
-        - stages/__init__.py
-        - stages/common.py
-        - pipeline/__init__.py
-        - pipeline/shards          # reads the test frame it times
-        - pipeline/aot
-        - pipeline/depthbins.py    # bin targets and decoding
-        - pipeline/predictions.py
-        - results/checkpoints/${item.variant}/seed${runtime.seed}
+        - data/code/train.txt
+        - data/features                     # every seed's cache (features@<seed>)
+        - results/checkpoints/2d_only       # every seed's detector: the init
+        - data/shards/train/manifest.json
+        - data/shards/val/manifest.json
         - data/shards/test/manifest.json
+        - data/curated/frames.parquet
+        - data/curated/objects.parquet
+        - data/curated/splits.csv
       params:
-        - train.input_size
-        - train.resize
+        - train
         - predict
-        - runtime.runs
-        - runtime.warmup
-        - runtime.seed
-        - variants.${item.variant}          # the variant timed (its depth head and codec)
+        - variants.${item}
         - depth_variants
-        - runtime.device
-        - runtime.precision
-      outs:
-        - results/runtime/${key}.json:
+        - seeds
+      outs:                                 # seed<S>/ each; persist: the stage keeps a seed whose record is current
+        - results/checkpoints/${item}:
+            persist: true
+        - results/predictions/${item}:
+            persist: true
+        - results/curves/${item}:           # dvclive's per seed (results/learning_curves plots them over seeds)
             cache: false
+            persist: true
+  runtime:                              # table 02: every row of runtime.models timed in one process, round by round
+    cmd: >-
+      python -m stages.runtime --shards data/shards/test --checkpoints results/checkpoints --out results/runtime
+      --tables-out results/runtime_table --report-out results/RUNTIME.md
+    deps:
+      - data/code/runtime.txt
+      - results/checkpoints             # the rows' variants at seed runtime.seed
+      - data/shards/test/manifest.json
+    params:
+      - runtime
+      - train.input_size
+      - train.resize
+      - predict
+      - variants                        # the rows' variants (their depth heads and codecs; the 2D-only rule)
+      - depth_variants
+      - tables.sinfit_runtime           # checked against the rows
+    outs:
+      - results/runtime:                # <row>.json: measured, so never cached
+          cache: false
+      - results/runtime_table:          # 02_performance.{tex,md,csv}
+          cache: false
+      - results/RUNTIME.md:
+          cache: false
   evaluate:                             # each variant on the test split, every seed of params seeds in one process
     foreach: ${variants}
     do:
@@ -492,25 +497,8 @@ stages:
         python -m stages.evaluate --variant ${key} --curated data/curated --predictions results/predictions
         --shards data/shards --metrics-out results/metrics --plots-out results/plots --bootstrap-out results/bootstrap
       deps:
-        - stages/evaluate.py
-        - pipeline/metrics
-        - pipeline/plot_templates
-        - pipeline/interpolation.py
-        - pipeline/depthbins.py
-        - pipeline/predictions.py
-        - pipeline/__init__.py
-        - stages/__init__.py
-        - stages/common.py
-        - pipeline/core
-        - pipeline/curation/splits_file.py
-        - pipeline/aot
-        - pipeline/shards                  # manifest.py (the package __init__ imports the rest)
-        - pipeline/export/__init__.py      # COCO results JSON as predictions (a detector's results.json)
-        - pipeline/export/coco_results.py
-        - pipeline/export/split_tables.py  # ... its image and category ids
-        - pipeline/curation/__init__.py
-        - pipeline/curation/schemas.py
-        - results/predictions/${key}       # seed<S>/ of every seed: the outs of train@<variant>-<S> (features@<S>)
+        - data/code/evaluate.txt
+        - results/predictions/${key}       # seed<S>/ of every seed: train@<variant>'s (features@<S>'s for 2d_only)
         - data/curated/frames.parquet
         - data/curated/objects.parquet
         - data/curated/splits.csv
@@ -527,33 +515,6 @@ stages:
             cache: false                    # heat map, depth error and confusion (CSV, PNG)
         - results/bootstrap/${key}:         # seed<S>.json: every flight resample's values (paired)
             cache: false
-  runtime_table:                        # table 02 and results/RUNTIME.md: measured, so kept out of tables' outputs
-    cmd: >-
-      python -m stages.runtime_table --runtime results/runtime --tables-out results/runtime_table
-      --report-out results/RUNTIME.md
-    deps:
-      - stages/runtime_table.py
-      - pipeline/reporting
-      - pipeline/__init__.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/core
-      - pipeline/depthbins.py
-      - pipeline/interpolation.py
-      - pipeline/metrics                 # the claims' paired differences (pipeline/reporting/seeded.py)
-      - pipeline/aot
-      - pipeline/curation/__init__.py
-      - pipeline/curation/splits_file.py
-      - results/runtime                  # results/runtime/<row>.json of every runtime@<row>
-    params:
-      - runtime.models              # table 02's rows (name -> variant, interpolation)
-      - variants                    # the rows' 2D-only rule
-      - tables.sinfit_runtime       # checked against the rows
-    outs:
-      - results/runtime_table:          # 02_performance.{tex,md,csv}
-          cache: false
-      - results/RUNTIME.md:
-          cache: false
   tables:
     cmd: >-
       python -m stages.tables --metrics results/metrics --bootstrap results/bootstrap
@@ -561,18 +522,7 @@ stages:
       --tables-out results/tables --per-range-out results/per_range --curves-out results/learning_curves
       --report-out results/REPORT.md
     deps:
-      - stages/tables.py
-      - pipeline/reporting
-      - pipeline/__init__.py
-      - stages/__init__.py
-      - stages/common.py
-      - pipeline/core
-      - pipeline/curation/__init__.py
-      - pipeline/curation/splits_file.py
-      - pipeline/depthbins.py
-      - pipeline/interpolation.py
-      - pipeline/metrics                 # the bootstrap's interval rule (pipeline/reporting/comparisons.py)
-      - pipeline/aot
+      - data/code/tables.txt
       - results/metrics
       - results/bootstrap
       - results/curves                  # the training curves' section of REPORT.md

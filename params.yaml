@@ -208,10 +208,13 @@ predict:
                              # each variant are in its training curves (train.val_split); add val to evaluate on val
   device: auto               # auto | cpu | cuda | cuda:N (fp32 everywhere: evaluation does not depend on it)
 
-# runtime@<name> (models/runtime.py): batch 1, median after warm-up (CUDA events on a GPU).
+# runtime (models/runtime.py): table 02's rows timed at batch 1 in one process, round by round: in each round every
+# row makes `runs` timed calls in turn (the order rotating), and a row's figure is the median of its round medians,
+# their range its spread (CUDA events on a GPU).
 runtime:
-  runs: 30
-  warmup: 5
+  runs: 10                   # timed calls of each row per round
+  rounds: 9                  # rounds
+  warmup: 5                  # untimed calls of each row first
   seed: 0                    # whose checkpoints are timed (a seed changes the weights, not the network's speed)
   device: auto               # auto | cpu | cuda | cuda:N
   precision: auto            # auto (fp16 on CUDA, fp32 on the CPU) | fp32 | fp16

@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from models.device import set_cpu_threads
-    from models.engine.features import EvalSpec, build_features
+    from models.engine.feature_cache import EvalSpec, build_features
     from models.predict import PredictConfig, load_for_inference, predict_split
     from models.train import predict_from_features, train_config, train_from_features, train_variant
     from pipeline.core.variants import Variant
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = train_config(variant, 0)
         pcfg = PredictConfig(input_size=args.size, device="cpu")
         codec = None
-        from models.variants import build_codec
+        from models.build import build_codec
 
         codec = build_codec(variant)
 

@@ -74,8 +74,8 @@ def train_throughput(samples, *, device: str, size: int, per_gpu: int, steps: in
                      out_dir: Path) -> dict[str, Any]:
     """The project's training loop, fp16: images/s over the whole run (data loading, EMA, checkpoints included)."""
     from models.data import list_source
-    from models.engine.config import TrainConfig
-    from models.engine.loop import FitOptions, fit
+    from models.engine.train_config import TrainConfig
+    from models.engine.loop import FitOptions, ShardSteps, fit
     from models.network.yolox import build_yolox
 
     epochs = max(1, math.ceil(steps * per_gpu / len(samples)))
@@ -88,7 +88,7 @@ def train_throughput(samples, *, device: str, size: int, per_gpu: int, steps: in
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats()
     t0 = time.perf_counter()
-    summary = fit(model, list_source(samples, 0), cfg, out_dir, FitOptions(progress=False, resume=False))
+    summary = fit(model, ShardSteps(list_source(samples, 0)), cfg, out_dir, FitOptions(progress=False, resume=False))
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     seconds = time.perf_counter() - t0
@@ -105,7 +105,7 @@ def bare_step_speed(samples, *, device: str, size: int, batch: int, precision: s
     from models.data import collate, prepare
     from models.decode import make_anchors
     from models.device import Precision, images_to_device, resolve_device
-    from models.losses import yolox_loss
+    from models.yolox_loss import yolox_loss
     from models.network.yolox import build_yolox
 
     dev = resolve_device(device)
@@ -145,7 +145,7 @@ def table02_rows(*, device: str, size: int, runs: int, image: np.ndarray | None)
     """Table 02's rows (params.yaml runtime.models) at ``size`` px, batch 1, FP16 on CUDA."""
     from models.predict import PredictConfig
     from models.runtime import benchmark
-    from models.variants import build_codec, build_model
+    from models.build import build_codec, build_model
     from pipeline.core.variants import load_variants
     from pipeline.core.params import load_params
 

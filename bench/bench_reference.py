@@ -8,7 +8,7 @@ parameters).
 
 Measured, in images/s:
 1. the reference's bare train step: its YOLOX in training mode (forward + its own loss) + backward + SGD step;
-2. our bare train step: models.network.yolox + models.losses.yolox_loss + backward + SGD step;
+2. our bare train step: models.network.yolox + models.yolox_loss.yolox_loss + backward + SGD step;
    1 and 2 on the same random batch, alternating step by step (the machine's load drifts alike for both), half of
    the steps before the loop run and half after it; with ``--channels-last`` also ours in NHWC (train.channels_last),
    taking its turn in the same rounds;
@@ -165,7 +165,7 @@ def our_step(model: torch.nn.Module, images: torch.Tensor, labels: list[torch.Te
     """Our train step as models.engine.loop.fit does it, without the loop: forward, yolox_loss, backward, step;
     ``channels_last``: the model and the batch in NHWC, as train.channels_last makes them."""
     from models.decode import make_anchors
-    from models.losses import yolox_loss
+    from models.yolox_loss import yolox_loss
 
     if channels_last:
         model.to(memory_format=torch.channels_last)
@@ -211,7 +211,7 @@ def loop_samples(tmp: Path, steps: int, batch: int) -> list:
 # where the loop's time goes: (label, file suffix, function name), cumulative seconds of each in the profile
 PROFILE_PARTS = [
     ("forward (network)", "models/network/yolox.py", "forward"),
-    ("loss (yolox_loss)", "models/losses.py", "yolox_loss"),
+    ("loss (yolox_loss)", "models/yolox_loss.py", "yolox_loss"),
     ("backward + SGD step", "models/device.py", "backward_and_step"),
     ("data prep (read, decode, letterbox, augment, collate)", "models/engine/loader.py", "__iter__"),
     ("EMA update", "models/engine/ema.py", "update"),

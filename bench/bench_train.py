@@ -25,8 +25,8 @@ def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_
     """Images/s of the whole loop over ``steps`` steps (augmented epochs, as train@2d_only's first ones);
     ``channels_last``: train.channels_last (the network and its inputs in NHWC)."""
     from models.data import list_source
-    from models.engine.config import TrainConfig
-    from models.engine.loop import FitOptions, fit
+    from models.engine.train_config import TrainConfig
+    from models.engine.loop import FitOptions, ShardSteps, fit
     from models.network.yolox import build_yolox
 
     n = steps * batch
@@ -35,7 +35,7 @@ def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_
     torch.manual_seed(0)
     model = build_yolox()
     t0 = time.perf_counter()
-    fit(model, list_source(samples[:n // 2], 0), cfg, out_dir, FitOptions(progress=False, resume=False))
+    fit(model, ShardSteps(list_source(samples[:n // 2], 0)), cfg, out_dir, FitOptions(progress=False, resume=False))
     return n / (time.perf_counter() - t0)
 
 

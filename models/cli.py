@@ -13,6 +13,7 @@ import sys
 # The model commands of ``aotdepth`` (name -> module, as pipeline.cli.COMMANDS).
 MODEL_COMMANDS = {
     "model-info": "models.cli",
+    "predict": "models.predict_cli",
 }
 
 HELP = "print a model variant's parameter count and GFLOPs (torch FLOP counter, multiply-add = 2 FLOPs)"

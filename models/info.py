@@ -28,7 +28,7 @@ def count_gflops(model: torch.nn.Module, input_size: int) -> float:
 
 def model_info(variant, input_size: int | None = None) -> dict[str, Any]:
     """Parameters and GFLOPs of a registry variant (input size: the variant's train.input_size by default)."""
-    from models.variants import build_codec, build_model
+    from models.build import build_codec, build_model
 
     codec = build_codec(variant)
     model = build_model(variant, codec)

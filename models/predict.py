@@ -188,3 +188,35 @@ def predict_split(model: torch.nn.Module, shard_dir: str | Path, out_path: str |
                                 progress=progress))
     write_predictions(out_path, to_table(rows))
     return len(rows)
+
+
+def predict_settings(params_path: str | Path, variant) -> tuple[PredictConfig, list[str]]:
+    """(PredictConfig, splits) of params ``predict`` for ``variant`` (its train input size and resize)."""
+    from pipeline.core.params import load_params
+
+    params = load_params(params_path).get("predict") or {}
+    cfg = PredictConfig.from_params(params, variant.train, file=str(params_path))
+    splits = params.get("splits", ["test"])
+    if not isinstance(splits, list) or not all(isinstance(s, str) for s in splits):
+        raise ValueError(f"{params_path}: predict.splits: expected a list of split names, got {splits!r}")
+    return cfg, splits
+
+
+def predict_checkpoint(variant, checkpoint: str | Path, shards: str | Path, out: str | Path, cfg: PredictConfig,
+                       splits: list[str], where: str) -> dict[str, int]:
+    """``checkpoint`` over ``shards/<split>`` for each split into ``out/<split>.parquet``; returns the row counts."""
+    from models.build import build_codec
+    from models.device import set_cpu_threads
+
+    set_cpu_threads()
+    checkpoint, shards, out = Path(checkpoint), Path(shards), Path(out)
+    if not checkpoint.exists():
+        raise ValueError(f"{checkpoint}: no checkpoint (train {variant.name} first)")
+    model = load_for_inference(checkpoint, cfg.device)
+    codec = build_codec(variant)
+    counts = {}
+    for split in splits:
+        path = out / f"{split}.parquet"
+        counts[split] = predict_split(model, shards / split, path, cfg, codec=codec)
+        print(f"{where}: {split}: {counts[split]} detections -> {path}")
+    return counts

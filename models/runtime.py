@@ -1,9 +1,14 @@
-"""Runtime benchmark of a variant (table 02_performance): inference = model forward only (as predict@ runs it: BN
-folded into the convs, channels_last), batch 1; post-processing
-= decode + NMS + depth decode. Median over repeated runs after warm-up; on CUDA each run is timed with CUDA events
-(the calls are asynchronous: wall time of the call would time the launch only), on the CPU with perf_counter.
-Writes the runtime JSON of docs/CONTRACTS.md with the machine it ran on (timings are measurements: they differ
-from run to run and from machine to machine)."""
+"""Runtime benchmark of table 02_performance's rows: inference = model forward only (as prediction runs it: BN
+folded into the convs, channels_last), batch 1; post-processing = decode + NMS + depth decode (+ the row's bin
+interpolation). On CUDA each call is timed with CUDA events (the calls are asynchronous: wall time of the call would
+time the launch only), on the CPU with perf_counter.
+
+Every row is timed in one process, round by round (``time_rows``): in each round every row runs ``runs`` timed
+calls in turn, the order rotating from round to round, and a row's figure is the median of its round medians, with
+their range as its spread. A drift of the machine (another job, a clock change) then falls on every row alike
+instead of on whichever row ran in its minutes, so two rows of the same network agree within the spread, and a
+difference between rows means something only beyond it. Writes the runtime JSON of docs/CONTRACTS.md with the
+machine it ran on (timings are measurements: they differ from run to run and from machine to machine)."""
 
 from __future__ import annotations
 
@@ -31,7 +36,8 @@ RUNTIME_PRECISIONS = ("auto", "fp32", "fp16")
 
 @dataclass(frozen=True)
 class RuntimeConfig:
-    runs: int = 30
+    runs: int = 10                # timed calls of each row per round
+    rounds: int = 9               # rounds, every row in each (its figure: the median of its round medians)
     warmup: int = 5
     device: str = "auto"          # auto | cpu | cuda | cuda:N
     precision: str = "auto"       # auto (fp16 on CUDA, fp32 on the CPU) | fp32 | fp16 (CUDA only)
@@ -42,21 +48,13 @@ class RuntimeConfig:
 
         # models and seed are dvc.yaml's: the rows and whose checkpoints (results/checkpoints/<v>/seed<seed>)
         cfg = config_from_section(cls, runtime, "runtime", file=file, extra=("models", "seed"))
-        if cfg.runs < 1 or cfg.warmup < 0:
-            raise ParamsError(f"{file}: runtime: runs must be >= 1 and warmup >= 0 (runs={cfg.runs}, "
-                              f"warmup={cfg.warmup})")
+        if cfg.runs < 1 or cfg.rounds < 1 or cfg.warmup < 0:
+            raise ParamsError(f"{file}: runtime: runs and rounds must be >= 1 and warmup >= 0 (runs={cfg.runs}, "
+                              f"rounds={cfg.rounds}, warmup={cfg.warmup})")
         if cfg.precision not in RUNTIME_PRECISIONS:
             raise ParamsError(f"{file}: runtime.precision: expected one of {RUNTIME_PRECISIONS}, "
                               f"got {cfg.precision!r}")
         return cfg
-
-
-def _median_ms(fn: Callable[[], Any], runs: int, warmup: int, timer: Timer) -> float:
-    for _ in range(warmup):
-        fn()
-    if timer.cuda:
-        torch.cuda.synchronize()
-    return statistics.median(timer.time_ms(fn) for _ in range(runs))
 
 
 def cpu_model() -> str:
@@ -90,14 +88,25 @@ def _precision(precision: str, dev: torch.device) -> str:
     return precision
 
 
-@torch.no_grad()
-def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, image: np.ndarray | None = None,
-              runs: int = 30, warmup: int = 5, device: str | None = None, precision: str = "auto",
-              interpolation: str | None = None) -> dict[str, Any]:
-    """Times one frame (``image``: a real frame makes NMS see realistic candidates; default a grey frame).
+@dataclass
+class TimedRow:
+    """One row of table 02 made ready to time: its fused model on the device, its input and what it counts."""
+    name: str
+    variant: str
+    interpolation: str
+    model: torch.nn.Module
+    x: torch.Tensor
+    post: Callable[[], Any]
+    info: dict[str, Any]
 
-    ``interpolation`` (a pipeline.interpolation name) adds the bin refinement to the post-processing time.
-    """
+
+@torch.no_grad()
+def prepare_row(name: str, variant: str, model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None,
+                image: np.ndarray | None = None, device: str | None = None, precision: str = "auto",
+                interpolation: str | None = None) -> TimedRow:
+    """``model`` (as trained: its parameters counted, then fused) on one frame (``image``: a real frame makes NMS see
+    realistic candidates; default a grey frame); ``interpolation`` (a pipeline.interpolation name) adds the bin
+    refinement to the post-processing."""
     from pipeline.interpolation import refine
 
     dev = resolve_device(device or "auto")
@@ -105,14 +114,12 @@ def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, 
     half = prec == "fp16"
     params = count_parameters(model)       # of the network as trained (BN layers included), as the paper counts
     gflops = count_gflops(model, cfg.input_size)
-    model = inference_model(model.to(dev))  # timed as predict@ runs it: BN folded, channels_last
+    model = inference_model(model.to(dev))  # timed as prediction runs it: BN folded, channels_last
     if half:
         model = model.half()
     frame = image if image is not None else np.full((cfg.input_size, cfg.input_size), 114, np.uint8)
     batch = collate([letterbox(frame, object_labels({}), cfg.input_size, resize=cfg.resize)], ["bench"])
     x = batch.images.to(dev, torch.float16 if half else torch.float32, memory_format=memory_format_of(model))
-    timer = Timer(dev)
-    inference_ms = _median_ms(lambda: model(x), runs, warmup, timer)
     raw = model(x)
     anchors = make_anchors((cfg.input_size, cfg.input_size), model.strides)
 
@@ -123,17 +130,55 @@ def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, 
             if interpolation not in (None, "none") and probs is not None:
                 refine(probs.numpy(), interpolation)
 
-    postprocess_ms = _median_ms(post, runs, warmup, timer)
-    return {
-        "parameters": params, "gflops": round(gflops, 4), "gflops_convention": CONVENTION.format(n=cfg.input_size),
-        "input_size": cfg.input_size, "device": device_name(dev), "precision": prec,
-        "machine": machine(dev), "threads": torch.get_num_threads(), "torch": torch.__version__,
-        "inference_ms": round(inference_ms, 3), "postprocess_ms": round(postprocess_ms, 3), "runs": runs,
-        "interpolation": interpolation or "none",
-    }
+    info = {"parameters": params, "gflops": round(gflops, 4), "gflops_convention": CONVENTION.format(n=cfg.input_size),
+            "input_size": cfg.input_size, "device": device_name(dev), "precision": prec, "machine": machine(dev),
+            "threads": torch.get_num_threads(), "torch": torch.__version__, "interpolation": interpolation or "none"}
+    return TimedRow(name, variant, interpolation or "none", model, x, post, info)
+
+
+@torch.no_grad()
+def time_rows(rows: list[TimedRow], *, runs: int = 10, rounds: int = 9, warmup: int = 5,
+              timer: Timer | None = None) -> dict[str, dict[str, Any]]:
+    """Every row's inference and post-processing milliseconds, round by round (the module docstring): name ->
+    the row's info plus ``inference_ms`` / ``postprocess_ms`` (medians of the round medians), their
+    ``*_spread`` ([lowest, highest] round median) and ``runs`` / ``rounds``. ``timer``: the device's (tests give
+    their own clock)."""
+    if not rows:
+        return {}
+    timer = timer or Timer(rows[0].x.device)
+    for row in rows:
+        for _ in range(warmup):
+            row.model(row.x)
+            row.post()
+    per_round: dict[str, dict[str, list[float]]] = {r.name: {"inference": [], "postprocess": []} for r in rows}
+    for k in range(rounds):
+        for row in rows[k % len(rows):] + rows[:k % len(rows)]:
+            row.model(row.x)          # one untimed call: the row's weights back in the caches after the others
+            if timer.cuda:
+                torch.cuda.synchronize()
+            per_round[row.name]["inference"].append(
+                statistics.median(timer.time_ms(lambda: row.model(row.x)) for _ in range(runs)))
+            per_round[row.name]["postprocess"].append(statistics.median(timer.time_ms(row.post) for _ in range(runs)))
+    out = {}
+    for row in rows:
+        result = dict(row.info)
+        for what, values in per_round[row.name].items():
+            result[f"{what}_ms"] = round(statistics.median(values), 3)
+            result[f"{what}_ms_spread"] = [round(min(values), 3), round(max(values), 3)]
+        out[row.name] = {**result, "runs": runs, "rounds": rounds}
+    return out
 
 
 def write_runtime(path: str | Path, result: dict[str, Any], *, name: str, variant: str) -> None:
     """``name``: table 02's row (params.yaml runtime.models); ``variant``: the trained variant it times."""
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps({"name": name, "variant": variant, **result}, indent=2, sort_keys=True) + "\n")
+
+
+def benchmark(model: torch.nn.Module, cfg: PredictConfig, *, codec: Any = None, image: np.ndarray | None = None,
+              runs: int = 30, warmup: int = 5, device: str | None = None, precision: str = "auto",
+              interpolation: str | None = None) -> dict[str, Any]:
+    """One model timed alone (``runs`` calls in one round): the GPU check's and the tests' entry."""
+    row = prepare_row("model", "model", model, cfg, codec=codec, image=image, device=device, precision=precision,
+                      interpolation=interpolation)
+    return time_rows([row], runs=runs, rounds=1, warmup=warmup)["model"]

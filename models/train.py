@@ -12,19 +12,21 @@ from __future__ import annotations
 import dataclasses
 import json
 import random
+import shutil
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import nn
 
-from models.checkpoint import init_from_checkpoint, load_coco_weights
+from models.checkpoint import CHECKPOINT_NAME, init_from_checkpoint, load_coco_weights
 from models.device import resolve_device, set_cpu_threads
-from models.engine.config import TrainConfig
 from models.engine.distributed import World, destroy_process_group, init_process_group, world_from_env
 from models.engine.identity import input_fingerprint
-from models.engine.loop import FitOptions, fit
+from models.engine.loop import FitOptions, ShardSteps, fit
+from models.engine.train_config import TrainConfig
 
 
 def initialise(model: nn.Module, init: str | None = None, coco_weights: str | None = None, *,
@@ -60,7 +62,7 @@ def init_depth_head(model: nn.Module, codec) -> None:
 def seeded_model(variant, seed: int, coco_weights: str | None = None, *, verbose: bool = True):
     """(codec, model, init report): the variant's network built under ``seed``, its init loaded, a fresh depth
     head started as ``init_depth_head`` says -- the same weights whichever way the run then trains."""
-    from models.variants import build_codec, build_model
+    from models.build import build_codec, build_model
 
     torch.manual_seed(seed)
     random.seed(seed)
@@ -91,7 +93,7 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
 
     ``curated``: the curated labels folder; with ``train.val_split`` set, the EMA weights are scored on that
     split's shards (beside ``train_shards``) after epochs (models.engine.validation). ``curves_dir``: the dvclive
-    training curves (models.engine.curves).
+    training curves (models.engine.dvclive_log).
 
     Under torchrun (RANK / WORLD_SIZE set) this is one rank of a DistributedDataParallel job: the process group is
     made here and torn down at the end; only rank 0 writes.
@@ -116,7 +118,7 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
                              inputs=input_fingerprint(variant, train_shards, coco_weights), init_report=init_report,
                              resume=resume, progress=progress, stop_after_epochs=stop_after_epochs, world=world,
                              validate=validate, curves_dir=curves_dir)
-        summary = fit(model, source, cfg, out_dir, options)
+        summary = fit(model, ShardSteps(source), cfg, out_dir, options)
         summary = {"variant": variant.name, "world_size": world.size, **summary}
         if world.is_main:
             Path(out_dir, "train_summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
@@ -133,8 +135,8 @@ def train_from_features(variant, features: str | Path, out_dir: str | Path, *, s
     init from the cache's own 2d_only checkpoint, the head seeded as ``train_variant`` seeds it; ``shards``: the
     folder of every split's shards (their manifests, the val ground truth). Writes last.pt (the full model) and
     train_summary.json."""
-    from models.engine.features import FeatureCacheError
-    from models.engine.frozen import FeatureCache, cached_validator, fit_cached
+    from models.engine.feature_cache import FeatureCache, FeatureCacheError
+    from models.engine.frozen import CachedSteps, cached_validator
     from pipeline.core.hashing import sha256_file
 
     cfg = train_config(variant, seed)
@@ -158,7 +160,8 @@ def train_from_features(variant, features: str | Path, out_dir: str | Path, *, s
     options = FitOptions(codec=codec, w_de=variant.w_de, inputs=inputs, init_report=init_report, resume=resume,
                          progress=progress, stop_after_epochs=stop_after_epochs, validate=validate,
                          curves_dir=curves_dir)
-    summary = {"variant": variant.name, "world_size": 1, **fit_cached(model, cache, cfg, out_dir, options)}
+    summary = {"variant": variant.name, "world_size": 1, **fit(model, CachedSteps(cache), cfg, out_dir, options),
+               "features": str(cache.folder)}
     Path(out_dir, "train_summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
     return summary
 
@@ -167,9 +170,10 @@ def predict_from_features(variant, features: str | Path, checkpoint: str | Path,
                           cfg, splits: list[str]) -> dict[str, int]:
     """``checkpoint``'s rows for each split from the cached frames (``cfg``: the PredictConfig predict_split would
     use; the cache must have been made with it), as ``<out_dir>/<split>.parquet``. Returns the row counts."""
-    from models.engine.frozen import FeatureCache, predict_cached
+    from models.engine.feature_cache import FeatureCache
+    from models.engine.frozen import predict_cached
     from models.predict import load_for_inference
-    from models.variants import build_codec
+    from models.build import build_codec
     from pipeline.predictions import to_table, write_predictions
 
     cache = FeatureCache(features)
@@ -183,3 +187,98 @@ def predict_from_features(variant, features: str | Path, checkpoint: str | Path,
         write_predictions(Path(out_dir) / f"{split}.parquet", to_table(rows))
         counts[split] = len(rows)
     return counts
+
+
+# What a seed's outputs are read from, beside the params: the curated labels and every split's shard manifest.
+CURATED_FILES = ("frames.parquet", "objects.parquet", "splits.csv")
+SHARD_SPLITS = ("train", "val", "test")
+
+
+def seed_inputs(variant, seed: int, *, shards: str | Path, curated: str | Path, features: str | Path | None,
+                coco_weights: str | None, predict: tuple[Any, list[str]], code_module: str) -> dict[str, Any]:
+    """Everything one seed of ``variant`` is a function of (models.engine.run_record): its train config and depth
+    spec, the content of its init, feature cache or COCO weights, of the curated labels and the shard manifests,
+    the predict settings, and the code that ``code_module`` (the stage) runs. No path: a moved project keeps its
+    records."""
+    from models.engine.feature_cache import MANIFEST, predict_identity
+    from models.engine.identity import fingerprinted
+    from pipeline.core.code_deps import code_identity
+    from pipeline.core.hashing import sha256_file
+
+    def digest(path) -> str | None:
+        return sha256_file(path) if path is not None and Path(path).is_file() else None
+
+    cfg, splits = predict
+    shards, curated = Path(shards), Path(curated)
+    return {
+        "variant": variant.name, "depth": variant.depth, "w_de": variant.w_de,
+        "train": fingerprinted(train_config(variant, seed)),
+        "init": digest(variant.init), "coco_weights": digest(coco_weights),
+        "features": None if features is None else digest(Path(features) / MANIFEST),
+        "curated": {name: digest(curated / name) for name in CURATED_FILES},
+        "shards": {split: digest(shards / split / "manifest.json") for split in SHARD_SPLITS},
+        "predict": predict_identity(cfg), "splits": list(splits),
+        "code": code_identity(code_module),
+    }
+
+
+@dataclass(frozen=True)
+class SeedFolders:
+    """Where one seed of a variant reads and writes (``seed<S>/`` of each of the stage's folders)."""
+    checkpoints: Path
+    curves: Path
+    predictions: Path | None = None   # None: no predictions written
+    features: Path | None = None      # the seed's feature cache (a frozen variant trains from it)
+
+
+def train_seed(variant, seed: int, folders: SeedFolders, *, params: str | Path, shards: str | Path,
+               curated: str | Path, coco_weights: str | None = None, resume: bool = True,
+               keep_current: str | None = None, where: str = "train") -> None:
+    """One seed of ``variant``: trained (in full, or its depth head from the feature cache where it trains with the
+    detector frozen), then its params ``predict.splits`` predictions. ``keep_current`` (the stage module, whose code
+    the record names): a seed whose record (models.engine.run_record) shows these inputs and outputs is kept as it
+    is, and a trained one gets a record.
+    ``shards``: the train split's shards (the other splits beside them)."""
+    from models.engine.run_record import RECORD, is_current, write_record
+    from models.predict import predict_checkpoint, predict_settings
+
+    shards = Path(shards)
+    features = folders.features
+    if features is not None and train_config(variant, seed).trainable != "depth_head":
+        print(f"{where}: trainable is not depth_head: trains in full (the feature cache is not used)")
+        features = None
+    predict_cfg, splits = predict_settings(params, variant)
+    outputs = {"checkpoints": folders.checkpoints, "curves": folders.curves,
+               **({"predictions": folders.predictions} if folders.predictions is not None else {})}
+    world = world_from_env()
+    inputs = seed_inputs(variant, seed, shards=shards.parent, curated=curated, features=features,
+                         coco_weights=coco_weights, predict=(predict_cfg, splits),
+                         code_module=keep_current) if keep_current else None
+    if keep_current and is_current(folders.checkpoints, inputs, outputs):
+        if world.is_main:
+            print(f"{where}: seed {seed} kept ({folders.checkpoints / RECORD}: same inputs, outputs as recorded)")
+        return
+    if world.is_main:
+        (folders.checkpoints / RECORD).unlink(missing_ok=True)
+        if folders.predictions is not None and folders.predictions.exists():
+            shutil.rmtree(folders.predictions)
+    if features is not None:
+        summary = train_from_features(variant, features, folders.checkpoints, seed=seed, shards=shards.parent,
+                                      curated=curated, curves_dir=folders.curves, resume=resume)
+    else:
+        summary = train_variant(variant, shards, folders.checkpoints, coco_weights=coco_weights, resume=resume,
+                                curated=curated, curves_dir=folders.curves, seed=seed)
+    if not world.is_main:
+        return
+    checkpoint = folders.checkpoints / CHECKPOINT_NAME
+    if folders.predictions is not None and features is not None:
+        counts = predict_from_features(variant, features, checkpoint, folders.predictions, predict_cfg, splits)
+        for split, n in counts.items():
+            print(f"{where}: {split}: {n} detections (cached features) -> {folders.predictions / f'{split}.parquet'}")
+    elif folders.predictions is not None:
+        predict_checkpoint(variant, checkpoint, shards.parent, folders.predictions, predict_cfg, splits, where)
+    last = summary["history"][-1] if summary["history"] else {}
+    print(f"{where}: seed {seed}: {summary['epochs_done']} epoch(s), final mean loss "
+          f"{last.get('total', float('nan')):.4f} -> {checkpoint}")
+    if keep_current:
+        write_record(folders.checkpoints, inputs, outputs)

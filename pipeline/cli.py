@@ -15,7 +15,6 @@ import importlib
 import sys
 from collections.abc import Mapping
 
-from pipeline.core.errors import AOTFormatError
 
 # name -> module; keep sorted by pipeline order. The model commands are models.cli.MODEL_COMMANDS.
 COMMANDS = {
@@ -47,14 +46,13 @@ def main(argv: list[str] | None = None, commands: Mapping[str, str] | None = Non
     args = build_parser(commands).parse_args(argv)
     try:
         return int(args._main(args) or 0)
-    except AOTFormatError as exc:  # bad input: one clear line, no traceback
-        print(f"aotdepth {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except FileNotFoundError as exc:  # typically run outside a project folder: say so, no traceback
         print(f"aotdepth {args.command}: error: {exc.filename or exc}: not found (run aotdepth in a project folder, "
               "where params.yaml, data/ and results/ are, or pass their paths)", file=sys.stderr)
         return 2
-
+    except (ValueError, OSError) as exc:  # bad input or params (AOTFormatError, ParamsError): one line, no traceback
+        print(f"aotdepth {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -40,7 +40,8 @@ train:
 predict:
   device: auto
 runtime:
-  runs: 100
+  runs: 20
+  rounds: 10
   warmup: 10
   device: auto
   precision: fp16            # the paper's table 02: FP16, batch 1

@@ -19,6 +19,7 @@ train:
   no_aug_epochs: 0
   workers: 0
 runtime:
-  runs: 3
+  runs: 2
+  rounds: 2
   warmup: 1
 seeds: [0, 1]                # two seeds: the seed dimension and the verdicts over seeds x flights run end to end

@@ -53,7 +53,7 @@ def summary_line(variant: str, seed: int, m: dict[str, Any], metrics_path: Path,
 
 
 def evaluate(args) -> None:
-    from pipeline.metrics.config import evaluate_config
+    from pipeline.metrics.evaluate_config import evaluate_config
     from pipeline.metrics.stage import evaluate_seeds, write_outputs
     from pipeline.core.variants import is_2d_only, training_seeds
 

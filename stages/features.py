@@ -3,7 +3,7 @@
 ``python -m stages.features --seed S --checkpoints results/checkpoints/2d_only/seedS --shards data/shards --out
 data/features/seedS --predictions-out results/predictions/2d_only/seedS``: the stem features, SimOTA assignments
 and 2D loss terms of the seeded train batches the frozen variants (``train.trainable: depth_head``) would see,
-plus the val/test frames' stems and raw 2D outputs (models.engine.features); and 2d_only's own predict.splits
+plus the val/test frames' stems and raw 2D outputs (models.engine.feature_cache); and 2d_only's own predict.splits
 predictions. The frozen variants must share every setting that decides their batches; the stage names any that
 differ.
 """
@@ -19,11 +19,11 @@ from stages.common import add_paths, run_stage, stage_parser
 
 def features(args) -> None:
     from models.device import set_cpu_threads
-    from models.engine.features import EvalSpec, FeatureCacheError, build_features, shared_frozen_config
+    from models.engine.feature_cache import EvalSpec, FeatureCacheError, build_features, shared_frozen_config
     from models.predict import PredictConfig
     from models.train import train_config
     from pipeline.core.variants import frozen_variants, get_variant
-    from stages.predict import predict_settings
+    from models.predict import predict_settings
 
     params = load_params(args.params)
     names = sorted(frozen_variants(params))

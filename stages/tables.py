@@ -9,7 +9,7 @@ flights, every comparison and claim a paired difference over the same seeds and 
 (``pipeline.metrics.hierarchical``). Writes ``{00_results,01_results_interpolation}.{tex,md,csv}`` (with
 ``tables.latex_intervals`` also ``*_pm.tex``), ``per_range.{csv,png}``, ``learning_curves.{csv,png}`` and REPORT.md
 (its Acceptance section first: PASS or FAIL per target). No runtime JSON is read, so the outputs are
-byte-reproducible: table 02 and the runtime claim are measured, and stage ``runtime_table`` writes them.
+byte-reproducible: table 02 and the runtime claim are measured, and stage ``runtime`` writes them.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from __future__ import annotations
 import sys
 
 from pipeline.core.params import load_params
-from pipeline.reporting.config import tables_config
+from pipeline.reporting.tables_config import tables_config
 from pipeline.reporting.inputs import read_report_inputs, read_table_inputs
-from pipeline.reporting.learning_curves import CURVES_PNG, write_learning_curves
+from pipeline.reporting.learning_figure import CURVES_PNG, write_learning_curves
 from pipeline.reporting.paper_tables import build_tables
 from pipeline.reporting.per_range import PER_RANGE_PNG, write_per_range
 from pipeline.reporting.render import write_table

@@ -67,11 +67,12 @@ def project_runtime_rows():
 def runtime_jsons(rows, **common) -> dict[str, dict]:
     """One results/runtime/<name>.json per row, as the runtime stage writes it (name, variant, timings)."""
     return {r.name: {"name": r.name, "variant": r.variant, "parameters": 5_000_000, "gflops": 1.5,
-                     "inference_ms": 10.0 + i, "postprocess_ms": 1.0, **common} for i, r in enumerate(rows)}
+                     "inference_ms": 10.0 + i, "inference_ms_spread": [9.5 + i, 10.6 + i], "postprocess_ms": 1.0,
+                     "postprocess_ms_spread": [0.95, 1.1], "rounds": 9, **common} for i, r in enumerate(rows)}
 
 
 def write_runtime_jsons(folder, rows, **common) -> dict[str, dict]:
-    """``runtime_jsons`` written as ``<folder>/<name>.json`` (the runtime_table stage's input); returns them."""
+    """``runtime_jsons`` written as ``<folder>/<name>.json`` (the runtime report's input); returns them."""
     records = runtime_jsons(rows, **common)
     Path(folder).mkdir(parents=True, exist_ok=True)
     for name, record in records.items():

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.reporting.seeded import SeededResults
+from pipeline.reporting.over_seeds import SeededResults
 
 R = 200                              # flight resamples per file
 FLIGHTS = ["f1", "f2", "f3", "f4"]

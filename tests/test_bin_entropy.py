@@ -74,7 +74,7 @@ def test_entropy_table_beside_table_01(tmp_path):
 
 
 def test_the_report_names_no_latex_file_for_the_entropy_table():
-    from pipeline.reporting.report_blocks import sources_line
+    from pipeline.reporting.result_blocks import sources_line
     from pipeline.reporting.paper_tables import bin_entropy_table
 
     table = bin_entropy_table({"cls_ce": {"bin_entropy": 1.0, "bin_entropy_fraction": 0.48}})

@@ -15,12 +15,12 @@ import pytest
 from pipeline.reporting.claims import (COMPUTED_KINDS, FAILS, HOLDS, MEASURED_KINDS, UNDECIDED, RunResults,
                                        check_claims, load_claims)
 from pipeline.core.errors import AOTFormatError
-from pipeline.metrics.config import evaluate_config
+from pipeline.metrics.evaluate_config import evaluate_config
 from pipeline.core.params import ParamsError, project_section
-from pipeline.reporting.config import TablesConfig, tables_config
+from pipeline.reporting.tables_config import TablesConfig, tables_config
 from pipeline.reporting.paper_tables import TableInputs, build_tables
 from pipeline.reporting.render import to_markdown
-from pipeline.reporting.seeded import SeededResults
+from pipeline.reporting.over_seeds import SeededResults
 from tests.seeded_run import R, boot_json, project_run, seeded, write_seeded
 
 
@@ -182,7 +182,7 @@ def _project_params(tmp_path) -> tuple[Path, str]:
 
 
 def _write_curves(root: Path, variants, seeds) -> None:
-    from models.engine.curves import write_curves
+    from models.engine.dvclive_log import write_curves
 
     epoch = {"total": 3.0, "iou": 1.0, "obj": 1.0, "cls": 1.0, "l1": 0.0, "de": 0.0, "lr": 1e-3}
     for v in variants:
@@ -214,16 +214,19 @@ def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     assert report.index("## Acceptance") < report.index("## Table 1")
     assert "## The paper's claims, checked" in report and "| Ordinal regression beats" in report
     assert "Every depth variant beats the constant predictor in every seed (ratio < 1): **PASS**" in report
-    assert "The best variant's ratio <= 0.30: **PASS** (direct_sl1: mean ratio 0.20" in report
-    assert "between every pair of seeds: **PASS** (lowest 1.00" in report and "| 0 vs 1 | 1.00 | 15 of 15 |" in report
-    assert "mean over seeds >= 25.0 %: **PASS** (30.0 %)" in report and "<= 2 points: **PASS** (1.0 points)" in report
+    assert "The best variant's ratio (no target): direct_sl1, mean ratio 0.20" in report
+    assert "| 0 vs 1 | 1.00 | 15 of 15 |" in report
+    assert "range of runs simulated with that spread: **PASS** (measured 1.00; simulated mean 0.99" in report
+    assert "two seeds a side need 4 seeds" in report                     # the project's 3 seeds
+    assert "mean over seeds at 25.0 % within its noise" in report and "**PASS** (30.0 %, upper bound" in report
+    assert "<= 2 points: **PASS** (1.0 points)" in report
     assert "Bird in every seed" in report
     assert "| 2d_only | val/map | 2.0 % (epoch 2) | 2.1 % (epoch 2) | 2.2 % (epoch 2) |" in report
     assert "Curves found for 6 of 48 trainings" in report
     assert "![learning curves](learning_curves/learning_curves.png)" in report
     assert "`results/metrics/sigmoid_sl1/seed*.json`" in report
     assert "| sigmoid_sl1 | 20.0 % | " not in report and "9 frames evaluated" in report
-    assert "4 ms" not in report and "[results/RUNTIME.md](RUNTIME.md)" in report   # measured: runtime_table's
+    assert "4 ms" not in report and "[results/RUNTIME.md](RUNTIME.md)" in report   # measured: the runtime stage's
     assert sorted(p.name for p in (results / "tables").glob("02_*")) == []
     assert "![per_range](per_range/per_range.png)" in report
     assert (results / "tables" / "00_results_pm.tex").exists()

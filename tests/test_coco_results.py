@@ -14,7 +14,7 @@ from pipeline.core.errors import AOTFormatError
 from pipeline.export.coco_results import predictions_to_results, read_results, results_to_predictions, write_results
 from pipeline.export.exports import run_exports
 from pipeline.export.split_tables import image_id_map, load_split_tables
-from pipeline.metrics.config import BootstrapConfig, EvaluateConfig
+from pipeline.metrics.evaluate_config import BootstrapConfig, EvaluateConfig
 from pipeline.metrics.stage import load_inputs, main_evaluation, predictions_path
 from pipeline.predictions import read_predictions, to_table, write_predictions
 from tests.shard_tree import make_tree

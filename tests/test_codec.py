@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from models.depth import bins, build_codec
+from models.depth import build_codec, classification
 from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import load_params
 
@@ -189,5 +189,5 @@ def test_soft_argmax_head_starts_uniform_and_learns_on_outlier_features():
     entropy = lambda p: float(-(p * p.log()).sum(1).mean())  # noqa: E731
     assert entropy(p_default) < 0.5 * math.log(8)            # the defect: peaked before the first step
     assert entropy(p_fixed) == pytest.approx(math.log(8), rel=1e-6)
-    assert bins.soft_argmax(torch.zeros(1, 8)).item() == pytest.approx(3.5)
+    assert classification.soft_argmax(torch.zeros(1, 8)).item() == pytest.approx(3.5)
     assert grad_fixed > 3.0 * grad_default

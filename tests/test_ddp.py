@@ -1,6 +1,6 @@
 """DistributedDataParallel on the CPU (gloo), 2 processes: rank shares, identical weights, resume, the 1-process
 equivalence, and a failing rank failing the run. Processes are started by torch.multiprocessing, each with the
-environment torchrun would give it, so the code under test is the one ``torchrun -m stages.train`` runs."""
+environment torchrun would give it, so the code under test is the one ``torchrun -m stages.detector`` (or ``stages.train``) runs."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import torch.multiprocessing as mp
 from torch import nn
 
 from models.data import AugmentConfig, list_source
-from models.engine.config import TrainConfig
+from models.engine.train_config import TrainConfig
 from models.engine.distributed import World, padded_epoch_length
 from models.engine.loader import EpochPlan, epoch_loader
 from tests.model_fixtures import FakeSample, blob_samples, one_torch_thread  # noqa: F401
@@ -114,7 +114,7 @@ def _rank_main(rank: int, world_size: int, port: int, out: str, job: dict) -> No
                        "LOCAL_WORLD_SIZE": str(world_size)})
     torch.set_num_threads(1)
     from models.engine.distributed import destroy_process_group, init_process_group, world_from_env
-    from models.engine.loop import FitOptions, fit
+    from models.engine.loop import FitOptions, ShardSteps, fit
     from models.network.yolox import build_yolox
 
     world = world_from_env()
@@ -124,7 +124,7 @@ def _rank_main(rank: int, world_size: int, port: int, out: str, job: dict) -> No
         torch.manual_seed(0)
         model = _freeze_bn(build_yolox())
         samples = job.get("samples") or blob_samples(job.get("n", 8), seed=2)
-        fit(model, list_source(samples, job.get("shuffle", 3)), cfg, job["ckpt_dir"],
+        fit(model, ShardSteps(list_source(samples, job.get("shuffle", 3))), cfg, job["ckpt_dir"],
             FitOptions(progress=False, world=world, stop_after_epochs=job.get("stop")))
         torch.save(model.state_dict(), Path(out) / f"rank{rank}.pt")
     finally:
@@ -143,12 +143,12 @@ def _launch(tmp: Path, name: str, job: dict, world_size: int = 2) -> list[dict]:
 
 
 def _single(tmp: Path, cfg: TrainConfig) -> dict:
-    from models.engine.loop import FitOptions, fit
+    from models.engine.loop import FitOptions, ShardSteps, fit
     from models.network.yolox import build_yolox
 
     torch.manual_seed(0)
     model = _freeze_bn(build_yolox())
-    fit(model, list_source(blob_samples(8, seed=2), 3), cfg, tmp / "single", FitOptions(progress=False))
+    fit(model, ShardSteps(list_source(blob_samples(8, seed=2), 3)), cfg, tmp / "single", FitOptions(progress=False))
     return model.state_dict()
 
 

@@ -13,7 +13,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
 import importlib.util
+import inspect
+import io
 import re
 import subprocess
 from collections.abc import Iterator
@@ -196,11 +200,21 @@ def module_exists(name: str) -> bool:
 
 
 def module_source(name: str) -> str | None:
-    """The source of a repository module run with ``python -m`` (None: a package or placeholder, not checked)."""
+    """What a repository module run with ``python -m`` defines as options, as text: its ``--help`` where it has a
+    ``main(argv)`` (the parser itself, shared option helpers included), else its source (None: a package or a
+    placeholder, not checked)."""
     if "<" in name or name in SUBCOMMAND_SCRIPTS:    # those two: their subcommands' parsers are checked instead
         return None
     path = ROOT / (name.replace(".", "/") + ".py")
-    return path.read_text(encoding="utf-8") + '"--help"' if path.exists() else None   # argparse adds --help
+    if not path.exists():
+        return None
+    main = getattr(importlib.import_module(name), "main", None)
+    if main is None or not inspect.signature(main).parameters:
+        return path.read_text(encoding="utf-8") + '"--help"'   # argparse adds --help
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
+        main(["--help"])
+    return " ".join(f'"{flag}"' for flag in re.findall(r"--[\w-]+", out.getvalue()))
 
 
 def make_targets() -> set[str]:

@@ -1,17 +1,16 @@
-"""Every stage of dvc.yaml declares what it reads: the project code it imports and the params sections it reads.
+"""Every stage of dvc.yaml declares what it reads: its code through the fingerprint of its module, the params
+sections it reads by name.
 
 DVC re-runs a stage only when one of its ``deps`` or ``params`` changes, so a missing entry serves stale numbers
 without any error (change the bin edges in ``pipeline/depthbins.py`` and the metrics would still come from models
-trained with the old bins). Two static checks, on the source, without running a stage:
+trained with the old bins).
 
-- **Code.** Each stage's ``cmd`` is ``python -m stages.<name> ...``. From that module the checker walks the
-  transitive closure of project imports (``pipeline``, ``models``, ``stages``): every ``import``/``from ... import``
-  anywhere in a file (inside functions too: stages import lazily), relative imports, ``importlib.import_module``
-  with a literal name, and the ``__init__.py`` of every package on the way (Python runs them). Every file of the
-  closure must be covered by a dep: the file itself or a folder above it. It over-approximates on purpose (a
-  function-level import counts even where the stage never calls that function): a needless re-run is cheap, a
-  stale number is not.
-- **Params.** A small taint walk: the whole params mapping comes from ``load_params(...)``; a top-level section is
+- **Code** is derived, not listed (pipeline/core/code_deps.py): stage ``code_deps`` depends on every project file
+  and writes each stage module's closure; every other stage depends on ``data/code/<module>.txt`` and lists no code
+  path of its own. Checked here: that layout, that the ``code_deps`` list is current, and the closure walk itself on
+  a small project. The end-to-end test edits files of several packages in a finished run and checks that exactly
+  the stages running them go stale, and that ``dvc status`` names the file.
+- **Params**, a small taint walk: the whole params mapping comes from ``load_params(...)``; a top-level section is
   read by ``section("name")`` / ``project_section("name")``, or by ``X["name"]`` / ``X.get("name")`` on a value
   holding the whole mapping (also ``X[k] for k in CONSTANT`` with a module-level tuple of names). The mapping is
   followed through assignments, ``X or {}``, ``dict(X)`` and calls of project functions and class methods (argument
@@ -31,7 +30,6 @@ import functools
 import itertools
 import re
 import shlex
-from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,8 +38,10 @@ from typing import Any
 import pytest
 import yaml
 
+from pipeline.core.code_deps import (PROJECT_PACKAGES, closure_files, fingerprint_name, from_base, import_closure,
+                                     module_file, project_files, stage_modules, syntax_tree, unlisted)
+
 ROOT = Path(__file__).resolve().parents[1]
-PROJECT_PACKAGES = ("pipeline", "models", "stages")
 STAGE_CMD = re.compile(r"\bpython3?\s+-m\s+(stages(?:\.\w+)+)")
 INTERPOLATION = re.compile(r"\$\{\s*([\w.@-]+)\s*\}")
 # The loader itself (load_params, section): its calls are the sources, its body is not a stage's read.
@@ -135,101 +135,19 @@ def stage_module(stage: Stage) -> str:
     return match.group(1)
 
 
-# ---------------------------------------------------------------------------------------------- import closure
+# ---------------------------------------------------------------------------------------------- code deps
 
-def module_file(root: Path, module: str) -> Path | None:
-    """The file that defines project module ``module`` (a .py or a package's __init__.py), or None."""
-    base = root.joinpath(*module.split("."))
-    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
-        if candidate.is_file():
-            return candidate
-    return None
+CODE_DIR = "data/code"
 
 
-def _is_project(module: str) -> bool:
-    return module.split(".")[0] in PROJECT_PACKAGES
-
-
-def _with_parents(module: str) -> list[str]:
-    parts = module.split(".")
-    return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
-
-
-def from_base(root: Path, module: str, node: ast.ImportFrom) -> str:
-    """The absolute module of ``from X import ...`` in ``module`` (relative imports resolved)."""
-    if not node.level:
-        return node.module or ""
-    path = module_file(root, module)
-    package = module if path is not None and path.name == "__init__.py" else module.rpartition(".")[0]
-    anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
-    return ".".join(anchor + ([node.module] if node.module else []))
-
-
-def imported_modules(root: Path, module: str, tree: ast.AST) -> set[str]:
-    """Project modules that ``module`` imports anywhere in its source (parent packages included)."""
-    found: set[str] = set()
-    for node in ast.walk(tree):
-        names: list[str] = []
-        if isinstance(node, ast.Import):
-            names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = from_base(root, module, node)
-            names = [base]
-            # `from a import b`: b may be a submodule of a
-            names += [f"{base}.{alias.name}" for alias in node.names
-                      if alias.name != "*" and module_file(root, f"{base}.{alias.name}") is not None]
-        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
-              and isinstance(node.args[0].value, str)
-              and (getattr(node.func, "attr", None) == "import_module"
-                   or getattr(node.func, "id", None) == "import_module")):
-            names = [node.args[0].value]
-        for name in names:
-            if name and _is_project(name):
-                found.update(m for m in _with_parents(name) if module_file(root, m) is not None)
-    found.discard(module)
-    return found
-
-
-@functools.lru_cache(maxsize=None)
-def parse(path: Path) -> ast.AST:
-    return ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-
-
-@functools.lru_cache(maxsize=None)
-def import_closure(root: Path, start: str) -> dict[str, list[str]]:
-    """Project module -> the import chain from ``start`` that reaches it (``start`` and its packages included)."""
-    if module_file(root, start) is None:
-        raise AssertionError(f"module {start} has no file under {root.name}/")
-    chains: dict[str, list[str]] = {}
-    queue: deque[str] = deque()
-    for m in _with_parents(start):   # `python -m a.b` runs a/__init__.py first
-        if module_file(root, m) is not None:
-            chains[m] = [m] if m == start else [start, m]
-            queue.append(m)
-    while queue:
-        current = queue.popleft()
-        for nxt in sorted(imported_modules(root, current, parse(module_file(root, current)))):
-            if nxt not in chains:
-                chains[nxt] = chains[current] + [nxt]
-                queue.append(nxt)
-    return chains
-
-
-def is_covered(rel_file: str, deps: tuple[str, ...]) -> bool:
-    for dep in deps:
-        dep = dep.strip().rstrip("/")
-        if rel_file == dep or rel_file.startswith(dep + "/"):
-            return True
-    return False
-
-
-def missing_code_deps(root: Path, stage: Stage) -> list[str]:
-    """One line per project file the stage imports that none of its deps covers."""
-    problems = []
-    for module, chain in sorted(import_closure(root, stage_module(stage)).items()):
-        rel = module_file(root, module).relative_to(root).as_posix()
-        if not is_covered(rel, stage.deps):
-            problems.append(f"stage {stage.name}: dvc.yaml deps miss {rel} (imported via {' -> '.join(chain)})")
+def stage_code_problems(root: Path, stage: Stage) -> list[str]:
+    """A stage other than code_deps must depend on its module's fingerprint and on no project code path."""
+    if stage.name == "code_deps":
+        return []
+    want = f"{CODE_DIR}/{fingerprint_name(stage_module(stage))}"
+    problems = [] if want in stage.deps else [f"stage {stage.name}: dvc.yaml deps miss {want} (its code)"]
+    problems += [f"stage {stage.name}: dvc.yaml lists code path {d} (the fingerprint {want} covers it)"
+                 for d in stage.deps if d.split("/")[0] in PROJECT_PACKAGES]
     return problems
 
 
@@ -245,7 +163,7 @@ class _Index:
     """The closure's modules: their ASTs, top-level functions, class methods, constants and imported names."""
 
     def __init__(self, root: Path, modules: list[str]):
-        self.trees = {m: parse(module_file(root, m)) for m in modules}
+        self.trees = {m: syntax_tree(module_file(root, m)) for m in modules}
         self.functions: dict[tuple[str, str], ast.FunctionDef] = {}
         self.constants: dict[tuple[str, str], tuple[str, ...]] = {}
         self.aliases: dict[str, dict[str, str]] = {}   # module -> local name -> "module:function" or "module"
@@ -499,11 +417,21 @@ def _grouped(problems: list[str], stages: list[Stage]) -> str:
     return "\n".join(out)
 
 
-def test_every_stage_declares_every_project_file_it_imports():
+def test_every_stage_depends_on_its_code_fingerprint_and_lists_no_code():
     stages, _ = project_stages()
     assert len(stages) > 12, "dvc.yaml expanded to too few stages"
-    problems = [p for s in stages for p in missing_code_deps(ROOT, s)]
-    assert not problems, "dvc.yaml: stages import project code they do not depend on:\n" + _grouped(problems, stages)
+    problems = [p for s in stages for p in stage_code_problems(ROOT, s)]
+    assert not problems, "dvc.yaml:\n" + _grouped(problems, stages)
+    # every stage module has its fingerprint, and every fingerprint a stage that runs it (or a by-hand use)
+    assert {stage_module(s) for s in stages} <= set(stage_modules(ROOT))
+
+
+def test_the_code_deps_stage_lists_every_project_file():
+    stages, _ = project_stages()
+    listed = next(s for s in stages if s.name == "code_deps").deps
+    assert sorted(listed) == project_files(ROOT), \
+        "dvc.yaml stage code_deps is not current: run `python -m stages.code_deps --update-dvc-yaml`"
+    assert unlisted(ROOT, list(listed)) == []
 
 
 def test_every_stage_declares_the_params_sections_it_reads():
@@ -537,6 +465,8 @@ def test_every_stage_reads_some_params_it_declares():
     # the walk must see something for every stage, or it has stopped following the code
     stages, params = project_stages()
     for stage in stages:
+        if stage.name == "code_deps":   # reads code, no params
+            continue
         reads = params_reads(ROOT, stage)
         assert set(reads.sections) & set(params), f"stage {stage.name}: the checker found no params read"
 
@@ -566,23 +496,41 @@ def mini(tmp_path):
         "pipeline/helpers.py": "SECTIONS = ('gamma', 'delta')\n",
         "pipeline/sub/__init__.py": "from pipeline.sub.c import X, load_more\n",
         "pipeline/sub/b.py": "def use(x, y):\n    return x\n",
+        "pipeline/sub/template.html": "<p>read beside pipeline/sub/b.py</p>\n",
         "pipeline/sub/c.py": ("from pipeline.core.params import load_params\nX = 1\n"
                               "def load_more():\n    return load_params('params.yaml')['epsilon']\n"),
     })
     return tmp_path
 
 
-def test_checker_names_the_stage_and_every_file_a_dep_misses(mini):
-    stage = Stage("go", "python -m stages.go --x 1", ("stages/go.py", "pipeline/a.py", "pipeline/core/params.py"), ())
-    problems = missing_code_deps(mini, stage)
-    missed = sorted(re.search(r"deps miss (\S+)", p).group(1) for p in problems)
-    assert missed == ["pipeline/__init__.py", "pipeline/helpers.py", "pipeline/sub/__init__.py", "pipeline/sub/b.py",
-                      "pipeline/sub/c.py", "stages/__init__.py"]
-    assert any("stage go: dvc.yaml deps miss pipeline/sub/b.py (imported via stages.go -> pipeline.a -> "
-               "pipeline.sub.b)" == p for p in problems), problems
-    # a folder above a file covers it
-    covered = Stage("go", stage.cmd, ("stages", "pipeline"), ())
-    assert missing_code_deps(mini, covered) == []
+def test_closure_follows_every_kind_of_import_and_names_the_chain(mini):
+    files = closure_files(mini, "stages.go")
+    # pipeline.sub.b: imported inside a function; pipeline.sub.c: through the package __init__; the data file
+    # beside a module of the closure; stages/__init__.py: `python -m stages.go` runs it first
+    assert sorted(files) == ["pipeline/__init__.py", "pipeline/a.py",
+                             "pipeline/core/params.py", "pipeline/helpers.py", "pipeline/sub/__init__.py",
+                             "pipeline/sub/b.py", "pipeline/sub/c.py", "pipeline/sub/template.html",
+                             "stages/__init__.py", "stages/go.py"]
+    assert files["pipeline/sub/b.py"] == "stages.go -> pipeline.a -> pipeline.sub.b"
+    assert files["pipeline/sub/template.html"].startswith("beside pipeline.sub")
+    # a file no closure reaches is in no fingerprint, and the code_deps list must hold every one that is
+    (mini / "pipeline" / "unused.py").write_text("X = 1\n", encoding="utf-8")
+    assert "pipeline/unused.py" not in closure_files(mini, "stages.go")
+    missing = unlisted(mini, ["stages/go.py", "pipeline/a.py"])
+    assert "pipeline/sub/b.py (run by stages.go: stages.go -> pipeline.a -> pipeline.sub.b)" in missing
+
+
+def test_a_fingerprint_changes_exactly_when_a_file_of_its_closure_does(mini):
+    from pipeline.core.code_deps import fingerprint
+
+    before = fingerprint(mini, "stages.go")
+    (mini / "pipeline" / "unused.py").write_text("X = 1\n", encoding="utf-8")
+    assert fingerprint(mini, "stages.go") == before
+    (mini / "pipeline" / "sub" / "b.py").write_text("def use(x, y):\n    return y\n", encoding="utf-8")
+    after = fingerprint(mini, "stages.go")
+    assert after != before
+    changed = {line.split("  ")[1] for line in set(after.splitlines()) ^ set(before.splitlines())}
+    assert changed == {"pipeline/sub/b.py"}
 
 
 def test_checker_finds_the_params_sections_read_through_calls(mini):

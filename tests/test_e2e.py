@@ -63,24 +63,34 @@ def test_dvc_is_up_to_date_and_a_second_repro_runs_nothing(smoke_repo):
     assert _status(smoke_repo) == {}
 
 
-def test_changing_the_depth_bins_reruns_every_stage_that_uses_them(smoke_repo, params):
-    # the point of complete deps: an edit of pipeline/depthbins.py must invalidate the models and numbers
-    bins = smoke_repo / "pipeline" / "depthbins.py"
-    original = bins.read_bytes()
+# One file of each layer: curation and evaluation (the bins), a report-only module, the depth heads, the page.
+EDITED = ("pipeline/depthbins.py", "pipeline/reporting/report.py", "models/depth/encodings.py",
+          "pipeline/review/page.js")
+
+
+@pytest.mark.parametrize("rel", EDITED)
+def test_an_edit_reruns_exactly_the_stages_that_run_the_file_and_dvc_status_names_it(smoke_repo, rel):
+    from pipeline.core.code_deps import closure_files
+    from tests.test_dvc_deps import project_stages, stage_module
+
+    stages, _ = project_stages(smoke_repo)
+    expected = {s.name for s in stages if s.name != "code_deps" and rel in closure_files(smoke_repo, stage_module(s))}
+    assert expected, f"no stage runs {rel}"
+    path = smoke_repo / rel
+    original = path.read_bytes()
     try:
-        bins.write_bytes(original + b"\n# an edit\n")
-        changed = set(_status(smoke_repo))
+        path.write_bytes(original + b"\n// an edit\n" if rel.endswith(".js") else original + b"\n# an edit\n")
+        before = _status(smoke_repo)
+        # dvc status names the edited file, on the one stage that depends on the code itself
+        assert set(before) == {"code_deps"}, sorted(before)
+        assert {"changed deps": {rel: "modified"}} in before["code_deps"], before
+        _dvc(smoke_repo, "repro", "-s", "code_deps")
+        stale = set(_status(smoke_repo))
     finally:
-        bins.write_bytes(original)
-    rows, seeds = list(params["runtime"]["models"]), params["seeds"]
-    # the issue's acceptance: the training, features, evaluation, runtime and tables of every variant and seed
-    # notice the edit; the curation stages before split do not use the bins and must not re-run
-    expected = {f"{stage}@{s}" for stage in ("detector", "features") for s in seeds}
-    expected |= {f"train@{v}-{s}" for v in params["depth_variants"] for s in seeds}
-    expected |= {f"evaluate@{v}" for v in params["variants"]}          # one stage per variant, every seed
-    expected |= {f"runtime@{r}" for r in rows} | {"runtime_table", "tables"}
-    assert not expected - changed, f"stages that did not notice the edit: {sorted(expected - changed)}"
-    assert not changed & {"download", "ingest", "fix_labels", "subsample"}, sorted(changed)
+        path.write_bytes(original)
+        _dvc(smoke_repo, "repro", "-s", "code_deps")
+    assert stale == expected, (f"{rel}: stale but not running it {sorted(stale - expected)}; running it but not "
+                               f"stale {sorted(expected - stale)}")
     assert _status(smoke_repo) == {}
 
 
@@ -174,14 +184,17 @@ def test_every_variant_is_trained_predicted_and_evaluated(smoke_repo, params):
             assert "interpolation" not in m, where
 
 
-def test_dvc_sees_the_training_curves_as_metrics_and_plots(smoke_repo, params):
+def test_dvc_sees_the_detectors_curves_and_every_variants_metrics(smoke_repo, params):
+    # the detectors' curves (epochs) are DVC metrics and plots; a head's one-epoch curve is a file of train@<variant>
+    # (the learning-curve figure of the tables stage draws both), its test metrics are evaluate@<variant>'s
     metrics = json.loads(_dvc(smoke_repo, "metrics", "show", "--json").stdout)
     files = {f for rev in metrics.values() for f in rev["data"]}
-    assert {f"results/curves/{run}/metrics.json" for _, _, run in _runs(params)} <= files
+    assert {f"results/curves/2d_only/seed{s}/metrics.json" for s in params["seeds"]} <= files
+    assert {f"results/metrics/{run}.json" for _, _, run in _runs(params)} <= files
     plots = json.loads(_dvc(smoke_repo, "plots", "show", "--json", "--split").stdout)
     assert not plots.get("errors"), plots["errors"]
-    for _, _, run in _runs(params):
-        assert f"results/curves/{run}/plots/metrics/val/map.tsv" in plots["data"], run
+    for s in params["seeds"]:
+        assert f"results/curves/2d_only/seed{s}/plots/metrics/val/map.tsv" in plots["data"], s
 
 
 def test_curation_outputs_account_for_every_record(smoke_repo):
@@ -196,14 +209,16 @@ def test_every_runtime_row_is_timed(smoke_repo, params):
     for row, spec in params["runtime"]["models"].items():
         r = _json(smoke_repo, f"results/runtime/{row}.json")
         assert r["name"] == row and r["variant"] == spec["variant"] and r["interpolation"] == spec["interpolation"]
-        assert r["runs"] == params["runtime"]["runs"] and r["input_size"] == params["train"]["input_size"]
+        assert r["runs"] == params["runtime"]["runs"] and r["rounds"] == params["runtime"]["rounds"]
+        assert r["input_size"] == params["train"]["input_size"]
+        assert r["inference_ms_spread"][0] <= r["inference_ms"] <= r["inference_ms_spread"][1]
         assert r["inference_ms"] > 0 and r["postprocess_ms"] > 0 and r["parameters"] > 5_000_000
         assert isinstance(r["device"], str) and r["device"] and r["precision"] in ("fp32", "fp16", "bf16")
 
 
 def test_the_tables_hold_every_variant_with_its_metrics(smoke_repo, params):
     for folder, stem in (("tables", "00_results"), ("tables", "01_results_interpolation"),
-                         ("runtime_table", "02_performance")):     # table 02 is measured: stage runtime_table's
+                         ("runtime_table", "02_performance")):     # table 02 is measured: stage runtime's
         for ext in ("tex", "md", "csv"):
             assert (smoke_repo / "results" / folder / f"{stem}.{ext}").stat().st_size > 0
     assert not (smoke_repo / "results/tables/02_performance.csv").exists()

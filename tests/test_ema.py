@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch import nn
 
-from models.engine.config import TrainConfig
+from models.engine.train_config import TrainConfig
 from models.engine.ema import ModelEMA
 from pipeline.core.params import ParamsError
 

@@ -16,7 +16,7 @@ from pipeline.cli import main as cli_main
 from pipeline.depthbins import NUM_CLASSES
 from pipeline.metrics.groundtruth import load_groundtruth
 from pipeline.core.errors import AOTFormatError
-from pipeline.metrics.config import BootstrapConfig, EvaluateConfig
+from pipeline.metrics.evaluate_config import BootstrapConfig, EvaluateConfig
 from pipeline.core.variants import is_2d_only
 from pipeline.metrics.stage import evaluate_variant, write_outputs
 from pipeline.metrics.plots import PLOT_FILES

@@ -1,5 +1,5 @@
 """The feature cache of a frozen detector (features@<seed>) and the head-only fine-tunes trained from it
-(models.engine.features, models.engine.frozen), on a tiny shard tree (tests/shard_tree.py)."""
+(models.engine.feature_cache, models.engine.frozen), on a tiny shard tree (tests/shard_tree.py)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ FINETUNE = {"epochs": 2, "warmup_epochs": 0.1, "no_aug_epochs": 0, "trainable": 
 CKPT = "results/checkpoints/2d_only/seed0"
 
 
-def _params(tmp: Path, **variant_train) -> Path:
+def _params(tmp: Path, seeds: tuple[int, ...] = (0,), **variant_train) -> Path:
     params = yaml.safe_load(Path(__file__).resolve().parents[1].joinpath("params.yaml").read_text())
     params["train"] = {**params["train"], **TINY}
     params["predict"] = {**params["predict"], "splits": ["test"], "batch": 4, "conf_threshold": 0.0,
@@ -32,6 +32,7 @@ def _params(tmp: Path, **variant_train) -> Path:
         params["variants"][name]["init"] = f"{CKPT.replace('seed0', 'seed{seed}')}/last.pt"
         params["variants"][name]["train"] = {**FINETUNE, **variant_train}
     params.pop("depth_variants", None)
+    params["seeds"] = list(seeds)
     path = tmp / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))
     return path
@@ -78,11 +79,12 @@ def _features(seed: int = 0, extra: tuple = ()) -> int:
 
 
 def _train(variant: str, *extra: str) -> int:
+    """train@<variant> over params seeds, from the feature caches, as dvc.yaml runs it."""
     from stages import train
 
-    return train.main(["--variant", variant, "--seed", "0", "--shards", "data/shards/train", "--curated",
-                       "data/curated", "--checkpoints", f"results/checkpoints/{variant}/seed0", "--curves",
-                       f"results/curves/{variant}/seed0", *extra])
+    return train.main(["--variant", variant, "--shards", "data/shards/train", "--curated", "data/curated",
+                       "--checkpoints", f"results/checkpoints/{variant}", "--curves", f"results/curves/{variant}",
+                       "--predictions-out", f"results/predictions/{variant}", "--features", "data/features", *extra])
 
 
 def _rows(path: Path) -> list[dict]:
@@ -93,7 +95,7 @@ def _rows(path: Path) -> list[dict]:
 
 def _predict_split(ckpt: Path, variant: str, split: str = "test") -> list[dict]:
     from models.predict import PredictConfig, load_for_inference, predict_samples
-    from models.variants import build_codec
+    from models.build import build_codec
     from pipeline.core.variants import get_variant
     from pipeline.predictions import to_table
     from pipeline.shards.reader import iter_samples
@@ -118,8 +120,7 @@ def test_cached_head_training_equals_the_frozen_fit_and_predicts_its_rows(projec
     assert _rows(Path("results/predictions/2d_only/seed0/test.parquet")) == _predict_split(
         Path(CKPT) / "last.pt", "2d_only")
 
-    assert _train("sigmoid_sl1", "--features", "data/features/seed0", "--predictions-out",
-                  "results/predictions/sigmoid_sl1/seed0") == 0
+    assert _train("sigmoid_sl1") == 0
     cached = load_checkpoint("results/checkpoints/sigmoid_sl1/seed0/last.pt")
     # (a) the same head as today's in-process fit with the whole frozen detector running
     reference = train_variant(get_variant("sigmoid_sl1", "params.yaml", seed=0), "data/shards/train",
@@ -168,15 +169,16 @@ def test_a_changed_cache_is_not_resumed(project, capsys):
 
 
 def test_clear_errors_for_a_missing_or_mismatched_cache(project, capsys):
-    assert _train("sigmoid_sl1", "--features", "data/features/seed0") == 2
+    assert _train("sigmoid_sl1") == 2
     assert "data/features/seed0/manifest.json: no feature cache" in capsys.readouterr().err
     assert _features() == 0
     shutil.copytree("data/features/seed0", "data/features/seed1")
-    assert _train("sigmoid_sl1", "--features", "data/features/seed1", "--seed", "1") == 2
+    _params(Path("."), seeds=(1,))
+    assert _train("sigmoid_sl1") == 2
     err = capsys.readouterr().err
     assert "data/features/seed1: a feature cache of seed 0, but sigmoid_sl1 trains with seed 1" in err
     _params(Path("."), batch=2)   # the variants now train on other batches than the cache was made for
-    assert _train("sigmoid_sl1", "--features", "data/features/seed0") == 2
+    assert _train("sigmoid_sl1") == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "batch: cache 4, sigmoid_sl1 2" in err
     params = yaml.safe_load(Path("params.yaml").read_text())
@@ -185,3 +187,56 @@ def test_clear_errors_for_a_missing_or_mismatched_cache(project, capsys):
     assert _features() == 2
     err = capsys.readouterr().err
     assert "cls_ce and sigmoid_sl1 train on different batches (batch: cls_ce=4, sigmoid_sl1=2" in err
+
+
+def test_train_keeps_a_seed_whose_record_is_current_and_trains_a_changed_or_a_new_one(project, capsys):
+    from models.engine.run_record import RECORD
+
+    assert _features() == 0
+    assert _train("cls_ce") == 0
+    ckpt = Path("results/checkpoints/cls_ce/seed0")
+    first = {p.name: p.read_bytes() for p in ckpt.iterdir()}
+    assert RECORD in first
+    capsys.readouterr()
+    assert _train("cls_ce") == 0                       # nothing changed: kept, not trained again
+    out = capsys.readouterr().out
+    assert "seed 0 kept" in out and "epoch(s)" not in out
+    assert {p.name: p.read_bytes() for p in ckpt.iterdir()} == first
+    # an output that no longer hashes as recorded: trained again, to the same bytes
+    pred = Path("results/predictions/cls_ce/seed0/test.parquet")
+    pred.write_bytes(pred.read_bytes()[:-1])
+    assert _train("cls_ce") == 0
+    assert "seed 0 kept" not in capsys.readouterr().out
+    assert {p.name: p.read_bytes() for p in ckpt.iterdir()} == first
+    # another input (w_de): trained again, to other weights
+    params = yaml.safe_load(Path("params.yaml").read_text())
+    params["variants"]["cls_ce"]["w_de"] = 2 * params["variants"]["cls_ce"]["w_de"]
+    Path("params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    assert _train("cls_ce") == 0
+    assert "seed 0 kept" not in capsys.readouterr().out
+    assert (ckpt / "last.pt").read_bytes() != first["last.pt"]
+    # a new seed: trained alone, the kept seed untouched
+    shutil.copytree(CKPT, CKPT.replace("seed0", "seed1"))    # stands for seed 1's own detector
+    _params(Path("."), seeds=(0, 1))
+    params = yaml.safe_load(Path("params.yaml").read_text())
+    params["variants"]["cls_ce"]["w_de"] = 2 * params["variants"]["cls_ce"]["w_de"]
+    Path("params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    assert _features(1) == 0
+    capsys.readouterr()
+    seed0 = (ckpt / "last.pt").read_bytes()
+    assert _train("cls_ce") == 0
+    out = capsys.readouterr().out
+    assert "seed 0 kept" in out and "seed 1: 2 epoch(s)" in out
+    assert (ckpt / "last.pt").read_bytes() == seed0 and Path("results/checkpoints/cls_ce/seed1/last.pt").exists()
+
+
+def test_train_removes_the_folders_of_seeds_outside_params_seeds(project, capsys):
+    assert _features() == 0
+    stale = [Path(f"results/{kind}/cls_ce/seed7") for kind in ("checkpoints", "curves", "predictions")]
+    for folder in stale:
+        folder.mkdir(parents=True)
+        (folder / "x").write_text("old")
+    assert _train("cls_ce") == 0
+    assert not any(f.exists() for f in stale)
+    assert Path("results/checkpoints/cls_ce/seed0/last.pt").exists()
+    assert capsys.readouterr().out.count("not a seed of params seeds") == 3

@@ -168,11 +168,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     # whose validation runs it
     ("models", "models.device", "models.network", "models.depth", "models.assign", "models.decode", "models.nms",
      "models.checkpoint", "models.data"),
-    ("models.losses", "models.variants", "models.info"),
+    ("models.yolox_loss", "models.build", "models.info"),
     ("models.predict",),
     ("models.engine",),
     ("models.train", "models.runtime"),
-    ("models.cli",),
+    ("models.cli", "models.predict_cli"),
     ("stages",),
 )
 # Imports that run back up, each with why it is tolerated: none today, and the test keeps it so.

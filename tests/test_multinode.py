@@ -1,4 +1,4 @@
-"""Multi-node training on loopback: real ``torchrun`` processes on the CPU (gloo), ``python -m stages.train``.
+"""Multi-node training on loopback: real ``torchrun`` processes on the CPU (gloo), ``python -m stages.detector``.
 
 Two "nodes" (``--nnodes 2 --nproc_per_node 1``, a c10d rendezvous on 127.0.0.1), each in its own project folder as
 two machines with their own disks would be, train the tiny shard tree of tests/shard_tree.py and must give exactly
@@ -74,14 +74,14 @@ def _free_port() -> int:
 
 
 def _torchrun(cwd: Path, *launcher: str) -> subprocess.Popen:
-    """``torchrun <launcher> -m stages.train <detector@0's arguments in dvc.yaml>`` in ``cwd``; stdout and stderr
+    """``torchrun <launcher> -m stages.detector <detector@0's arguments in dvc.yaml>`` in ``cwd``; stdout and stderr
     to ``cwd/run.log``."""
     scratch = cwd / "tmp"   # torchrun's own temporary files (torchelastic_*, error files) stay in the test's folder
     scratch.mkdir(exist_ok=True)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT), "TMPDIR": str(scratch)}
     log = open(cwd / "run.log", "ab")
     try:
-        return subprocess.Popen([sys.executable, "-m", "torch.distributed.run", *launcher, "-m", "stages.train",
+        return subprocess.Popen([sys.executable, "-m", "torch.distributed.run", *launcher, "-m", "stages.detector",
                                  *dvc_argv("detector@0")], cwd=cwd, env=env, stdout=log,
                                 stderr=subprocess.STDOUT, start_new_session=True)
     finally:
@@ -187,7 +187,7 @@ def test_two_nodes_train_the_checkpoint_of_one_node_with_two_ranks(tree, one_nod
     summary = json.loads((written[0] / CKPT.parent / "train_summary.json").read_text())
     assert summary["world_size"] == 2 and summary["epochs_done"] == TRAIN["epochs"]
     assert _assert_same_weights(ckpt, one_node) == 2 * 462
-    assert f"train@{VARIANT}: 3 epoch(s)" in _log(written[0])
+    assert "detector@0: seed 0: 3 epoch(s)" in _log(written[0])
 
 
 @pytest.mark.parametrize("how", ["killed", "frozen"])
@@ -235,7 +235,7 @@ def test_an_interrupted_two_node_run_resumes_to_the_uninterrupted_checkpoint(tre
     others = [n for n in nodes if n != writer]
     codes = _wait(_two_nodes(nodes, "unshared"))
     assert codes[0] != 0 and codes[1] != 0
-    refusal = re.findall(r"train \(rank \d/2\): error: rank \d: the ranks resume .* at different epochs "
+    refusal = re.findall(r"detector@0 \(rank \d/2\): error: rank \d: the ranks resume .* at different epochs "
                          r"\(this one: 0\); every node needs rank 0's checkpoint.*", _log(others[0]))
     assert len(refusal) == 1, _log(others[0])                  # one line, not a traceback
     assert _checkpoint(writer)["epoch"] == done

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from models.depth import bins, ordinal
+from models.depth import classification, ordinal
 
 
 def pairs_with(p_yes):
@@ -22,7 +22,7 @@ def test_targets_are_label_greater_than_k():
 
 
 def test_targets_at_the_bin_boundaries():
-    label = bins.bin_targets(torch.tensor([99.9, 100.0, 699.9, 700.0]))
+    label = classification.bin_targets(torch.tensor([99.9, 100.0, 699.9, 700.0]))
     assert label.tolist() == [0, 1, 6, 7]
     got = ordinal.ordinal_targets(label).int().tolist()
     assert got == [[0] * 7, [1] + [0] * 6, [1] * 6 + [0], [1] * 7]

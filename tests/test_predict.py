@@ -218,20 +218,55 @@ def test_runtime_benchmark_reports_the_contract_fields_and_times_interpolation()
     assert plain["device"].startswith("cpu (1 threads")
 
 
-def test_runtime_median_times_each_run_and_ignores_the_warm_up():
-    import time
+class _DriftingClock:
+    """A machine that slows down as it runs: the n-th timed call takes 1 + n / 100 ms (no real sleeping)."""
 
-    from models.device import Timer
-    from models.runtime import _median_ms
+    cuda = False
 
-    calls = []
+    def __init__(self):
+        self.n, self.order = 0, []
 
-    def work():
-        calls.append(1)
-        time.sleep(0.05 if len(calls) <= 2 else 0.005)   # two slow warm-up calls, then 5 ms runs
+    def time_ms(self, fn) -> float:
+        fn()
+        self.n += 1
+        return 1.0 + self.n / 100
 
-    ms = _median_ms(work, runs=5, warmup=2, timer=Timer(torch.device("cpu")))
-    assert len(calls) == 7 and 4.5 <= ms < 40
+
+def _timed_rows(names, clock):
+    from models.runtime import TimedRow
+
+    class Model(torch.nn.Module):
+        def __init__(self, name):
+            super().__init__()
+            self.name = name
+
+        def forward(self, x):
+            clock.order.append(self.name)
+            return x
+
+    return [TimedRow(n, n, "none", Model(n), torch.zeros(1), lambda: None, {"device": "cpu"}) for n in names]
+
+
+def test_runtime_rows_take_turns_so_that_a_drift_falls_on_every_row_alike():
+    from models.runtime import time_rows
+
+    clock = _DriftingClock()
+    out = time_rows(_timed_rows(("a", "b", "c"), clock), runs=3, rounds=6, warmup=2, timer=clock)
+    # warm-up first, untimed; then each round rotates the order (a b c, b c a, c a b, ...)
+    assert clock.order[:6] == ["a", "a", "b", "b", "c", "c"]
+    firsts = [clock.order[6 + k * 12] for k in range(6)]    # a round: 3 rows x (1 untimed + 3 timed calls)
+    assert firsts == ["a", "b", "c", "a", "b", "c"]
+    ms = [out[n]["inference_ms"] for n in ("a", "b", "c")]
+    # the same work: within 5 % of each other although the machine slowed by 70 % over the run
+    assert max(ms) / min(ms) < 1.05 and clock.n == 6 * 3 * 2 * 3
+    assert all(out[n]["inference_ms_spread"][0] <= out[n]["inference_ms"] <= out[n]["inference_ms_spread"][1]
+               for n in ("a", "b", "c"))
+    assert out["a"]["rounds"] == 6 and out["a"]["runs"] == 3
+    # timed one after the other instead, the last row would carry the whole drift
+    clock = _DriftingClock()
+    alone = [time_rows(_timed_rows((n,), clock), runs=3, rounds=6, warmup=2, timer=clock)[n]["inference_ms"]
+             for n in ("a", "b", "c")]
+    assert max(alone) / min(alone) > 1.3
 
 
 def test_runtime_config_defaults_equal_params_yaml_and_are_strict():
@@ -242,7 +277,7 @@ def test_runtime_config_defaults_equal_params_yaml_and_are_strict():
 
     section = project_section("runtime")
     assert asdict(RuntimeConfig.from_params(section)) == asdict(RuntimeConfig())
-    assert set(section) - {"models", "seed"} == set(asdict(RuntimeConfig()))   # dvc.yaml reads models and seed
+    assert set(section) - {"models", "seed"} == set(asdict(RuntimeConfig()))   # the stage reads models and seed
     with pytest.raises(ValueError, match=r"runtime\.runs: expected int, got 2\.5"):
         RuntimeConfig.from_params({"runs": 2.5})
     with pytest.raises(ValueError, match=r"runtime: unknown key\(s\) \['run'\]"):

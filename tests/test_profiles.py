@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from models.engine.config import TrainConfig
+from models.engine.train_config import TrainConfig
 from pipeline.core.variants import load_variants
 from pipeline.core.profiles import apply_profile, deep_merge
 

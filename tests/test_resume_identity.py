@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from models.engine.config import TrainConfig
+from models.engine.train_config import TrainConfig
 from models.engine.identity import NOT_FINGERPRINTED, differences, fingerprint
 
 

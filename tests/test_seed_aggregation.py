@@ -13,7 +13,7 @@ from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import project_section
 from pipeline.metrics.hierarchical import combine
 from pipeline.reporting.acceptance import constant_block, detector_block, kendall_block
-from pipeline.reporting.seeded import aggregate, difference, read_seeded, summary
+from pipeline.reporting.over_seeds import aggregate, difference, read_seeded, summary
 from tests.seeded_run import R, project_run, seeded, write_seeded
 
 SEEDS = (0, 1, 2)
@@ -89,12 +89,12 @@ def test_acceptance_passes_a_run_that_meets_every_target():
     run, depth = _acceptance_run()
     a = "\n".join(constant_block(run, depth))
     assert "| direct_sl1 | 0.20 | 0.20 | 0.20 | 0.20 | yes |" in a
-    assert "(ratio < 1): **PASS**" in a and "The best variant's ratio <= 0.30: **PASS** (direct_sl1" in a
+    assert "(ratio < 1): **PASS**" in a and "The best variant's ratio (no target): direct_sl1, mean ratio 0.20" in a
     b = "\n".join(kendall_block(run, depth))
-    assert "| 1 vs 2 | 1.00 | 15 of 15 |" in b and "between every pair of seeds: **PASS**" in b
-    assert "(log MALE of 15 variants x 3 seeds;" in b and "rho = 1.00" in b and "spread already allows it" in b
+    assert "| 1 vs 2 | 1.00 | 15 of 15 |" in b and "simulated with that spread: **PASS** (measured 1.00" in b
+    assert "(log MALE of 15 variants x 3 seeds," in b and "rho = 1.00" in b and "spread already allows it" in b
     c = "\n".join(detector_block(run, "2d_only"))
-    assert "| 1 | 30.0 % | 20.0 % | 40.0 % | 0.0 % |" in c and ">= 25.0 %: **PASS** (30.0 %)" in c
+    assert "| 1 | 30.0 % | 20.0 % | 40.0 % | 0.0 % |" in c and "within its noise" in c and "**PASS** (30.0 %" in c
     assert "<= 2 points: **PASS** (1.0 points)" in c and "Bird in every seed" in c
 
 
@@ -107,19 +107,19 @@ def test_one_seed_that_misses_a_target_fails_it():
     # seed 2 ranks the variants the other way round
     run, depth = _acceptance_run({(v, 2, "male"): 100.0 - 5 * i for i, v in enumerate(DEPTH)})
     b = "\n".join(kendall_block(run, depth))
-    assert "| 0 vs 2 | -1.00 | 15 of 15 |" in b and "**FAIL** (lowest -1.00" in b
-    assert "needs rho >= 0.81: no seed spread would: the variants' own sd is estimated at 0" in b
+    assert "| 0 vs 2 | -1.00 | 15 of 15 |" in b and "(measured -0.33;" in b
+    assert "need rho >= 0.81: no seed spread would: the variants' own sd is estimated at 0" in b
     # every variant 2.5x worse in one seed (seed 1 or 2, alternately): noise that would take more trainings
     run, depth = _acceptance_run()
     for i, v in enumerate(depth):
         run.metrics[v][1 + i % 2]["male"] *= 2.5
     b = "\n".join(kendall_block(run, depth))
-    assert "needs rho >= 0.81: a seed sd 0." in b and "trainings averaged per ranked value" in b
+    assert "need rho >= 0.81: about " in b and "trainings averaged per ranked value" in b
     # the detector of seed 2 far from the others: the sd target fails, the Bird is 0 in some seeds only
     run, _ = _acceptance_run({("2d_only", 2, "map_class_agnostic"): 0.40,
                               ("2d_only", 0, "map_by_class"): {"Airplane": {"ap": 0.4}, "Bird": {"ap": 0.1}}})
     c = "\n".join(detector_block(run, "2d_only"))
-    assert ">= 25.0 %: **PASS** (33.0 %)" in c and "<= 2 points: **FAIL** (6.1 points)" in c
+    assert "**PASS** (33.0 %" in c and "<= 2 points: **FAIL** (6.1 points)" in c
     assert "none in every seed; Bird in some seeds" in c
 
 

@@ -118,8 +118,8 @@ def test_a_typo_in_a_curation_section_is_refused(work: Path, capsys):
     assert err.startswith("fix_labels: error: ") and "glitch_rate_mp" in err and err.count("\n") == 1
 
 
-STAGES = ("download", "ingest", "fix_labels", "subsample", "split", "shard", "histograms", "train", "predict",
-          "evaluate", "runtime", "runtime_table", "tables")
+STAGES = ("code_deps", "download", "ingest", "fix_labels", "subsample", "split", "shard", "histograms", "detector",
+          "features", "train", "evaluate", "runtime", "suspects", "review", "export", "tables")
 
 
 @pytest.mark.parametrize("name", STAGES)

@@ -14,8 +14,8 @@ from tests.model_fixtures import one_torch_thread  # noqa: F401
 from tests.shard_tree import make_tree
 from tests.stage_cmds import dvc_argv
 
-PREDICT_ARGV = ["--variant", "2d_only", "--shards", "data/shards", "--checkpoints", "results/checkpoints/2d_only/seed0",
-                "--out", "results/predictions/2d_only/seed0"]
+PREDICT_ARGV = ["predict", "--variant", "2d_only", "--shards", "data/shards", "--checkpoint",
+                "results/checkpoints/2d_only/seed0/last.pt", "--out", "results/predictions/2d_only/seed0"]
 TINY_TRAIN = {"input_size": 64, "crop": 32, "val_every": 1, "epochs": 2, "batch": 4, "warmup_epochs": 0.5, "no_aug_epochs": 1, "workers": 0,
               "device": "cpu"}
 
@@ -25,10 +25,14 @@ def _params(tmp: Path, **train) -> Path:
     params["train"] = {**params["train"], **TINY_TRAIN, **train}
     params["predict"] = {**params["predict"], "splits": ["val", "test"], "batch": 4, "conf_threshold": 0.0,
                          "max_detections": 3}
-    params["runtime"] = {**params["runtime"], "runs": 2, "warmup": 1, "device": "cpu"}
-    keep = {"2d_only", "sigmoid_sl1"}
+    # two rows of the one network trained here: table 02's shape (its SinFit row) on a tiny run
+    params["runtime"] = {**params["runtime"], "runs": 2, "rounds": 2, "warmup": 1, "device": "cpu",
+                         "models": {"row_2d": {"variant": "2d_only", "interpolation": "none"},
+                                    "row_2d_sinfit": {"variant": "2d_only", "interpolation": "sinfit"}}}
+    params["tables"] = {**params["tables"], "sinfit_runtime": "row_2d_sinfit"}
+    keep = {"2d_only", "sigmoid_sl1", "cls_sa_sl1", "ordinal"}   # the runtime claim's subjects
     params["variants"] = {k: v for k, v in params["variants"].items() if k in keep}
-    params["depth_variants"] = ["sigmoid_sl1"]
+    params["depth_variants"] = ["sigmoid_sl1", "cls_sa_sl1", "ordinal"]
     path = tmp / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))
     return path
@@ -61,9 +65,10 @@ def project(tmp_path, shards, monkeypatch):
 
 
 def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
-    from stages import predict, runtime, train
+    from models.cli import run_aotdepth
+    from stages import detector, runtime
 
-    assert train.main(dvc_argv("detector@0")) == 0
+    assert detector.main(dvc_argv("detector@0")) == 0
     ckpt = Path("results/checkpoints/2d_only/seed0/last.pt")
     summary = json.loads(Path("results/checkpoints/2d_only/seed0/train_summary.json").read_text())
     assert ckpt.exists() and summary["epochs_done"] == 2 and summary["iters_per_epoch"] == 4  # 15 frames / 4
@@ -78,42 +83,48 @@ def test_train_predict_runtime_mains_write_their_outputs(project, capsys):
     assert (curves / "plots/metrics/val/map50.tsv").read_text().count("\n") == 3
 
     # by hand (features@ writes 2d_only's predictions in the pipeline)
-    assert predict.main(PREDICT_ARGV) == 0
+    assert run_aotdepth(PREDICT_ARGV) == 0
     from pipeline.predictions import read_predictions
 
     for split in ("val", "test"):
         table = read_predictions(Path(f"results/predictions/2d_only/seed0/{split}.parquet"))
         assert table.num_rows == 5 * 3   # 5 frames a split, max_detections 3 at threshold 0
 
-    # the 2d_only row, under another name (--name, --out given again override the cmd's)
-    assert runtime.main(dvc_argv("runtime@2d_only", "--name", "row_2d", "--out", "results/runtime/row_2d.json")) == 0
+    # table 02's rows timed in one process, then the table and RUNTIME.md
+    assert runtime.main(dvc_argv("runtime")) == 0
     result = json.loads(Path("results/runtime/row_2d.json").read_text())
-    assert result["name"] == "row_2d" and result["variant"] == "2d_only"
-    assert result["precision"] == "fp32" and result["runs"] == 2 and result["input_size"] == 64
-    assert {"machine", "threads", "torch", "device"} <= set(result)
+    assert result["name"] == "row_2d" and result["variant"] == "2d_only" and result["interpolation"] == "none"
+    assert result["precision"] == "fp32" and result["runs"] == 2 and result["rounds"] == 2
+    assert result["input_size"] == 64 and {"machine", "threads", "torch", "device"} <= set(result)
+    assert json.loads(Path("results/runtime/row_2d_sinfit.json").read_text())["interpolation"] == "sinfit"
+    assert sorted(p.name for p in Path("results/runtime_table").iterdir()) == [
+        "02_performance.csv", "02_performance.md", "02_performance.tex"]
+    assert "| row_2d |" in Path("results/RUNTIME.md").read_text()
     out = capsys.readouterr().out
-    assert "train@2d_only: 2 epoch(s)" in out and "runtime@row_2d" in out
+    assert "detector@0: seed 0: 2 epoch(s)" in out and "runtime: row_2d:" in out and "2 rows;" in out
 
 
 def test_mains_refuse_bad_params_and_missing_inputs_in_one_line(project, capsys, tmp_path):
-    from stages import predict, runtime, train
+    from models.cli import run_aotdepth
+    from stages import detector, runtime
 
     bad = _params(tmp_path, no_aug_epochs=1.5)
-    assert train.main(dvc_argv("detector@0", "--params", str(bad))) == 2
+    assert detector.main(dvc_argv("detector@0", "--params", str(bad))) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "train.no_aug_epochs: expected int, got 1.5" in err
 
-    assert predict.main(PREDICT_ARGV) == 2
+    assert run_aotdepth(PREDICT_ARGV) == 2
     err = capsys.readouterr().err.strip()
     assert "results/checkpoints/2d_only/seed0/last.pt: no checkpoint" in err and err.count("\n") == 0
-    assert runtime.main(dvc_argv("runtime@2d_only")) == 2
-    assert "no checkpoint" in capsys.readouterr().err
+    assert runtime.main(dvc_argv("runtime")) == 2
+    err = capsys.readouterr().err
+    assert "results/checkpoints/2d_only/seed0/last.pt: no checkpoint" in err and err.count("\n") == 1
 
     cuda = _params(tmp_path, device="cuda")
     import torch
 
     if not torch.cuda.is_available():
-        assert train.main(dvc_argv("detector@0", "--params", str(cuda))) == 2
+        assert detector.main(dvc_argv("detector@0", "--params", str(cuda))) == 2
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and "no CUDA device" in err
 
@@ -143,9 +154,9 @@ def test_a_depth_variant_fingerprints_its_init_checkpoint_and_codec(project):
     from models.engine.identity import input_fingerprint
     from pipeline.core.variants import get_variant
 
-    from stages import train
+    from stages import detector
 
-    assert train.main(dvc_argv("detector@0")) == 0
+    assert detector.main(dvc_argv("detector@0")) == 0
     variant = get_variant("sigmoid_sl1", "params.yaml", seed=0)
     fp = input_fingerprint(variant, "data/shards/train", None)
     assert fp["depth"] == variant.depth and len(fp["init_sha256"]) == 64 and len(fp["train_manifest_sha256"]) == 64
@@ -160,6 +171,6 @@ def test_dvc_runs_training_through_the_train_launcher():
     params = yaml.safe_load((root / "params.yaml").read_text())
     assert params["train"]["launcher"] == "python"   # one process by default
     stage = Repo(str(root)).stage.collect("detector@1")[0]
-    assert stage.cmd == ("python -m stages.train --variant 2d_only --seed 1 --shards data/shards/train --curated "
-                         "data/curated --checkpoints results/checkpoints/2d_only/seed1 --curves results/curves/2d_only/seed1")
+    assert stage.cmd == ("python -m stages.detector --seed 1 --shards data/shards/train --curated data/curated "
+                         "--checkpoints results/checkpoints/2d_only --curves results/curves/2d_only")
     assert "train" in {p for dep in stage.deps if hasattr(dep, "params") for p in (dep.params or [])}

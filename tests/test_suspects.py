@@ -260,7 +260,7 @@ def test_predictions_of_training_frames_are_refused(tmp_path):
 def test_missing_predictions_folder_is_a_clear_error(tmp_path):
     obj = _prepared(_clean_rows())
     _write(tmp_path, "2d_only", _detections(obj), depth=False)
-    with pytest.raises(AOTFormatError, match=r"cls_ce/seed0: predictions of variant .cls_ce., seed 0 not found.*train@cls_ce-0"):
+    with pytest.raises(AOTFormatError, match=r"cls_ce/seed0: predictions of variant .cls_ce., seed 0 not found.*train@cls_ce`"):
         model_suspects(obj, tmp_path, VARIANTS, ModelOptions())
     with pytest.raises(ParamsError, match="detector_variant"):
         model_suspects(obj, tmp_path, VARIANTS, ModelOptions(detector_variant="yolo"))

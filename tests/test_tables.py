@@ -17,7 +17,7 @@ from pipeline.reporting.paper_tables import TableInputs, build_tables, results_t
 from pipeline.reporting.render import to_csv, to_latex, to_markdown
 from pipeline.reporting.report import ReportInputs, render_report
 from pipeline.reporting.runtime_table import check_runtime_files, check_sinfit_row, runtime_rows, runtime_table
-from pipeline.reporting.seeded import SeededResults
+from pipeline.reporting.over_seeds import SeededResults
 from tests.metrics_helpers import project_runtime_rows, runtime_jsons
 
 # The body rows of the paper's tables (tables/00_results.tex, 01_results_interpolation.tex, 02_performance.tex).
@@ -277,8 +277,8 @@ def test_provenance_from_the_keys_that_exist():
     assert "at download.out (data/raw)" in describe_source(local)
     lines = where_measured({"2d_only": {"variant": "2d_only", "device": "cpu", "machine": "box", "threads": 2},
                             "old": {"device": "cuda"}})
-    assert "| 2d_only | 2d_only | cpu | -- | -- | box | 2 | -- |" in lines[2]
-    assert lines[3].startswith("| old | -- | cuda |")
+    assert "| 2d_only | -- | -- | 2d_only | cpu | -- | -- | box | 2 | -- | -- |" in lines[2]
+    assert lines[3].startswith("| old | -- | -- | -- | cuda |")
 
 
 def _rows(models: dict) -> tuple:
@@ -360,8 +360,8 @@ def test_report_names_the_split_the_bootstrap_resamples(split):
 
 
 def test_report_shows_the_learning_curve_and_every_variants_last_epoch_per_seed(tmp_path):
-    from models.engine.curves import write_curves
-    from pipeline.reporting.curves import read_seed_curves
+    from models.engine.dvclive_log import write_curves
+    from pipeline.reporting.training_curves import read_seed_curves
 
     epoch = {"total": 3.0, "iou": 1.0, "obj": 1.0, "cls": 1.0, "l1": 0.0, "de": 0.0, "lr": 1e-3}
     for seed in (0, 1):
@@ -386,7 +386,7 @@ def test_report_shows_the_learning_curve_and_every_variants_last_epoch_per_seed(
 
 
 def test_a_curve_file_that_is_not_dvclives_is_refused_naming_it(tmp_path):
-    from pipeline.reporting.curves import read_curve
+    from pipeline.reporting.training_curves import read_curve
 
     bad = tmp_path / "map.tsv"
     bad.write_text("epoch,map\n1,0.1\n")

@@ -13,10 +13,10 @@ import torch
 from models.checkpoint import init_from_checkpoint, load_checkpoint
 from models.data import AugmentConfig, iter_batches, list_source
 from models.decode import make_anchors
-from models.engine.config import TrainConfig
-from models.engine.loop import FitOptions, fit
+from models.engine.train_config import TrainConfig
+from models.engine.loop import FitOptions, ShardSteps, fit
 from models.engine.schedule import learning_rate, param_groups
-from models.losses import yolox_loss
+from models.yolox_loss import yolox_loss
 from models.network.yolox import build_yolox
 from tests.model_fixtures import RegressionCodec, blob_samples, one_torch_thread  # noqa: F401
 
@@ -77,15 +77,15 @@ def test_checkpoint_resumes_to_identical_weights(tmp_path):
     cfg = _cfg()
     torch.manual_seed(0)
     straight = build_yolox()
-    fit(straight, list_source(samples, cfg.seed), cfg, tmp_path / "a", QUIET)
+    fit(straight, ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path / "a", QUIET)
 
     torch.manual_seed(0)
     interrupted = build_yolox()
-    fit(interrupted, list_source(samples, cfg.seed), cfg, tmp_path / "b", ONE_EPOCH_THEN_STOP)
+    fit(interrupted, ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path / "b", ONE_EPOCH_THEN_STOP)
     assert load_checkpoint(tmp_path / "b" / "last.pt")["epoch"] == 1
     torch.manual_seed(123)  # a new process: different RNG state, fresh model
     resumed = build_yolox()
-    summary = fit(resumed, list_source(samples, cfg.seed), cfg, tmp_path / "b", QUIET)
+    summary = fit(resumed, ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path / "b", QUIET)
     assert summary["epochs_done"] == 2
 
     a, b = load_checkpoint(tmp_path / "a" / "last.pt"), load_checkpoint(tmp_path / "b" / "last.pt")
@@ -111,16 +111,16 @@ def test_validation_and_curves_change_no_weight_and_survive_a_resume(tmp_path):
     cfg = _cfg(val_every=1)
     torch.manual_seed(0)
     plain = build_yolox()
-    fit(plain, list_source(samples, cfg.seed), cfg, tmp_path / "plain", QUIET)
+    fit(plain, ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path / "plain", QUIET)
 
     torch.manual_seed(0)
     validated = build_yolox()
-    fit(validated, list_source(samples, cfg.seed), cfg, tmp_path / "a",
+    fit(validated, ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path / "a",
         FitOptions(progress=False, validate=_scored_by_inference(samples), curves_dir=tmp_path / "curves_a"))
     torch.manual_seed(0)
     validated_b = FitOptions(progress=False, validate=_scored_by_inference(samples), curves_dir=tmp_path / "curves_b")
-    fit(build_yolox(), list_source(samples, cfg.seed), cfg, tmp_path / "b", replace(validated_b, stop_after_epochs=1))
-    fit(build_yolox(), list_source(samples, cfg.seed), cfg, tmp_path / "b", validated_b)
+    fit(build_yolox(), ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path / "b", replace(validated_b, stop_after_epochs=1))
+    fit(build_yolox(), ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path / "b", validated_b)
 
     a, p = load_checkpoint(tmp_path / "a" / "last.pt"), load_checkpoint(tmp_path / "plain" / "last.pt")
     for part in ("model", "ema"):
@@ -146,8 +146,8 @@ def test_validation_runs_every_nth_epoch_and_after_the_last():
 def test_a_different_config_starts_over(tmp_path):
     samples = blob_samples(2)
     torch.manual_seed(0)
-    fit(build_yolox(), list_source(samples, 0), _cfg(epochs=2), tmp_path, ONE_EPOCH_THEN_STOP)
-    summary = fit(build_yolox(), list_source(samples, 0), _cfg(epochs=2, batch=1), tmp_path, ONE_EPOCH_THEN_STOP)
+    fit(build_yolox(), ShardSteps(list_source(samples, 0)), _cfg(epochs=2), tmp_path, ONE_EPOCH_THEN_STOP)
+    summary = fit(build_yolox(), ShardSteps(list_source(samples, 0)), _cfg(epochs=2, batch=1), tmp_path, ONE_EPOCH_THEN_STOP)
     assert [h["epoch"] for h in summary["history"]] == [1]
 
 
@@ -175,7 +175,7 @@ def test_no_weight_decay_on_batchnorm_and_biases():
 
 def test_depth_model_initialised_from_a_2d_checkpoint(tmp_path):
     torch.manual_seed(0)
-    fit(build_yolox(), list_source(blob_samples(2), 0), _cfg(epochs=1), tmp_path, QUIET)
+    fit(build_yolox(), ShardSteps(list_source(blob_samples(2), 0)), _cfg(epochs=1), tmp_path, QUIET)
     depth_model = build_yolox(8)
     report = init_from_checkpoint(depth_model, tmp_path / "last.pt")
     assert report["left_at_init"] and all(n.startswith("head.depth_") for n in report["left_at_init"])
@@ -231,7 +231,7 @@ def test_depth_head_fine_tune_leaves_the_detector_untouched(tmp_path):
     torch.manual_seed(0)
     model = build_yolox(1)
     before = {k: v.clone() for k, v in model.state_dict().items()}
-    fit(model, list_source(blob_samples(4, seed=2), 0), _cfg(epochs=1, no_aug_epochs=0, trainable="depth_head"),
+    fit(model, ShardSteps(list_source(blob_samples(4, seed=2), 0)), _cfg(epochs=1, no_aug_epochs=0, trainable="depth_head"),
         tmp_path, FitOptions(codec=RegressionCodec(), w_de=1.0, progress=False))
     after = model.state_dict()
     changed = {k for k in before if not torch.equal(before[k], after[k])}
@@ -245,7 +245,7 @@ def test_trainable_must_be_known_and_match_the_model(tmp_path):
     with pytest.raises(ValueError, match="trainable"):
         TrainConfig.from_params({"trainable": "backbone"})
     with pytest.raises(ValueError, match="no such parameters"):
-        fit(build_yolox(0), list_source(blob_samples(2), 0), _cfg(epochs=1, trainable="depth_head"), tmp_path, QUIET)
+        fit(build_yolox(0), ShardSteps(list_source(blob_samples(2), 0)), _cfg(epochs=1, trainable="depth_head"), tmp_path, QUIET)
 
 
 def _weights_digest(model) -> str:
@@ -263,7 +263,7 @@ def _train_digest(tmp_path, name, *, workers, n=6, epochs=2, size=32, batch=2, c
     cfg = _cfg(input_size=size, epochs=epochs, batch=batch, workers=workers, channels_last=channels_last, crop=crop)
     torch.manual_seed(0)
     model = build_yolox()
-    fit(model, list_source(blob_samples(n, seed=9), cfg.seed), cfg, tmp_path / name, QUIET)
+    fit(model, ShardSteps(list_source(blob_samples(n, seed=9), cfg.seed)), cfg, tmp_path / name, QUIET)
     return _weights_digest(model)
 
 
@@ -283,7 +283,7 @@ def test_training_on_crops_is_seeded_per_sample_and_learns_from_the_windows(tmp_
     cfg = _cfg(input_size=64, crop=32, crop_small_power=0.0, epochs=30, batch=4, no_aug_epochs=0, warmup_epochs=0.0,
                workers=0, augment=AugmentConfig(hflip=0.0, translate=0.0, brightness=0.0, contrast=0.0))
     torch.manual_seed(0)
-    summary = fit(build_yolox(), list_source(blob_samples(4, seed=2), cfg.seed), cfg, tmp_path / "fit", QUIET)
+    summary = fit(build_yolox(), ShardSteps(list_source(blob_samples(4, seed=2), cfg.seed)), cfg, tmp_path / "fit", QUIET)
     losses = [h["total"] for h in summary["history"]]   # 10.4 -> 6.3 when written: a new window every epoch
     assert sum(losses[-3:]) / 3 < 0.75 * sum(losses[:3]) / 3, losses
     with pytest.raises(ValueError, match="crop must be null or a positive multiple of 32 up to input_size"):
@@ -310,7 +310,7 @@ def test_bf16_autocast_on_cpu_trains_with_finite_losses_and_fp32_loss(tmp_path):
     torch.manual_seed(0)
     model = build_yolox(1)
     before = {k: v.clone() for k, v in model.state_dict().items()}
-    summary = fit(model, list_source(blob_samples(4, seed=1), 0), cfg, tmp_path,
+    summary = fit(model, ShardSteps(list_source(blob_samples(4, seed=1), 0)), cfg, tmp_path,
                   FitOptions(codec=RegressionCodec(), w_de=1.0, progress=False))
     assert all(math.isfinite(h[k]) for h in summary["history"] for k in ("total", "iou", "obj", "cls", "de"))
     assert any(not torch.equal(before[k], v) for k, v in model.state_dict().items())
@@ -321,16 +321,16 @@ def test_fp16_needs_cuda_and_checkpoints_resume_across_device_settings(tmp_path,
     from models.device import DeviceError
 
     with pytest.raises(DeviceError, match="fp16 needs a CUDA device"):
-        fit(build_yolox(), list_source(blob_samples(2), 0), _cfg(precision="fp16", device="cpu"), tmp_path, QUIET)
+        fit(build_yolox(), ShardSteps(list_source(blob_samples(2), 0)), _cfg(precision="fp16", device="cpu"), tmp_path, QUIET)
     # a checkpoint is read onto the CPU whatever device wrote it (map_location), and the fingerprint ignores the
     # device: training started on one device resumes on another
     samples = blob_samples(2, seed=4)
     torch.manual_seed(0)
-    fit(build_yolox(), list_source(samples, 0), _cfg(device="cpu"), tmp_path / "x", ONE_EPOCH_THEN_STOP)
+    fit(build_yolox(), ShardSteps(list_source(samples, 0)), _cfg(device="cpu"), tmp_path / "x", ONE_EPOCH_THEN_STOP)
     ckpt = load_checkpoint(tmp_path / "x" / "last.pt")
     assert all(v.device.type == "cpu" for v in ckpt["model"].values())
     torch.manual_seed(0)
-    summary = fit(build_yolox(), list_source(samples, 0), _cfg(device="auto"), tmp_path / "x", QUIET)
+    summary = fit(build_yolox(), ShardSteps(list_source(samples, 0)), _cfg(device="auto"), tmp_path / "x", QUIET)
     assert [h["epoch"] for h in summary["history"]] == [1, 2]
 
 
@@ -361,7 +361,7 @@ def test_curves_are_written_in_a_git_repository_without_commits(tmp_path, monkey
     import json
     import subprocess
 
-    from models.engine.curves import write_curves
+    from models.engine.dvclive_log import write_curves
 
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)   # a fresh `git init`: no commit yet
     monkeypatch.chdir(tmp_path)

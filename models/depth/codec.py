@@ -27,12 +27,12 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from models.depth import bins, encodings, losses, ordinal
+from models.depth import classification, distance_losses, encodings, ordinal
 from pipeline import depthbins
 from pipeline.core.errors import AOTFormatError
 
 KINDS = ("regression", "classification", "ordinal")
-REGRESSION_LOSSES = tuple(losses.LOSSES)                    # sl1, mse, berhu
+REGRESSION_LOSSES = tuple(distance_losses.LOSSES)                    # sl1, mse, berhu
 CLASSIFICATION_LOSSES = ("ce", "sa_sl1", "sa_mse")
 # The range every regression head starts at when the trainer applies initial_bias(): the middle of (0, 700).
 PRIOR_DEPTH_M = 0.5 * (depthbins.D_MIN_M + depthbins.D_MAX_M)
@@ -126,12 +126,12 @@ def _regression(spec: dict[str, Any], source: str | None) -> DepthCodec:
         encoding = factory(**enc_params)
     except ValueError as exc:
         raise _bad(str(exc), source) from exc
-    distance = losses.LOSSES[loss_name]
+    distance = distance_losses.LOSSES[loss_name]
     if loss_name == "berhu":
-        c_fraction = float(spec.get("c_fraction", losses.BERHU_C_FRACTION))
+        c_fraction = float(spec.get("c_fraction", distance_losses.BERHU_C_FRACTION))
         if not c_fraction > 0:
             raise _bad(f"c_fraction must be > 0, got {c_fraction}", source)
-        distance = lambda pred, target: losses.berhu(pred, target, c_fraction)  # noqa: E731
+        distance = lambda pred, target: distance_losses.berhu(pred, target, c_fraction)  # noqa: E731
         spec["c_fraction"] = c_fraction
     spec.update(enc_params)
 
@@ -157,24 +157,24 @@ def _classification(spec: dict[str, Any], source: str | None) -> DepthCodec:
     spec["encoding"] = "bins"
 
     if soft:
-        beta = float(spec.get("beta", bins.SOFT_ARGMAX_BETA))
+        beta = float(spec.get("beta", classification.SOFT_ARGMAX_BETA))
         if not beta > 0:
             raise _bad(f"Soft-Argmax beta must be > 0, got {beta}", source)
         spec["beta"] = beta
-        distance = losses.LOSSES[loss_name.removeprefix("sa_")]
+        distance = distance_losses.LOSSES[loss_name.removeprefix("sa_")]
 
         def loss_fn(raw: Tensor, target_m: Tensor) -> Tensor:
-            return bins.soft_argmax_loss(raw, bins.bin_targets(target_m), distance, beta)
+            return classification.soft_argmax_loss(raw, classification.bin_targets(target_m), distance, beta)
     else:
         beta = 1.0
 
         def loss_fn(raw: Tensor, target_m: Tensor) -> Tensor:
-            return bins.cross_entropy(raw, bins.bin_targets(target_m))
+            return classification.cross_entropy(raw, classification.bin_targets(target_m))
 
     def decode_fn(raw: Tensor) -> tuple[Tensor, Tensor]:
-        return bins.decode(raw, beta)
+        return classification.decode(raw, beta)
 
-    n = bins.NUM_CLASSES
+    n = classification.NUM_CLASSES
     return DepthCodec("classification", f"classification/{loss_name}", n, spec, loss_fn, decode_fn, (0.0,) * n,
                       weight_gain=0.0)
 
@@ -188,7 +188,7 @@ def _ordinal(spec: dict[str, Any], source: str | None) -> DepthCodec:
     spec.update(encoding="bins", loss="ordinal")
 
     def loss_fn(raw: Tensor, target_m: Tensor) -> Tensor:
-        return ordinal.ordinal_loss(raw, bins.bin_targets(target_m))
+        return ordinal.ordinal_loss(raw, classification.bin_targets(target_m))
 
     n = ordinal.NUM_OUTPUTS
     return DepthCodec("ordinal", "ordinal", n, spec, loss_fn, ordinal.decode, (0.0,) * n)

@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from models.depth.bins import bin_centres
+from models.depth.classification import bin_centres
 from pipeline import depthbins
 
 NUM_CLASSIFIERS = depthbins.NUM_BINS          # K = 7: "l > 0", ..., "l > 6"

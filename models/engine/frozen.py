@@ -1,18 +1,17 @@
-"""Head-only fine-tuning from the feature cache (models.engine.features): a frozen-detector variant's epochs
-without the detector's forward pass.
+"""A frozen detector's work read from its feature cache (models.engine.feature_cache): the depth head's training
+steps, validation and predictions without the detector's forward pass.
 
 A frozen variant's step reads the detector only through the stem outputs (the shared depth head's input),
-SimOTA's assignment and the 2D loss terms; ``fit_cached`` takes them from the cache and runs the rest as
-models.engine.loop.fit does: the same optimizer, schedule, EMA, L_DE on the cached assignment, per-epoch
-validation (on the cached val features), dvclive curves, resume by identity and the full ``last.pt``.
-``predict_cached`` turns cached eval features into the rows predict_split writes for the same checkpoint.
+SimOTA's assignment and the 2D loss terms; ``CachedSteps`` takes them from the cache and models.engine.loop.fit
+runs the rest as for any training: the same optimizer, schedule, EMA, validation (here on the cached val
+features), dvclive curves, resume by identity and the full ``last.pt``. ``predict_cached`` turns cached eval
+features into the rows predict_split writes for the same checkpoint.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,104 +21,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from models.checkpoint import CHECKPOINT_NAME
 from models.decode import make_anchors
-from models.device import Precision, resolve_device
-from models.engine.config import TrainConfig
-from models.engine.curves import write_curves
+from models.engine.distributed import World
 from models.engine.ema import unwrap
-from models.engine.features import (CACHE_KEYS, LOSS_TERMS, MANIFEST, FeatureCacheError, cache_config,
-                                    predict_identity, rows_of_batch)
-from models.engine.identity import fingerprint
-from models.engine.loop import LOSS_KEYS, FitOptions
-from models.engine.schedule import learning_rate, set_train_mode
-from models.engine.state import check_same_start, new_state, resume, save
-from models.losses import depth_loss
+from models.engine.feature_cache import CachedBatch, FeatureCache, FeatureCacheError, rows_of_batch
+from models.engine.train_config import TrainConfig
+from models.yolox_loss import depth_loss
 from models.predict import PredictConfig, inference_model, memory_format_of, postprocess, with_depth
-
-
-@dataclass(frozen=True)
-class CachedBatch:
-    stems: list[torch.Tensor]     # one [B, C, H, W] float32 per level, on the CPU
-    fg: torch.Tensor              # [n_fg, 2] (image in the batch, anchor), the order of depth_raw[fg_mask]
-    range_m: torch.Tensor         # [n_fg] matched range, NaN when unknown
-    losses: dict[str, float]      # the batch's 2D loss terms (iou, obj, cls, l1)
-
-
-class FeatureCache:
-    """An opened cache folder: its manifest (and that file's hash, the cache's identity) and arrays."""
-
-    def __init__(self, folder: str | Path):
-        from pipeline.core.hashing import sha256_file
-
-        self.folder = Path(folder)
-        path = self.folder / MANIFEST
-        if not path.exists():
-            raise FeatureCacheError(f"{path}: no feature cache there (run features@<seed>: python -m stages.features)")
-        self.manifest = json.loads(path.read_text(encoding="utf-8"))
-        self.sha256 = sha256_file(path)
-        missing = [f for f in self.manifest.get("files", {}) if not (self.folder / f).exists()]
-        if missing:
-            raise FeatureCacheError(f"{self.folder}: incomplete feature cache, missing {', '.join(missing[:3])}")
-        self.has_train = self.manifest.get("train_cache") is not None   # none without a frozen variant
-        train = self.folder / "train"
-        empty = np.zeros((0, 5), dtype=np.int64)
-        self.batches = np.load(train / "batches.npy") if self.has_train else empty
-        self.fg = np.load(train / "fg.npy") if self.has_train else None
-        self.fg_range = np.load(train / "fg_range.npy") if self.has_train else None
-        self.losses = np.load(train / "losses.npy") if self.has_train else None
-        self._stems = sorted(train.glob("stem*.npy")) if self.has_train else []
-
-    def _require_train(self) -> None:
-        if not self.has_train:
-            raise FeatureCacheError(f"{self.folder}: no train batches cached (no variant trained with the detector "
-                                    f"frozen when it was made): rerun features@<seed>")
-
-    @property
-    def num_samples(self) -> int:
-        self._require_train()
-        return int(self.manifest["train_cache"]["num_samples"])
-
-    def check(self, cfg: TrainConfig, *, variant: str) -> None:
-        """The cache must be the one this run would compute: same seed and batch-deciding settings."""
-        self._require_train()
-        made = self.manifest["train"]
-        wanted = cache_config(cfg)
-        if made["seed"] != wanted["seed"]:
-            raise FeatureCacheError(f"{self.folder}: a feature cache of seed {made['seed']}, but {variant} trains "
-                                    f"with seed {wanted['seed']} (use data/features/seed{wanted['seed']})")
-        diff = [k for k in CACHE_KEYS if made[k] != wanted[k]]
-        if diff:
-            raise FeatureCacheError(f"{self.folder}: made for other train settings than {variant}'s (" + "; ".join(
-                f"{k}: cache {made[k]!r}, {variant} {wanted[k]!r}" for k in diff) + "): rerun features@<seed>")
-
-    def iters_per_epoch(self, epoch: int) -> int:
-        return int((self.batches[:, 0] == epoch).sum())
-
-    def epoch_batches(self, epoch: int) -> Iterator[CachedBatch]:
-        stems = [np.load(p, mmap_mode="r") for p in self._stems]
-        for j in np.flatnonzero(self.batches[:, 0] == epoch):
-            _, row, n, fg0, nfg = (int(v) for v in self.batches[j])
-            fg = torch.from_numpy(self.fg[fg0:fg0 + nfg].copy())
-            fg[:, 0] -= row
-            yield CachedBatch([torch.from_numpy(np.array(s[row:row + n], dtype=np.float32)) for s in stems], fg,
-                              torch.from_numpy(self.fg_range[fg0:fg0 + nfg].copy()),
-                              dict(zip(LOSS_TERMS, (float(v) for v in self.losses[j]))))
-
-    def eval_folder(self, purpose: str, split: str | None = None) -> tuple[Path, dict[str, Any]]:
-        """The cached frames of validation (``purpose`` "val") or of predicting ``split`` ("predict")."""
-        entry = self.manifest["val"] if purpose == "val" else self.manifest["predict"].get(split)
-        if entry is None:
-            raise FeatureCacheError(f"{self.folder}: no cached {split or 'validation'} frames (made for "
-                                    f"{purpose} splits {sorted(self.manifest['predict'])}); rerun features@<seed>")
-        return self.folder / "eval" / entry["eval"], entry
-
-    def check_predict(self, cfg: PredictConfig, entry: Mapping[str, Any], what: str) -> None:
-        wanted = predict_identity(cfg)
-        if dict(entry["predict"]) != wanted:
-            diff = [k for k in wanted if entry["predict"].get(k) != wanted[k]]
-            raise FeatureCacheError(f"{self.folder}: {what} cached with other predict settings ({', '.join(diff)}"
-                                    f" differ): rerun features@<seed>")
 
 
 def depth_outputs(head: nn.Module, stems: list[torch.Tensor]) -> torch.Tensor:
@@ -203,81 +111,45 @@ def cached_validator(cache: FeatureCache, shards: str | Path, curated: str | Pat
     return CachedValidator(folder, gt, predict, codec)
 
 
-def fit_cached(model: nn.Module, cache: FeatureCache, cfg: TrainConfig, out_dir: str | Path,
-               options: FitOptions = FitOptions()) -> dict[str, Any]:
-    """models.engine.loop.fit for ``trainable: depth_head`` with the detector's work read from ``cache``: the
-    model (detector loaded, depth head initialised) learns its depth head in place; ``out_dir/last.pt`` after
-    every epoch, the full model as fit saves it. One process (the cache holds the whole global batch)."""
-    if options.world.distributed:
-        raise ValueError("training from a feature cache runs in one process: launch it without torchrun")
-    if cfg.trainable != "depth_head":
-        raise ValueError(f"train.trainable={cfg.trainable!r}: only a frozen detector (depth_head) trains from a "
-                         f"feature cache")
-    ckpt_path = Path(out_dir) / CHECKPOINT_NAME
-    device = resolve_device(cfg.device)
-    precision = Precision(device, cfg.precision)
-    iters = [cache.iters_per_epoch(e) for e in range(cfg.epochs)]
-    expected = max(1, math.ceil(cache.num_samples / cfg.batch))
-    if any(i != expected for i in iters):
-        raise FeatureCacheError(f"{cache.folder}: {iters} cached batches per epoch, {expected} expected")
-    identity = fingerprint(cfg, num_samples=cache.num_samples, w_de=options.w_de, world_size=1,
-                           inputs=options.inputs)
-    state = new_state(model, cfg, device, precision, identity, options.init_report)
-    if options.resume:
-        resume(state, ckpt_path, cfg, options.world)
-    check_same_start(state, ckpt_path, options.world)
-    stop = cfg.epochs if options.stop_after_epochs is None else \
-        min(cfg.epochs, state.epoch + options.stop_after_epochs)
-    t0, steps = time.perf_counter(), 0
-    for epoch in range(state.epoch, stop):
-        entry = cached_epoch(state, cache, cfg, options, epoch, expected, device)
-        steps += entry["iterations"]
-        if options.validate is not None and (entry["epoch"] == cfg.epochs or entry["epoch"] % cfg.val_every == 0):
-            entry["val"] = options.validate(state.ema.ema)
-        state.history.append(entry)
-        state.epoch = epoch + 1
-        save(state, ckpt_path, expected)
-        if options.curves_dir is not None:
-            write_curves(options.curves_dir, state.history)
-    if options.progress and steps:
-        print(f"trained the depth head {steps} steps from {cache.folder} in {time.perf_counter() - t0:.1f} s")
-    return {
-        "epochs": cfg.epochs, "epochs_done": len(state.history), "iters_per_epoch": expected,
-        "images_per_epoch": cache.num_samples, "input_size": cfg.input_size, "batch": cfg.batch,
-        "history": state.history, "init": dict(state.init_report or {}), "features": str(cache.folder),
-    }
+class CachedSteps:
+    """A frozen-detector variant's steps from the feature cache (``trainable: depth_head``): the depth head on the
+    cached stem outputs, L_DE on the cached SimOTA assignment, the cached 2D loss terms added as constants. One
+    process: the cache holds the whole global batch."""
 
+    def __init__(self, cache: FeatureCache):
+        self.cache = cache
+        self.name = f"cached features {cache.folder}"
+        self.num_samples = cache.num_samples
 
-def cached_epoch(state, cache: FeatureCache, cfg: TrainConfig, options: FitOptions, epoch: int,
-                 iters_per_epoch: int, device: torch.device) -> dict[str, Any]:
-    """One epoch of depth-head steps; its history entry as train_epoch writes it (the 2D terms from the cache)."""
-    model, codec = state.model, options.codec
-    set_train_mode(model, cfg.trainable)
-    sums, n_iter, lr = dict.fromkeys(LOSS_KEYS, 0.0), 0, None
-    for i, batch in enumerate(cache.epoch_batches(epoch)):
-        lr = learning_rate(epoch * iters_per_epoch + i, iters_per_epoch, cfg)
-        for group in state.optimizer.param_groups:
-            group["lr"] = lr
-        stems = _to(batch.stems, device, cfg.channels_last)
+    def iters_per_epoch(self, cfg: TrainConfig, world: World) -> int:
+        expected = max(1, math.ceil(self.num_samples / cfg.batch))
+        found = [self.cache.iters_per_epoch(e) for e in range(cfg.epochs)]
+        if any(i != expected for i in found):
+            raise FeatureCacheError(f"{self.cache.folder}: {found} cached batches per epoch, {expected} expected")
+        return expected
+
+    def start(self, state, cfg: TrainConfig, options) -> None:
+        if options.world.distributed:
+            raise ValueError("training from a feature cache runs in one process: launch it without torchrun")
+        if cfg.trainable != "depth_head":
+            raise ValueError(f"train.trainable={cfg.trainable!r}: only a frozen detector (depth_head) trains from a "
+                             f"feature cache")
+        self.cfg, self.options = cfg, options
+        self.device = next(state.model.parameters()).device
+
+    def batches(self, epoch: int, cfg: TrainConfig, world: World) -> Iterator[CachedBatch]:
+        return self.cache.epoch_batches(epoch)
+
+    def losses(self, state, batch: CachedBatch, epoch: int) -> tuple[dict[str, torch.Tensor], int]:
+        device = self.device
+        stems = _to(batch.stems, device, self.cfg.channels_last)
         with state.precision.autocast():
-            depth = depth_outputs(model.head, stems)
+            depth = depth_outputs(state.model.head, stems)
         fg = batch.fg.to(device)
-        loss_de = depth_loss(depth.float()[fg[:, 0], fg[:, 1]], batch.range_m.to(device), codec)
+        loss_de = depth_loss(depth.float()[fg[:, 0], fg[:, 1]], batch.range_m.to(device), self.options.codec)
         parts = {k: torch.tensor(v, dtype=torch.float32, device=device) for k, v in batch.losses.items()}
-        total = parts["iou"] + parts["obj"] + parts["cls"] + parts["l1"] + options.w_de * loss_de
-        if not torch.isfinite(total):
-            raise FloatingPointError(f"non-finite loss at epoch {epoch + 1}, iteration {i + 1} (cached features "
-                                     f"{cache.folder}): de {float(loss_de)}")
-        state.optimizer.zero_grad(set_to_none=True)
-        state.precision.backward_and_step(total, state.optimizer)
-        state.ema.update(model)
-        n_iter += 1
-        values = {**{k: float(v) for k, v in parts.items()}, "de": float(loss_de.detach()),
-                  "total": float(total.detach())}
-        for k in LOSS_KEYS:
-            sums[k] += values[k]
-    return {"epoch": epoch + 1, "iterations": n_iter, **{k: sums[k] / max(n_iter, 1) for k in LOSS_KEYS},
-            "lr": lr if n_iter else None}
+        total = parts["iou"] + parts["obj"] + parts["cls"] + parts["l1"] + self.options.w_de * loss_de
+        return {**parts, "de": loss_de, "total": total}, batch.stems[0].shape[0]
 
 
 def predict_detector(checkpoint: str | Path, cache: str | Path, out_dir: str | Path,

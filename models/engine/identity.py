@@ -13,7 +13,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from models.engine.config import TrainConfig
+from models.engine.train_config import TrainConfig
 from pipeline.core.hashing import sha256_file
 
 # Settings that decide where and how fast a run goes, not what it computes: a checkpoint resumes across them

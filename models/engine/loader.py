@@ -23,7 +23,7 @@ from models.data import AugmentConfig, Batch, SampleSource, collate, prepare
 from models.engine.distributed import World, batch_positions
 
 if TYPE_CHECKING:
-    from models.engine.config import TrainConfig
+    from models.engine.train_config import TrainConfig
 
 
 @dataclass(frozen=True)

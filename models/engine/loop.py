@@ -6,8 +6,10 @@ the L1 loss on), EMA of the weights. Seeded: model init from ``seed``, sample or
 augmentation from (seed, epoch, index); resuming at an epoch boundary reproduces the weights of an uninterrupted
 run exactly (same device and thread count). Under DDP every rank computes the same updates, and only rank 0 writes.
 
-``fit`` runs the steps: the state and its resume (models.engine.state, by the identity of models.engine.identity),
-then per epoch ``train_epoch``, ``validate_epoch`` and the save.
+``fit`` runs the epochs: the state and its resume (models.engine.state, by the identity of models.engine.identity),
+then per epoch the updates, the validation and the save. Where a step's losses come from is its ``Steps``:
+``ShardSteps`` (the shards through the whole network, below) or ``models.engine.frozen.CachedSteps`` (a frozen
+detector's cached features through the depth head alone).
 """
 
 from __future__ import annotations
@@ -15,10 +17,10 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 from torch import nn
@@ -28,22 +30,22 @@ from models.checkpoint import CHECKPOINT_NAME
 from models.data import SampleSource
 from models.decode import make_anchors
 from models.device import Precision, images_to_device, resolve_device
-from models.engine.config import TrainConfig
-from models.engine.curves import write_curves
+from models.engine.dvclive_log import write_curves
 from models.engine.distributed import World, barrier, padded_epoch_length
 from models.engine.ema import unwrap
 from models.engine.identity import fingerprint
 from models.engine.loader import epoch_loader, epoch_plan
 from models.engine.schedule import learning_rate, set_train_mode
 from models.engine.state import TrainState, check_same_start, new_state, resume, save
-from models.losses import yolox_loss
+from models.engine.train_config import TrainConfig
+from models.yolox_loss import yolox_loss
 
 LOSS_KEYS = ("total", "iou", "obj", "cls", "l1", "de")
 
 
 @dataclass(frozen=True)
 class FitOptions:
-    """What one ``fit`` needs beyond the model, its samples and the TrainConfig."""
+    """What one ``fit`` needs beyond the model, its steps and the TrainConfig."""
     codec: Any = None                 # the depth codec (None: 2D only)
     w_de: float = 0.0                 # L = L_OD + w_de * L_DE
     inputs: Mapping[str, Any] | None = None  # the inputs' identity (models.engine.identity.input_fingerprint)
@@ -57,20 +59,54 @@ class FitOptions:
     curves_dir: str | Path | None = None  # rank 0 rewrites the dvclive curves there after every epoch
 
 
-@dataclass(frozen=True)
-class _Epochs:
-    """What every epoch of one ``fit`` shares."""
-    cfg: TrainConfig
-    options: FitOptions
-    source: SampleSource
-    device: torch.device
-    train_model: nn.Module            # the state's model, DDP-wrapped under torchrun
-    anchors: torch.Tensor
-    iters_per_epoch: int
-    bar: tqdm
+class Steps(Protocol):
+    """Where a fit's updates come from: its batches and each batch's losses (``LOSS_KEYS``, ``total`` the one
+    backpropagated). ``fit`` owns the rest: schedule, backward, EMA, history, validation, save."""
+    name: str              # what the steps read (named in messages)
+    num_samples: int       # images per epoch (part of the identity)
+
+    def iters_per_epoch(self, cfg: TrainConfig, world: World) -> int: ...
+    def start(self, state: TrainState, cfg: TrainConfig, options: FitOptions) -> None: ...
+    def batches(self, epoch: int, cfg: TrainConfig, world: World) -> Iterator[Any]: ...
+    def losses(self, state: TrainState, batch: Any, epoch: int) -> tuple[dict[str, torch.Tensor], int]: ...
 
 
-def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str | Path,
+class ShardSteps:
+    """The whole network on a split's samples (models.data.SampleSource), DDP-wrapped under torchrun: YOLOX's step,
+    the depth loss on SimOTA's assignment."""
+
+    def __init__(self, source: SampleSource):
+        self.source = source
+        self.name = source.name or "samples"
+        self.num_samples = source.num_samples
+
+    def iters_per_epoch(self, cfg: TrainConfig, world: World) -> int:
+        return max(1, math.ceil(padded_epoch_length(self.num_samples, cfg.batch, world.size) / cfg.batch))
+
+    def start(self, state: TrainState, cfg: TrainConfig, options: FitOptions) -> None:
+        self.cfg, self.options = cfg, options
+        self.device = next(state.model.parameters()).device
+        self.train_model = _wrap_ddp(state.model, cfg, self.device, options.world)
+        self.anchors = make_anchors((cfg.train_side, cfg.train_side), unwrap(state.model).strides,
+                                    device=self.device)
+
+    def batches(self, epoch: int, cfg: TrainConfig, world: World) -> Iterator[Any]:
+        return epoch_loader(self.source, epoch_plan(cfg, epoch), world, workers=cfg.workers,
+                            pin_memory=self.device.type == "cuda")
+
+    def losses(self, state: TrainState, batch: Any, epoch: int) -> tuple[dict[str, torch.Tensor], int]:
+        cfg, options = self.cfg, self.options
+        images = images_to_device(batch.images, self.device, cfg.channels_last)
+        with state.precision.autocast():
+            raw = self.train_model(images)
+        labels = [t.to(self.device, non_blocking=True) for t in batch.labels]
+        # the loss in fp32 from here: SimOTA costs, IoU, depth log-softmax and the ordinal loss
+        losses = yolox_loss(raw.float(), labels, self.anchors, unwrap(state.model).config.num_classes,
+                            use_l1=epoch >= cfg.epochs - cfg.no_aug_epochs, codec=options.codec, w_de=options.w_de)
+        return losses, batch.images.shape[0]
+
+
+def fit(model: nn.Module, steps: Steps, cfg: TrainConfig, out_dir: str | Path,
         options: FitOptions = FitOptions()) -> dict[str, Any]:
     """Train ``model`` in place (it ends on the training device); rank 0 writes ``out_dir/last.pt`` after every
     epoch. Returns the summary.
@@ -85,28 +121,25 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
     if cfg.batch < world.size:
         raise ValueError(f"train.batch {cfg.batch} is the global batch: it needs at least one sample for each of "
                          f"the {world.size} ranks")
-    epoch_len = padded_epoch_length(source.num_samples, cfg.batch, world.size)
-    iters_per_epoch = max(1, math.ceil(epoch_len / cfg.batch))
-    identity = fingerprint(cfg, num_samples=source.num_samples, w_de=options.w_de, world_size=world.size,
+    iters_per_epoch = steps.iters_per_epoch(cfg, world)
+    identity = fingerprint(cfg, num_samples=steps.num_samples, w_de=options.w_de, world_size=world.size,
                            inputs=options.inputs)
 
     state = new_state(model, cfg, device, precision, identity, options.init_report)
     if options.resume:
         resume(state, ckpt_path, cfg, world)
     check_same_start(state, ckpt_path, world)
-    train_model = _wrap_ddp(state.model, cfg, device, world)
-    anchors = make_anchors((cfg.train_side, cfg.train_side), unwrap(state.model).strides, device=device)
+    steps.start(state, cfg, options)
     bar = tqdm(total=cfg.epochs * iters_per_epoch, initial=state.epoch * iters_per_epoch, unit="it",
                disable=not (options.progress and world.is_main), dynamic_ncols=True)
-    epochs = _Epochs(cfg, options, source, device, train_model, anchors, iters_per_epoch, bar)
     t0, images_seen = time.perf_counter(), 0
     stop = cfg.epochs if options.stop_after_epochs is None else \
         min(cfg.epochs, state.epoch + options.stop_after_epochs)
     try:
         for epoch in range(state.epoch, stop):
-            entry, images = train_epoch(epochs, state, epoch)
+            entry, images = train_epoch(steps, state, cfg, options, epoch, iters_per_epoch, bar)
             images_seen += images
-            validate_epoch(epochs, state, entry)
+            validate_epoch(state, cfg, options, entry)
             state.history.append(entry)
             state.epoch = epoch + 1
             if world.is_main:
@@ -121,61 +154,50 @@ def fit(model: nn.Module, source: SampleSource, cfg: TrainConfig, out_dir: str |
             exc.rank_reported = True
         raise
     bar.close()
-    _print_speed(images_seen * world.size, time.perf_counter() - t0, options, device)
+    _print_speed(images_seen * world.size, time.perf_counter() - t0, options, device, steps.name)
     return {
         "epochs": cfg.epochs, "epochs_done": len(state.history), "iters_per_epoch": iters_per_epoch,
-        "images_per_epoch": source.num_samples, "input_size": cfg.input_size, "batch": cfg.batch,
+        "images_per_epoch": steps.num_samples, "input_size": cfg.input_size, "batch": cfg.batch,
         "history": state.history, "init": dict(state.init_report or {}),
     }
 
 
-def train_epoch(epochs: _Epochs, state: TrainState, epoch: int) -> tuple[dict[str, Any], int]:
+def train_epoch(steps: Steps, state: TrainState, cfg: TrainConfig, options: FitOptions, epoch: int,
+                iters_per_epoch: int, bar: tqdm) -> tuple[dict[str, Any], int]:
     """One epoch's updates. Returns its history entry (rank 0's mean losses -- each rank sees its own share of
     the batch -- and the epoch's last learning rate) and the number of images this rank trained on."""
-    cfg, options, world = epochs.cfg, epochs.options, epochs.options.world
-    model, codec = state.model, options.codec
-    num_classes = unwrap(model).config.num_classes
-    final_phase = epoch >= cfg.epochs - cfg.no_aug_epochs   # no augmentation (epoch_plan), the L1 loss on
-    plan = epoch_plan(cfg, epoch)
-    set_train_mode(model, cfg.trainable)
+    world = options.world
+    set_train_mode(state.model, cfg.trainable)
     sums = dict.fromkeys(LOSS_KEYS, 0.0)
-    n_iter, images_seen = 0, 0
-    batches = epoch_loader(epochs.source, plan, world, workers=cfg.workers, pin_memory=epochs.device.type == "cuda")
-    for i, batch in enumerate(batches):
-        lr = learning_rate(epoch * epochs.iters_per_epoch + i, epochs.iters_per_epoch, cfg)
+    n_iter, images_seen, lr = 0, 0, None
+    for i, batch in enumerate(steps.batches(epoch, cfg, world)):
+        lr = learning_rate(epoch * iters_per_epoch + i, iters_per_epoch, cfg)
         for group in state.optimizer.param_groups:
             group["lr"] = lr
-        images = images_to_device(batch.images, epochs.device, cfg.channels_last)
-        with state.precision.autocast():
-            raw = epochs.train_model(images)
-        labels = [t.to(epochs.device, non_blocking=True) for t in batch.labels]
-        # the loss in fp32 from here: SimOTA costs, IoU, depth log-softmax and the ordinal loss
-        losses = yolox_loss(raw.float(), labels, epochs.anchors, num_classes, use_l1=final_phase, codec=codec,
-                            w_de=options.w_de)
+        losses, images = steps.losses(state, batch, epoch)
         if not torch.isfinite(losses["total"]):
             raise FloatingPointError(f"rank {world.rank}: non-finite loss at epoch {epoch + 1}, iteration "
-                                     f"{i + 1}: { {k: float(v) for k, v in losses.items()} }")
+                                     f"{i + 1} ({steps.name}): { {k: float(v) for k, v in losses.items()} }")
         state.optimizer.zero_grad(set_to_none=True)
         state.precision.backward_and_step(losses["total"], state.optimizer)
-        state.ema.update(model)
+        state.ema.update(state.model)
         n_iter += 1
-        images_seen += batch.images.shape[0]
+        images_seen += images
         values = {k: float(losses[k].detach()) for k in LOSS_KEYS}
         for k in LOSS_KEYS:
             sums[k] += values[k]
         if world.is_main and options.progress:
-            epochs.bar.set_description(f"epoch {epoch + 1}/{cfg.epochs}")
-            epochs.bar.set_postfix({k: f"{values[k]:.3f}" for k in LOSS_KEYS if k != "de" or codec is not None}
-                                   | {"lr": f"{lr:.2e}"}, refresh=False)
-        epochs.bar.update(1)
+            bar.set_description(f"epoch {epoch + 1}/{cfg.epochs}")
+            bar.set_postfix({k: f"{values[k]:.3f}" for k in LOSS_KEYS if k != "de" or options.codec is not None}
+                            | {"lr": f"{lr:.2e}"}, refresh=False)
+        bar.update(1)
     entry = {"epoch": epoch + 1, "iterations": n_iter, **{k: sums[k] / max(n_iter, 1) for k in LOSS_KEYS},
              "lr": lr if n_iter else None}
     return entry, images_seen
 
 
-def validate_epoch(epochs: _Epochs, state: TrainState, entry: dict[str, Any]) -> None:
+def validate_epoch(state: TrainState, cfg: TrainConfig, options: FitOptions, entry: dict[str, Any]) -> None:
     """The EMA weights' validation scores into the epoch's ``entry`` (rank 0, on the epochs that validate)."""
-    cfg, options = epochs.cfg, epochs.options
     if options.validate is None or not options.world.is_main or not _validates(entry["epoch"], cfg):
         return
     entry["val"] = options.validate(state.ema.ema)
@@ -184,9 +206,9 @@ def validate_epoch(epochs: _Epochs, state: TrainState, entry: dict[str, Any]) ->
             f"{k} {'--' if v is None else format(v, '.4f')}" for k, v in entry["val"].items()))
 
 
-def _print_speed(images: int, elapsed: float, options: FitOptions, device: torch.device) -> None:
+def _print_speed(images: int, elapsed: float, options: FitOptions, device: torch.device, name: str) -> None:
     if images and options.progress and options.world.is_main:
-        print(f"trained {images} images in {elapsed:.0f} s: {images / elapsed:.2f} images/s "
+        print(f"trained {images} images of {name} in {elapsed:.1f} s: {images / elapsed:.2f} images/s "
               f"({options.world.size} process(es), {device.type})")
 
 

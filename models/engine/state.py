@@ -15,7 +15,7 @@ from torch import nn
 
 from models.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from models.device import Precision, to_device
-from models.engine.config import TrainConfig
+from models.engine.train_config import TrainConfig
 from models.engine.distributed import World, same_on_all_ranks
 from models.engine.ema import ModelEMA, unwrap
 from models.engine.identity import differences

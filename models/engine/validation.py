@@ -3,7 +3,7 @@
 After every ``train.val_every``-th epoch (and the last), rank 0 predicts the split with the paper's post-processing
 (models.predict's defaults: score >= 0.01, class-aware NMS at 0.65, 100 per frame) and scores it with
 pipeline.metrics (IoU matching, the paper's t_c x t_IoU grid, no bootstrap): val mAP@[.5:.95], mAP@.5, Fitness and
-MALE per epoch, the numbers of the training curves (models.engine.curves). Reads no params section but ``train``:
+MALE per epoch, the numbers of the training curves (models.engine.dvclive_log). Reads no params section but ``train``:
 the curve is a property of the training run, whatever ``predict``/``evaluate`` say later.
 """
 

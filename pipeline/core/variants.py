@@ -3,7 +3,7 @@
 Every rule about the registry lives here, torch-free, so that any stage (evaluate, tables, review) can ask it:
 what a variant is (``load_variants``/``get_variant``), which variants are 2D only (``is_2d_only``) and which trained
 with the detector frozen (``frozen_variants``). Building a variant's network and codec needs torch and lives in
-``models/variants.py``.
+``models/build.py``.
 
 A variant's effective training settings are the ``train`` section with the variant's ``train`` overrides merged
 on top, so one place (params.yaml) decides every run.
@@ -50,7 +50,7 @@ def load_variants(params: Mapping[str, Any], *, file: str = "params.yaml") -> di
             raise AOTFormatError(f"depth must be null (2D only) or a codec spec, got {depth!r}", file=file,
                                  record=f"variants.{name}")
         init = spec.get("init") or None
-        # dvc.yaml orders train@<variant>-<seed> after detector@<seed> only: any other init would race its maker
+        # dvc.yaml orders train@<variant> after detector@<seed> only: any other init would race its maker
         if init and not str(init).startswith(INIT_ROOT):
             raise AOTFormatError(f"init {init!r} must be null or a checkpoint under {INIT_ROOT} (e.g. "
                                  f"{INIT_ROOT}seed{{seed}}/last.pt), the detector dvc.yaml trains first",
@@ -86,6 +86,11 @@ def training_seeds(params: Mapping[str, Any], *, file: str = "params.yaml") -> l
         raise AOTFormatError(f"seeds must be a non-empty list of distinct integers >= 0, got {seeds!r}", file=file,
                              record="seeds")
     return list(seeds)
+
+
+def seed_folder(parent: str | Path, seed: int) -> Path:
+    """A seed's folder under a variant's: ``<parent>/seed<S>`` (checkpoints, curves, predictions, metrics)."""
+    return Path(parent) / f"seed{int(seed)}"
 
 
 def with_seed(variant: Variant, seed: int) -> Variant:

@@ -123,7 +123,7 @@ def format_report(res: dict, predictions: str, frames_note: str = "") -> str:
 
 def main(args: argparse.Namespace) -> int:
     from pipeline.core.errors import AOTFormatError
-    from pipeline.metrics.config import evaluate_config
+    from pipeline.metrics.evaluate_config import evaluate_config
     from pipeline.core.variants import is_2d_only
     from pipeline.metrics.stage import dumps, evaluation_json, load_inputs, main_evaluation, predictions_path
     from pipeline.core.params import ParamsError, load_params

@@ -30,7 +30,7 @@ import pyarrow as pa
 
 from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.by_class import class_breakdown
-from pipeline.metrics.config import EvaluateConfig
+from pipeline.metrics.evaluate_config import EvaluateConfig
 from pipeline.metrics.detections import detections_from_table
 from pipeline.metrics.evaluate import MATCHINGS, Evaluation, run_evaluation
 from pipeline.metrics.groundtruth import GroundTruth, load_groundtruth

@@ -2,7 +2,7 @@
 hold, or undecided at this sample size -- and the numbers behind it. The rules per kind are in claims.yaml.
 
 Every comparison covers the training seeds AND the test flights: a - b per seed and per flight resample, combined
-by ``pipeline.metrics.hierarchical.paired_difference`` (``pipeline.reporting.seeded.difference``); the numbers
+by ``pipeline.metrics.hierarchical.paired_difference`` (``pipeline.reporting.over_seeds.difference``); the numbers
 printed beside a verdict are that difference, its 95 % interval, the seeds and flights it covers and each seed's
 own difference, so a claim that one seed contradicts is visibly so."""
 
@@ -15,9 +15,9 @@ from typing import Any
 import yaml
 
 from pipeline.core.errors import AOTFormatError
-from pipeline.reporting.seeded import SeededDifference, SeededResults
-from pipeline.reporting.seeded import difference as seeded_difference
-from pipeline.reporting.seeded import points
+from pipeline.reporting.over_seeds import SeededDifference, SeededResults
+from pipeline.reporting.over_seeds import difference as seeded_difference
+from pipeline.reporting.over_seeds import points
 
 CLAIMS_FILE = Path(__file__).with_name("claims.yaml")
 HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "undecided"
@@ -26,7 +26,7 @@ KINDS = {"best": ("candidates", "rivals", "metric", "better"), "beats": ("a", "b
 COMMON = ("id", "text", "kind", "paper")
 OPTIONAL = ("paper_conditions",)
 # Kinds whose verdicts rest on measured timings (results/runtime/): checked in results/RUNTIME.md (stage
-# runtime_table), never in REPORT.md, so that REPORT.md's bytes do not change with a machine's milliseconds.
+# runtime), never in REPORT.md, so that REPORT.md's bytes do not change with a machine's milliseconds.
 MEASURED_KINDS = frozenset({"runtime"})
 COMPUTED_KINDS = frozenset(KINDS) - MEASURED_KINDS
 
@@ -45,12 +45,14 @@ class Verdict:
     verdict: str
     numbers: str          # this run's numbers behind the verdict
     paper: str            # the paper's
+    needs: str = ""       # an undecided claim: the seeds and flights that would decide it (sample_size)
 
 
 def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None,
                 kinds: frozenset[str] | None = None) -> list[dict[str, Any]]:
     """The claims, checked: known kind, its keys and no others, subjects from the variant registry. ``kinds``:
-    return only the claims of those kinds (every claim is still checked), e.g. ``MEASURED_KINDS``."""
+    return only the claims of those kinds, e.g. ``MEASURED_KINDS`` (every claim's layout is still checked, the
+    subjects of those kinds only: a stage needs only its own claims' variants registered)."""
     file = str(path)
     claims = (yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}).get("claims") or []
     for i, c in enumerate(claims):
@@ -63,7 +65,7 @@ def load_claims(path: str | Path = CLAIMS_FILE, variants: set[str] | None = None
         extra = sorted(set(c) - allowed)
         if missing or extra:
             raise AOTFormatError(f"{where}: missing key(s) {missing}, unknown key(s) {extra}", file=file)
-        if variants is not None:
+        if variants is not None and (kinds is None or kind in kinds):
             named = [s.split("@")[0] for k in ("candidates", "rivals", "a", "b") if k in c
                      for s in (c[k] if isinstance(c[k], list) else [c[k]])]
             unknown = sorted(set(named) - variants)
@@ -162,6 +164,12 @@ def _unchanged(c: dict, run: RunResults) -> tuple[str, str]:
     return verdict, f"against {b} (tolerance +-{100 * tol:.1f} pp): " + "; ".join(parts)
 
 
+def _ms_range(r: dict) -> tuple[float, float]:
+    """A row's inference milliseconds as the range of its round medians (the median alone where none is kept)."""
+    lo, hi = r.get("inference_ms_spread") or (r["inference_ms"], r["inference_ms"])
+    return float(lo), float(hi)
+
+
 def _runtime(c: dict, run: RunResults) -> tuple[str, str]:
     base = run.runtime.get(c["b"]) or {}
     rows = [run.runtime.get(a) or {} for a in c["a"]]
@@ -169,8 +177,13 @@ def _runtime(c: dict, run: RunResults) -> tuple[str, str]:
         return UNDECIDED, "no runtime measurement of every row in this run"
     costs = [r["inference_ms"] - base["inference_ms"] for r in rows]
     mean = sum(costs) / len(costs)
-    numbers = (f"depth head {mean:+.1f} ms on average ({', '.join(f'{a} {x:+.1f}' for a, x in zip(c['a'], costs))}) "
-               f"over {c['b']} {base['inference_ms']:.1f} ms")
+    # the cost as far as the rounds' spread allows: each row's lowest round against the base's highest, and back
+    b_lo, b_hi = _ms_range(base)
+    lowest = sum(_ms_range(r)[0] - b_hi for r in rows) / len(rows)
+    highest = sum(_ms_range(r)[1] - b_lo for r in rows) / len(rows)
+    numbers = (f"depth head {mean:+.1f} ms on average [{lowest:+.1f}, {highest:+.1f} over the rounds] "
+               f"({', '.join(f'{a} {x:+.1f}' for a, x in zip(c['a'], costs))}) over {c['b']} "
+               f"{base['inference_ms']:.1f} ms")
     machines = {(r.get("device"), r.get("precision"), str(r.get("input_size")), r.get("machine"))
                 for r in rows + [base]}
     if len(machines) > 1:
@@ -184,8 +197,13 @@ def _runtime(c: dict, run: RunResults) -> tuple[str, str]:
     if not same:
         return UNDECIDED, numbers + (f"; not the paper's conditions ({want.get('device')}, {want.get('precision')}, "
                                      f"{want.get('input_size')} px): milliseconds do not transfer")
-    ok = abs(mean - float(c["paper_ms"])) <= float(c["tolerance_ms"])
-    return (HOLDS if ok else FAILS), numbers + f" (paper {c['paper_ms']} +- {c['tolerance_ms']} ms)"
+    paper, tol = float(c["paper_ms"]), float(c["tolerance_ms"])
+    numbers += f" (paper {c['paper_ms']} +- {c['tolerance_ms']} ms)"
+    if paper - tol <= lowest and highest <= paper + tol:
+        return HOLDS, numbers
+    if highest < paper - tol or lowest > paper + tol:
+        return FAILS, numbers
+    return UNDECIDED, numbers + "; the rounds' spread reaches across the tolerance"
 
 
 CHECKS = {"best": _best, "beats": _beats, "unchanged": _unchanged, "runtime": _runtime}
@@ -197,5 +215,48 @@ def _paper(c: dict) -> str:
     return ", ".join(f"{k} {fmt(v)}" for k, v in (c.get("paper") or {}).items())
 
 
+def _pairs(c: dict, run: RunResults) -> list[tuple[str, str]]:
+    """The differences a claim of kind best or beats rests on (best: the best candidate against the best rival)."""
+    if c["kind"] == "beats":
+        return [(a, b) for a in c["a"] for b in c["b"]]
+    if c["kind"] == "best":
+        sign = 1 if c["better"] == "higher" else -1
+
+        def top(names):
+            found = [(sign * v, n) for n in names if (v := point(run, n, c["metric"])) is not None]
+            return max(found, key=lambda x: x[0])[1] if found else None
+        cand, rival = top(c["candidates"]), top(c["rivals"])
+        return [] if cand is None or rival is None else [(cand, rival)]
+    return []
+
+
+def needs(c: dict, run: RunResults) -> str:
+    """What would decide an undecided claim (80 % power, the observed differences taken as true, the run's variance
+    components): seeds at its test flights, test flights at its seeds; the most any undecided pair needs."""
+    from pipeline.reporting.over_seeds import paired_components
+    from pipeline.reporting.sample_size import flights_needed, seeds_needed
+
+    seeds, flights = [], []
+    for a, b in _pairs(c, run):
+        d = difference(run, a, b, c["metric"])
+        if d.distinguishable or d.value is None:
+            continue
+        comp = paired_components(run.results, a, b, c["metric"])
+        if comp is None:
+            return "--"
+        seeds.append(seeds_needed(d.value, comp))
+        flights.append(flights_needed(d.value, comp))
+    if not seeds:
+        return "--"
+    n_seeds = "not with seeds alone" if None in seeds else f"{max(seeds)} seeds"
+    n_flights = "not with flights alone" if None in flights else f"{max(flights)} flights"
+    return (f"{n_seeds} (at {run.results.flights()} flights) or {n_flights} (at {len(run.results.seeds)} seeds)")
+
+
 def check_claims(claims: list[dict[str, Any]], run: RunResults) -> list[Verdict]:
-    return [Verdict(c["id"], c["text"], *CHECKS[c["kind"]](c, run), _paper(c)) for c in claims]
+    out = []
+    for c in claims:
+        verdict, numbers = CHECKS[c["kind"]](c, run)
+        out.append(Verdict(c["id"], c["text"], verdict, numbers, _paper(c),
+                           needs(c, run) if verdict == UNDECIDED else ""))
+    return out

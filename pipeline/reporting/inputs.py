@@ -1,7 +1,7 @@
 """What the ``tables`` stage reads, gathered for ``build_tables`` (``TableInputs``) and ``render_report``
 (``ReportInputs``): every registered variant's metrics and bootstrap JSON of every training seed (params ``seeds``),
 the claims checked (every kind but the measured ones), the training curves of every seed, the figures and the
-datasheet. No runtime JSON: measured milliseconds are the ``runtime_table`` stage's (results/RUNTIME.md).
+datasheet. No runtime JSON: measured milliseconds are the ``runtime`` stage's (results/RUNTIME.md).
 Everything is read before anything is written, and a missing variant x seed file is an error naming it.
 """
 
@@ -13,11 +13,11 @@ from typing import Any
 
 from pipeline.core.variants import frozen_variants, is_2d_only, training_seeds
 from pipeline.reporting.claims import COMPUTED_KINDS, RunResults, check_claims, load_claims
-from pipeline.reporting.config import TablesConfig
-from pipeline.reporting.curves import read_seed_curves
+from pipeline.reporting.tables_config import TablesConfig
+from pipeline.reporting.training_curves import read_seed_curves
 from pipeline.reporting.paper_tables import TableInputs
 from pipeline.reporting.report import ReportInputs
-from pipeline.reporting.seeded import aggregate_all, read_seeded
+from pipeline.reporting.over_seeds import aggregate_all, read_seeded
 from pipeline.reporting.table import Table
 
 # The params sections REPORT.md shows: the data source, the profile, the training seeds.

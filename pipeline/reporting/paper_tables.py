@@ -1,11 +1,11 @@
 """The paper's tables 00 (results) and 01 (interpolation, with the bin-entropy table beside it) from the metrics
 JSONs, and ``build_tables``: both from one ``TableInputs``. Table 02 (runtime) is measured, not computed: the
-``runtime_table`` stage writes it (``pipeline.reporting.runtime_table``), so nothing here reads a runtime JSON.
+``runtime`` stage writes it (``pipeline.reporting.runtime_table``), so nothing here reads a runtime JSON.
 
 Rows come from the variant registry (params.yaml ``variants``): a layout naming a variant the registry lacks is an
 error, and a registered variant the paper's layout does not place gets a row of its own in a last section.
 Each value is the mean over the training seeds with its 95 % interval over seeds x flights
-(``pipeline.reporting.seeded.aggregate``: ``<metric>_lo``/``_hi``).
+(``pipeline.reporting.over_seeds.aggregate``: ``<metric>_lo``/``_hi``).
 
 Bold: the best Fitness, mAP and MALE over all rows (interpolation table: best MALE), where distinguishable from
 the runner-up (``distinguishable``: their paired difference over the same seeds and flight resamples; see
@@ -20,7 +20,7 @@ from typing import Any
 from pipeline.core.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES
 from pipeline.reporting.render import latex_escape
-from pipeline.reporting.seeded import SeededResults, difference
+from pipeline.reporting.over_seeds import SeededResults, difference
 from pipeline.reporting.table import Cell, Row, Table, bold_best
 
 # The paper's rows of the interpolation table after "None (baseline)", in its order (pipeline.interpolation names).
@@ -184,7 +184,7 @@ def distinguishable(results: SeededResults):
 
 
 def build_tables(inputs: TableInputs) -> list[Table]:
-    """Tables 00 and 01 (table 02: ``pipeline.reporting.runtime_table``, stage ``runtime_table``)."""
+    """Tables 00 and 01 (table 02: ``pipeline.reporting.runtime_table``, stage ``runtime``)."""
     if inputs.variants is not None:
         check_layout([inputs.interpolation_variant], inputs.variants, "tables.interpolation_variant")
     distinct = distinguishable(inputs.results) if inputs.results is not None else None

@@ -1,6 +1,6 @@
 """The per-range figure of the tables stage: MALE and detection recall per 100 m bin of the true range, every
 variant side by side, from the ``per_bin`` entries of each variant's metrics folded over its training seeds
-(``pipeline.reporting.seeded.aggregate``; CSV for DVC, PNG for people)."""
+(``pipeline.reporting.over_seeds.aggregate``; CSV for DVC, PNG for people)."""
 
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ results/bootstrap/<variant>/seed<S>.json, results/curves/<variant>/seed<S>/, res
 mean over the training seeds (params ``seeds``), with intervals and verdicts over seeds x flights. No wall-clock
 time, no absolute path, no measured runtime and nothing about the machine that runs ``tables``: the same inputs give
 the same bytes, so a fresh ``dvc repro`` reproduces them. Table 3 (runtime) is measured: its section only links
-``RUNTIME.md`` (stage ``runtime_table``, ``pipeline.reporting.runtime_table``).
+``RUNTIME.md`` (stage ``runtime``, ``pipeline.reporting.runtime_table``).
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from pipeline.reporting.acceptance import (TARGETS, claims_block, constant_block
                                            kendall_block)
 from pipeline.reporting.claims import Verdict
 from pipeline.reporting.render import to_markdown
-from pipeline.reporting.report_blocks import (against_constant, bootstrap_line, by_class, claims_table,
+from pipeline.reporting.result_blocks import (against_constant, bootstrap_line, by_class, claims_table,
                                               class_confusion, demote, entropy_block, matchings, operating_points,
                                               paired_comparisons, sources_line, training_curves)
 from pipeline.reporting.runtime_table import RUNTIME_REPORT
-from pipeline.reporting.seeded import SeededResults
-from pipeline.reporting.seeds import seed_section
+from pipeline.reporting.over_seeds import SeededResults
+from pipeline.reporting.seed_variance import seed_section
 from pipeline.reporting.table import Table
 
 
@@ -57,18 +57,18 @@ class ReportInputs:
     """Everything REPORT.md reads. Paths in it (``figures``, ``per_range``) are relative to the report's folder."""
 
     tables: list[Table]                    # build_tables: 00_results, 01_results_interpolation
-    metrics: dict[str, dict]               # per variant: its seeds' aggregate (pipeline.reporting.seeded)
+    metrics: dict[str, dict]               # per variant: its seeds' aggregate (pipeline.reporting.over_seeds)
     params: dict[str, Any]                 # the params sections it shows (download, profile, seeds)
     figures: list[str] = field(default_factory=list)    # e.g. figures/02_depth_histograms.png
     datasheet: str | None = None           # the text of results/datasheet.md (None: not found)
     results: SeededResults | None = None   # every variant x seed (None: no per-seed section can be shown)
     claims: list[Verdict] = field(default_factory=list)
     per_range: str | None = None           # the per-range figure
-    curves: dict[str, dict] = field(default_factory=dict)   # pipeline.reporting.curves.read_seed_curves
-    learning_curves: str | None = None     # the learning-curve figure (pipeline.reporting.learning_curves)
+    curves: dict[str, dict] = field(default_factory=dict)   # pipeline.reporting.training_curves.read_seed_curves
+    learning_curves: str | None = None     # the learning-curve figure (pipeline.reporting.learning_figure)
     detectors: tuple[str, ...] | None = None        # the registry's 2D-only variants (None: from the metrics)
     depth_variants: tuple[str, ...] | None = None   # the registry's depth variants (None: from the metrics)
-    runtime_report: str = RUNTIME_REPORT   # table 3's file (stage runtime_table), relative to the report's folder
+    runtime_report: str = RUNTIME_REPORT   # table 3's file (stage runtime), relative to the report's folder
 
     @property
     def variants(self) -> list[str]:
@@ -226,7 +226,12 @@ def _paper_claims(r: ReportInputs) -> list[str]:
         "## The paper's claims, checked",
         "",
         "Claims and the paper's numbers: `pipeline/reporting/claims.yaml` (its header gives the rule of each verdict). "
-        "Undecided: this run's intervals cannot tell at this sample size, or the run cannot test the claim.",
+        "Undecided: this run's intervals cannot tell at this sample size, or the run cannot test the claim. For an "
+        "undecided comparison, \"to decide it\" gives the training seeds (at this run's flights) and the evaluated "
+        "flights (at its seeds) at which the interval would exclude 0 in 80 % of runs, were the observed "
+        "difference the true one (`pipeline/reporting/sample_size.py`, from this run's seed, flight and interaction "
+        "variance; checked by simulation). It is as uncertain as the observed difference: a small effect seen in "
+        "few seeds may need far more or far fewer. `dvc exp run -S 'seeds=[0,1,2,3,4,5,6]'` runs more seeds.",
         "",
         *claims_table(r.claims),
         "",
@@ -266,8 +271,8 @@ def _runtime(r: ReportInputs) -> list[str]:
         "## Table 3: runtime (paper table 02_performance)",
         "",
         f"Table 02, where each of its rows was measured and the paper's runtime claim are in "
-        f"[results/{Path(r.runtime_report).name}]({r.runtime_report}) (stage `runtime_table`, from "
-        "`results/runtime/<row>.json`). They are measurements of the machine that ran `runtime@<row>`, so they "
+        f"[results/{Path(r.runtime_report).name}]({r.runtime_report}) (stage `runtime`, from "
+        "`results/runtime/<row>.json`). They are measurements of the machine that ran the `runtime` stage, so they "
         "differ between runs and machines; kept apart, they leave this report's bytes to the run's results alone, "
         "and a fresh `dvc repro` reproduces them.",
         "",
@@ -290,9 +295,10 @@ def _curves(r: ReportInputs) -> list[str]:
     return [
         "## Training curves",
         "",
-        "Logged by `detector@<seed>` and `train@<variant>-<seed>` with dvclive (`results/curves/<variant>/seed<S>/`; "
-        "`dvc plots show` draws them): the mean training loss of each epoch, the learning rate at its end, and the "
-        "EMA weights scored on params.yaml `train.val_split` after it (the paper's post-processing, IoU matching).",
+        "Logged by `detector@<seed>` and `train@<variant>` with dvclive (`results/curves/<variant>/seed<S>/`; "
+        "`dvc plots show` draws the detectors'): the mean training loss of each epoch, the learning rate at its "
+        "end, and the EMA weights scored on params.yaml `train.val_split` after it (the paper's post-processing, IoU "
+        "matching).",
         "",
         *training_curves(r.curves, r.variants, r.seeds),
         "",

@@ -1,4 +1,4 @@
-"""Table 02 (runtime) and results/RUNTIME.md, the ``runtime_table`` stage's: its rows from params.yaml
+"""Table 02 (runtime) and results/RUNTIME.md, the ``runtime`` stage's: its rows from params.yaml
 ``runtime.models`` (``runtime_rows``), in their order, labelled as the paper does where it has the (variant,
 interpolation); the runtime JSONs checked against those rows (a JSON missing for a row, or one no row declares, is
 an error naming the file); where each row was measured; and the paper's runtime claims (claims.yaml kind
@@ -22,9 +22,9 @@ from pipeline.core.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES, INTERPOLATIONS
 from pipeline.core.params import ParamsError
 from pipeline.reporting.claims import MEASURED_KINDS, HOLDS, RunResults, Verdict, check_claims, load_claims
-from pipeline.reporting.config import TablesConfig
+from pipeline.reporting.tables_config import TablesConfig
 from pipeline.reporting.render import latex_escape, plain_text, to_markdown
-from pipeline.reporting.report_blocks import claims_table, sources_line
+from pipeline.reporting.result_blocks import claims_table, sources_line
 from pipeline.reporting.table import Cell, Row, Table, bold_best
 from pipeline.core.variants import is_2d_only
 
@@ -42,8 +42,9 @@ RUNTIME_ROW_KEYS = ("variant", "interpolation")
 # the models package to tests/test_layering.py).
 RUNTIME_ROWS_PARAM = "runtime.models"
 # What a runtime JSON records about where it was measured (RUNTIME.md's "Where each row was measured").
-MEASUREMENT_KEYS = ("variant", "device", "precision", "input_size", "machine", "threads", "torch")
-# The runtime report's file name, beside REPORT.md: REPORT.md links it so (dvc.yaml's runtime_table --report-out).
+MEASUREMENT_KEYS = ("variant", "device", "precision", "input_size", "machine", "threads", "torch", "rounds")
+SPREAD_KEYS = ("inference_ms", "postprocess_ms")   # shown with the range of their round medians
+# The runtime report's file name, beside REPORT.md: REPORT.md links it so (dvc.yaml's runtime --report-out).
 RUNTIME_REPORT = "RUNTIME.md"
 
 
@@ -118,7 +119,7 @@ def read_runtime_dir(runtime_dir: str | Path) -> dict[str, dict[str, Any]]:
         try:
             record = json.loads(path.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
-            raise AOTFormatError(f"not JSON ({exc}); rerun runtime@{path.stem}", file=str(path)) from None
+            raise AOTFormatError(f"not JSON ({exc}); rerun the runtime stage", file=str(path)) from None
         if not isinstance(record, dict):
             raise AOTFormatError(f"expected a JSON object, got {type(record).__name__}", file=str(path))
         out[path.stem] = record
@@ -133,7 +134,7 @@ def check_runtime_files(rows: tuple[RuntimeRow, ...], runtime: dict[str, dict],
     for name in declared:
         if name not in runtime:
             raise AOTFormatError(f"no runtime measurement for table 02's row {name!r} (params.yaml runtime.models; "
-                                 f"run runtime@{name})", file=f"{runtime_dir}/{name}.json")
+                                 f"run the runtime stage)", file=f"{runtime_dir}/{name}.json")
     for name, r in runtime.items():
         if name not in declared:
             raise AOTFormatError(f"not a row of table 02: params.yaml runtime.models declares "
@@ -142,7 +143,7 @@ def check_runtime_files(rows: tuple[RuntimeRow, ...], runtime: dict[str, dict],
         for key, want in (("name", name), ("variant", declared[name].variant)):
             if r.get(key) is not None and r[key] != want:
                 raise AOTFormatError(f"{key} {r[key]!r}, but params.yaml runtime.models.{name} says {want!r} "
-                                     f"(stale measurement: rerun runtime@{name})", file=f"{runtime_dir}/{name}.json")
+                                     f"(stale measurement: rerun the runtime stage)", file=f"{runtime_dir}/{name}.json")
 
 
 def measurement_conditions(runtime: dict[str, dict]) -> str:
@@ -166,12 +167,22 @@ def where_measured(runtime: dict[str, dict], runtime_dir: str = "results/runtime
     newer keys: shown as --)."""
     if not runtime:
         return [f"(no {runtime_dir}/*.json)"]
-    lines = ["| name | " + " | ".join(MEASUREMENT_KEYS) + " | source |",
-             "| :--- | " + " | ".join(":---" for _ in MEASUREMENT_KEYS) + " | :--- |"]
+    lines = ["| name | " + " | ".join(f"{k} [rounds]" for k in SPREAD_KEYS) + " | "
+             + " | ".join(MEASUREMENT_KEYS) + " | source |",
+             "| :--- | " + " | ".join(":---" for _ in (*SPREAD_KEYS, *MEASUREMENT_KEYS)) + " | :--- |"]
     for name, r in runtime.items():
+        spread = [_with_spread(r, k) for k in SPREAD_KEYS]
         cells = ["--" if r.get(k) is None else str(r.get(k)).replace("|", "/") for k in MEASUREMENT_KEYS]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | `{runtime_dir}/{name}.json` |")
+        lines.append(f"| {name} | " + " | ".join(spread + cells) + f" | `{runtime_dir}/{name}.json` |")
     return lines
+
+
+def _with_spread(r: dict[str, Any], key: str) -> str:
+    """``12.345 [12.1, 12.9]``: the median of the round medians and their range (-- where not measured)."""
+    if r.get(key) is None:
+        return "--"
+    lo, hi = r.get(f"{key}_spread") or (None, None)
+    return f"{r[key]:.3f}" + ("" if lo is None else f" [{lo:.3f}, {hi:.3f}]")
 
 
 def _gflops_decimals(runtime: dict[str, dict]) -> int:
@@ -219,7 +230,7 @@ def runtime_table(runtime: dict[str, dict], rows: tuple[RuntimeRow, ...],
 
 @dataclass(frozen=True)
 class RuntimeInputs:
-    """Everything the ``runtime_table`` stage reads: table 02's rows, their JSONs (checked against the rows) and
+    """Everything the ``runtime`` stage reads: table 02's rows, their JSONs (checked against the rows) and
     the runtime claims' verdicts on them."""
 
     rows: tuple[RuntimeRow, ...]
@@ -249,9 +260,11 @@ def render_runtime_report(table: Table, inputs: RuntimeInputs, tables_dir: str =
     lines = [
         "# aotdepth runtime",
         "",
-        "Regenerated by `dvc repro` (stage `runtime_table`) from the JSONs of the `runtime@<row>` stages. These are "
-        "measurements of the machine that ran them, so they differ between runs and between machines; that is why "
-        "they are here and not in [REPORT.md](REPORT.md), whose bytes a fresh `dvc repro` reproduces.",
+        "Regenerated by `dvc repro` (stage `runtime`): every row timed in one process, round by round, the order "
+        "rotating, so that a drift of the machine falls on every row alike; each figure is the median of the row's "
+        "round medians, and their range is its spread. These are measurements of the machine that ran them, so "
+        "they differ between runs and between machines; that is why they are here and not in "
+        "[REPORT.md](REPORT.md), whose bytes a fresh `dvc repro` reproduces.",
         "",
         "## Table 3: runtime (paper table 02_performance)",
         "",
@@ -267,7 +280,8 @@ def render_runtime_report(table: Table, inputs: RuntimeInputs, tables_dir: str =
         "## The paper's runtime claims, checked",
         "",
         "Claims and the paper's numbers: `pipeline/reporting/claims.yaml` (kind `runtime`: decided only when timed "
-        "under the paper's conditions, the same device kind, precision and input size).",
+        "under the paper's conditions, the same device kind, precision and input size, and only where the rounds' "
+        "spread leaves no doubt).",
         "",
         *claims_table(inputs.claims),
     ]
@@ -278,3 +292,19 @@ def runtime_summary(inputs: RuntimeInputs) -> str:
     """The stage's closing line: rows and claims that hold."""
     held = sum(v.verdict == HOLDS for v in inputs.claims)
     return f"{len(inputs.rows)} rows; {held} of {len(inputs.claims)} runtime claims hold"
+
+
+def write_runtime_report(params: dict[str, Any], runtime_dir: str | Path, tables_out: str | Path,
+                         report_out: str | Path, file: str = "params.yaml") -> str:
+    """Table 02 (``tables_out``: .tex, .md, .csv) and RUNTIME.md (``report_out``) from the runtime JSONs of
+    ``runtime_dir``, checked against params ``runtime.models`` before anything is written; returns the closing
+    line (``runtime_summary``)."""
+    from pipeline.reporting.render import write_table
+    from pipeline.reporting.tables_config import tables_config
+
+    inputs = read_runtime_inputs(params, tables_config(params.get("tables"), file=file), runtime_dir, file=file)
+    table = runtime_table(inputs.runtime, inputs.rows, inputs.runtime_dir)
+    write_table(table, tables_out)
+    Path(report_out).parent.mkdir(parents=True, exist_ok=True)
+    Path(report_out).write_text(render_runtime_report(table, inputs, str(tables_out)), encoding="utf-8")
+    return f"{table.name} -> {tables_out}; report -> {report_out} ({runtime_summary(inputs)})"

@@ -55,7 +55,7 @@ def read_variant_predictions(root: str | Path, variant: str, seed: int = 0) -> p
     never read: the model trained on it)."""
     folder = Path(root) / variant / f"seed{seed}"
     if not folder.is_dir():
-        stage = f"detector@{seed} features@{seed}" if variant == "2d_only" else f"train@{variant}-{seed}"
+        stage = f"detector@{seed} features@{seed}" if variant == "2d_only" else f"train@{variant}"
         raise AOTFormatError(f"predictions of variant {variant!r}, seed {seed} not found (run `dvc repro {stage}`)",
                              file=str(folder))
     parts = []

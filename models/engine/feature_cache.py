@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,11 +33,11 @@ from tqdm import tqdm
 from models.data import iter_batches, shard_source
 from models.decode import make_anchors
 from models.device import Precision, images_to_device, resolve_device, to_device
-from models.engine.config import TrainConfig
 from models.engine.distributed import World, padded_epoch_length
 from models.engine.identity import fingerprinted
 from models.engine.loader import epoch_loader, epoch_plan
-from models.losses import assign_targets, detector_losses
+from models.engine.train_config import TrainConfig
+from models.yolox_loss import assign_targets, detector_losses
 from models.predict import (PredictConfig, Detections, captured_stems, detection_rows, inference_model,
                             memory_format_of)
 
@@ -250,6 +250,90 @@ def build_features(checkpoint: str | Path, shards: str | Path, out: str | Path, 
     }
     _write_json(out / MANIFEST, manifest)
     return manifest
+
+
+@dataclass(frozen=True)
+class CachedBatch:
+    stems: list[torch.Tensor]     # one [B, C, H, W] float32 per level, on the CPU
+    fg: torch.Tensor              # [n_fg, 2] (image in the batch, anchor), the order of depth_raw[fg_mask]
+    range_m: torch.Tensor         # [n_fg] matched range, NaN when unknown
+    losses: dict[str, float]      # the batch's 2D loss terms (iou, obj, cls, l1)
+
+
+class FeatureCache:
+    """An opened cache folder: its manifest (and that file's hash, the cache's identity) and arrays."""
+
+    def __init__(self, folder: str | Path):
+        from pipeline.core.hashing import sha256_file
+
+        self.folder = Path(folder)
+        path = self.folder / MANIFEST
+        if not path.exists():
+            raise FeatureCacheError(f"{path}: no feature cache there (run features@<seed>: python -m stages.features)")
+        self.manifest = json.loads(path.read_text(encoding="utf-8"))
+        self.sha256 = sha256_file(path)
+        missing = [f for f in self.manifest.get("files", {}) if not (self.folder / f).exists()]
+        if missing:
+            raise FeatureCacheError(f"{self.folder}: incomplete feature cache, missing {', '.join(missing[:3])}")
+        self.has_train = self.manifest.get("train_cache") is not None   # none without a frozen variant
+        train = self.folder / "train"
+        empty = np.zeros((0, 5), dtype=np.int64)
+        self.batches = np.load(train / "batches.npy") if self.has_train else empty
+        self.fg = np.load(train / "fg.npy") if self.has_train else None
+        self.fg_range = np.load(train / "fg_range.npy") if self.has_train else None
+        self.losses = np.load(train / "losses.npy") if self.has_train else None
+        self._stems = sorted(train.glob("stem*.npy")) if self.has_train else []
+
+    def _require_train(self) -> None:
+        if not self.has_train:
+            raise FeatureCacheError(f"{self.folder}: no train batches cached (no variant trained with the detector "
+                                    f"frozen when it was made): rerun features@<seed>")
+
+    @property
+    def num_samples(self) -> int:
+        self._require_train()
+        return int(self.manifest["train_cache"]["num_samples"])
+
+    def check(self, cfg: TrainConfig, *, variant: str) -> None:
+        """The cache must be the one this run would compute: same seed and batch-deciding settings."""
+        self._require_train()
+        made = self.manifest["train"]
+        wanted = cache_config(cfg)
+        if made["seed"] != wanted["seed"]:
+            raise FeatureCacheError(f"{self.folder}: a feature cache of seed {made['seed']}, but {variant} trains "
+                                    f"with seed {wanted['seed']} (use data/features/seed{wanted['seed']})")
+        diff = [k for k in CACHE_KEYS if made[k] != wanted[k]]
+        if diff:
+            raise FeatureCacheError(f"{self.folder}: made for other train settings than {variant}'s (" + "; ".join(
+                f"{k}: cache {made[k]!r}, {variant} {wanted[k]!r}" for k in diff) + "): rerun features@<seed>")
+
+    def iters_per_epoch(self, epoch: int) -> int:
+        return int((self.batches[:, 0] == epoch).sum())
+
+    def epoch_batches(self, epoch: int) -> Iterator[CachedBatch]:
+        stems = [np.load(p, mmap_mode="r") for p in self._stems]
+        for j in np.flatnonzero(self.batches[:, 0] == epoch):
+            _, row, n, fg0, nfg = (int(v) for v in self.batches[j])
+            fg = torch.from_numpy(self.fg[fg0:fg0 + nfg].copy())
+            fg[:, 0] -= row
+            yield CachedBatch([torch.from_numpy(np.array(s[row:row + n], dtype=np.float32)) for s in stems], fg,
+                              torch.from_numpy(self.fg_range[fg0:fg0 + nfg].copy()),
+                              dict(zip(LOSS_TERMS, (float(v) for v in self.losses[j]))))
+
+    def eval_folder(self, purpose: str, split: str | None = None) -> tuple[Path, dict[str, Any]]:
+        """The cached frames of validation (``purpose`` "val") or of predicting ``split`` ("predict")."""
+        entry = self.manifest["val"] if purpose == "val" else self.manifest["predict"].get(split)
+        if entry is None:
+            raise FeatureCacheError(f"{self.folder}: no cached {split or 'validation'} frames (made for "
+                                    f"{purpose} splits {sorted(self.manifest['predict'])}); rerun features@<seed>")
+        return self.folder / "eval" / entry["eval"], entry
+
+    def check_predict(self, cfg: PredictConfig, entry: Mapping[str, Any], what: str) -> None:
+        wanted = predict_identity(cfg)
+        if dict(entry["predict"]) != wanted:
+            diff = [k for k in wanted if entry["predict"].get(k) != wanted[k]]
+            raise FeatureCacheError(f"{self.folder}: {what} cached with other predict settings ({', '.join(diff)}"
+                                    f" differ): rerun features@<seed>")
 
 
 def predict_identity(cfg: PredictConfig) -> dict[str, Any]:

@@ -181,6 +181,20 @@ def _paired(pa, da, pb, db, flights: int | None) -> SeededDifference:
                             flights, d["method"], bool(d["distinguishable"]))
 
 
+def paired_components(run: SeededResults, a: str, b: str, metric: str):
+    """The seed, flight and interaction variance components of a - b (pipeline.reporting.sample_size), or None
+    where they cannot be estimated (a seed lacks a value, no draws, fewer than 2 seeds or flights)."""
+    from pipeline.reporting.sample_size import components
+
+    pa, pb = points(run, a, metric), points(run, b, metric)
+    da, db = draws(run, a, metric), draws(run, b, metric)
+    flights = run.flights()
+    if (any(v is None for v in pa + pb) or da is None or db is None or da.shape != db.shape or len(pa) < 2
+            or not flights or flights < 2):
+        return None
+    return components(np.subtract(pa, pb), da - db, flights)
+
+
 def difference(run: SeededResults, a: str, b: str, metric: str, metric_b: str | None = None) -> SeededDifference:
     """Subject a's ``metric`` less subject b's (``metric_b``, default the same: e.g. male - male_constant)."""
     mb = metric if metric_b is None else metric_b

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import statistics
 
-from pipeline.reporting.seeded import SeededResults, points
+from pipeline.reporting.over_seeds import SeededResults, points
 
 SEED_METRICS = (("map", "mAP", 100, " %"), ("fitness", "Fitness", 100, " %"), ("male", "MALE", 1, " m"))
 

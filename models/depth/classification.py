@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from models.depth.losses import LossFn
+from models.depth.distance_losses import LossFn
 from pipeline import depthbins
 
 NUM_CLASSES = depthbins.NUM_CLASSES

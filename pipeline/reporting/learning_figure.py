@@ -17,10 +17,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from pipeline.metrics.plots import format_number, save_png, write_csv  # noqa: E402
-from pipeline.reporting.curves import Curve  # noqa: E402
+from pipeline.reporting.training_curves import Curve  # noqa: E402
 
 CURVES_CSV, CURVES_PNG = "learning_curves.csv", "learning_curves.png"
-DETECTOR_METRIC, DEPTH_METRIC = "val/map", "val/male"   # dvclive names (models/engine/curves.py)
+DETECTOR_METRIC, DEPTH_METRIC = "val/map", "val/male"   # dvclive names (models/engine/dvclive_log.py)
 
 
 def panels(curves: dict[str, dict[int, dict[str, Curve]]], detectors: list[str],

@@ -1,4 +1,4 @@
-"""The training curves that ``train@<variant>`` logs with dvclive (models/engine/curves.py), read back for the report.
+"""The training curves that ``train@<variant>`` logs with dvclive (models/engine/dvclive_log.py), read back for the report.
 
 Layout (dvclive's): ``<run>/plots/metrics/<name>.tsv``, a header ``step<TAB><leaf>`` and one row per epoch, where
 ``<name>`` is e.g. ``train/loss/total``, ``train/lr`` or ``val/map``; a run of the pipeline is

@@ -3,7 +3,7 @@ came from, the Fitness operating points, the constant predictor, AP by class, th
 criteria, the claims, the bootstrap's draws, the training curves and the datasheet nested under its heading.
 
 Each takes the run's JSONs (``results/metrics``, ``results/bootstrap``, ``results/curves``; per variant the mean
-over its training seeds, ``pipeline.reporting.seeded``) and returns lines (or one line) of Markdown; a block with
+over its training seeds, ``pipeline.reporting.over_seeds``) and returns lines (or one line) of Markdown; a block with
 nothing to show says so in one line.
 """
 
@@ -14,7 +14,7 @@ import json
 from pipeline.reporting.claims import Verdict, fmt_diff
 from pipeline.reporting.paper_tables import source_of
 from pipeline.reporting.render import to_markdown
-from pipeline.reporting.seeded import SeededResults, difference
+from pipeline.reporting.over_seeds import SeededResults, difference
 from pipeline.reporting.table import Table
 
 
@@ -179,9 +179,10 @@ def matchings(metrics: dict[str, dict], variants: list[str]) -> list[str]:
 def claims_table(verdicts: list[Verdict]) -> list[str]:
     if not verdicts:
         return ["(no claims checked)"]
-    lines = ["| claim | verdict | this run | the paper |", "| :--- | :--- | :--- | :--- |"]
+    lines = ["| claim | verdict | this run | to decide it (80 % power) | the paper |",
+             "| :--- | :--- | :--- | :--- | :--- |"]
     for c in verdicts:
-        lines.append(f"| {c.text} | **{c.verdict}** | {c.numbers} | {c.paper} |")
+        lines.append(f"| {c.text} | **{c.verdict}** | {c.numbers} | {c.needs or '--'} | {c.paper} |")
     return lines
 
 
