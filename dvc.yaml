@@ -64,6 +64,7 @@ stages:
       - pipeline/aot/batches.py
       - pipeline/aot/classes.py
       - pipeline/aot/encounters.py
+      - pipeline/aot/facts.py
       - pipeline/aot/groundtruth.py
       - pipeline/aot/layout.py
       - pipeline/aot/stream.py
@@ -72,6 +73,7 @@ stages:
       - pipeline/core/code_deps.py
       - pipeline/core/errors.py
       - pipeline/core/hashing.py
+      - pipeline/core/markdown.py
       - pipeline/core/params.py
       - pipeline/core/profiles.py
       - pipeline/core/variants.py
@@ -145,6 +147,7 @@ stages:
       - pipeline/reporting/training_curves.py
       - pipeline/review/__init__.py
       - pipeline/review/audit_cli.py
+      - pipeline/review/items.json
       - pipeline/review/model_checks.py
       - pipeline/review/page.css
       - pipeline/review/page.html

@@ -232,8 +232,22 @@ seeds: [0, 1, 2]
 
 # The depth variants of the registry below, in its order (dvc.yaml's matrix of train@<variant>-<seed> needs them
 # as a list; pipeline/core/variants.py checks that it names exactly the registry's variants with a depth head).
-depth_variants: [direct_sl1, direct_mse, direct_berhu, inverse_sl1, inverse_mse, log_sl1, log_mse, sigmoid_sl1,
-                 sigmoid_mse, relu_sl1, relu_mse, cls_ce, cls_sa_sl1, cls_sa_mse, ordinal]
+depth_variants:
+  - direct_sl1
+  - direct_mse
+  - direct_berhu
+  - inverse_sl1
+  - inverse_mse
+  - log_sl1
+  - log_mse
+  - sigmoid_sl1
+  - sigmoid_mse
+  - relu_sl1
+  - relu_mse
+  - cls_ce
+  - cls_sa_sl1
+  - cls_sa_mse
+  - ordinal
 
 # The variant registry (pipeline/core/variants.py). Each variant: depth (null: 2D only, else the depth codec spec of
 # models/depth/codec.py), w_de (L = L_OD + w_de * L_DE), init (null, or its seed's 2d_only checkpoint

@@ -143,13 +143,5 @@ def test_synthetic_departures_only_for_synthetic_data_and_incomplete_sections_sa
     assert "lacks width, height, hfov_deg, vfov_deg, flights, seconds" in lacking[2]
 
 
-def test_datasheet_aot_facts_agree_with_the_generator_camera():
-    from pipeline.reporting import datasheet
-    from pipeline.sources.synthetic import camera
-
-    assert (datasheet.AOT_WIDTH_PX, datasheet.AOT_HEIGHT_PX) == (camera.AOT_WIDTH, camera.AOT_HEIGHT)
-    assert (datasheet.AOT_HFOV_DEG, datasheet.AOT_VFOV_DEG) == (camera.AOT_HFOV_DEG, camera.AOT_VFOV_DEG)
-
-
 def test_datasheet_of_the_fixture_has_the_departures_heading(sheet):
     assert "## How the synthetic data departs from AOT" in sheet["text"]

@@ -52,3 +52,50 @@ def test_the_applied_profile_is_recorded(tmp_path):
     (tmp_path / "bad.yaml").write_text("profile: x\n")
     with pytest.raises(ValueError, match="must not set 'profile'"):
         apply_profile(base, tmp_path / "bad.yaml")
+
+
+def _comments(text: str) -> list[str]:
+    return [line.split("#", 1)[1].strip() for line in text.splitlines() if "#" in line]
+
+
+def _key_order(data, prefix="") -> list[str]:
+    out = []
+    for key, value in data.items():
+        out.append(prefix + str(key))
+        if isinstance(value, dict):
+            out += _key_order(value, f"{prefix}{key}.")
+    return out
+
+
+@pytest.mark.parametrize("profile", ["smoke", "paper"])
+def test_a_profile_keeps_the_comments_and_the_key_order_of_params_yaml(profile, tmp_path):
+    source = (ROOT / "params.yaml").read_text(encoding="utf-8")
+    out = tmp_path / "params.yaml"
+    merged = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / f"{profile}.yaml", out)
+    text = out.read_text(encoding="utf-8")
+    # every comment of params.yaml is still there, in its order (the profile's own may be added)
+    kept = iter(_comments(text))
+    assert all(any(c == k for k in kept) for c in _comments(source)), "a comment of params.yaml was lost"
+    # every key keeps its place; a key only the profile has comes after the others of its section
+    before, after = _key_order(yaml.safe_load(source)), _key_order(merged)
+    assert [k for k in after if k in before] == before
+    # the same values as a plain deep merge
+    plain = deep_merge(yaml.safe_load(source), yaml.safe_load((ROOT / "profiles" / f"{profile}.yaml").read_text()))
+    assert merged == {**plain, "profile": profile}
+
+
+def test_a_profile_that_changes_nothing_changes_one_line(tmp_path):
+    (tmp_path / "empty.yaml").write_text("train: {}\n")
+    out = tmp_path / "params.yaml"
+    apply_profile(ROOT / "params.yaml", tmp_path / "empty.yaml", out)
+    old, new = (ROOT / "params.yaml").read_text().splitlines(), out.read_text().splitlines()
+    assert len(old) == len(new) and [(a, b) for a, b in zip(old, new) if a != b] == [
+        ("profile: null", "profile: empty")]
+
+
+def test_an_alias_changed_at_one_place_keeps_its_value_elsewhere(tmp_path):
+    (tmp_path / "params.yaml").write_text("profile: null\nbase: &b {x: 1, y: 2}  # shared\nu: *b\nv: *b\n")
+    (tmp_path / "p.yaml").write_text("u: {x: 5}\n")
+    merged = apply_profile(tmp_path / "params.yaml", tmp_path / "p.yaml")
+    assert merged["u"] == {"x": 5, "y": 2} and merged["v"] == merged["base"] == {"x": 1, "y": 2}
+    assert "# shared" in (tmp_path / "params.yaml").read_text()

@@ -26,7 +26,8 @@ from pipeline.curation.rules import fmt
 from pipeline.curation.schemas import CURATED_OBJECTS, LABEL_FIXES, conform
 from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import ParamsError, project_section
-from pipeline.review.page import DECISION_HEADER, ReviewOptions, build_page, read_audit, review_options
+from pipeline.curation.decisions import COLUMNS as DECISION_HEADER
+from pipeline.review.page import ReviewOptions, build_page, read_audit, review_options
 from pipeline.review.queue import read_queue as read_suspects
 from tests.stage_cmds import dvc_argv
 

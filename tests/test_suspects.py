@@ -15,7 +15,8 @@ from pipeline.predictions import SCHEMA as PRED_SCHEMA
 from pipeline.predictions import write_predictions
 from pipeline.review import physics
 from pipeline.review.model_checks import ModelOptions, depth_disagrees, detector_disagrees, read_variant_predictions
-from pipeline.review.physics import AOT_HFOV_DEG, Labels, PhysicsOptions, camera_hfov_deg, prepare_objects
+from pipeline.aot.facts import AOT_HFOV_DEG
+from pipeline.review.physics import Labels, PhysicsOptions, camera_hfov_deg, prepare_objects
 from pipeline.review.queue import SUSPECTS
 from pipeline.review.suspects import (model_suspects, physics_suspects, rank_suspects, summary_markdown,
                                       suspects_options, write_queue)

@@ -19,7 +19,8 @@ from pipeline.aot import CLASSES, class_from_id, parse_image_key
 from pipeline.aot.groundtruth import ENTITY_KEYS
 from pipeline.sources.manifest import read_manifest
 from pipeline.sources.synthetic import generate
-from pipeline.sources.synthetic.camera import AOT_HEIGHT, AOT_WIDTH, DEFAULT_HEIGHT, DEFAULT_WIDTH, Camera, aot_pitch_fov
+from pipeline.aot.facts import AOT_HEIGHT_PX as AOT_HEIGHT, AOT_WIDTH_PX as AOT_WIDTH
+from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_WIDTH, Camera, aot_pitch_fov
 from pipeline.sources.synthetic.generate import MARKER
 from pipeline.sources.synthetic.scene import SIZE_M, plan_flight
 

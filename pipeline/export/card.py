@@ -19,6 +19,7 @@ from typing import Any
 import pyarrow as pa
 import yaml
 
+from pipeline.core import markdown
 from pipeline.curation.rules import RULES
 from pipeline.export.croissant import (AOT_BIBTEX, AOT_LICENSE, AOT_LICENSE_SPDX, AOT_URL, CROISSANT_NAME,
                                        PAPER_BIBTEX, PROVENANCE_SECTIONS, provenance_params)
@@ -77,11 +78,9 @@ def card_header(manifests: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 
 
 def _split_table(manifests: Mapping[str, Mapping[str, Any]]) -> list[str]:
-    rows = ["| split | frames | objects | shards | quarantined frames |", "|---|---:|---:|---:|---:|"]
-    for s in SPLITS:
-        m = manifests[s]
-        rows.append(f"| {s} | {m['samples']:,} | {m['objects']:,} | {len(m['shards'])} | {m['quarantined_count']} |")
-    return rows
+    rows = [[s, f"{m['samples']:,}", f"{m['objects']:,}", len(m["shards"]), m["quarantined_count"]]
+            for s, m in ((s, manifests[s]) for s in SPLITS)]
+    return markdown.table(["split", "frames", "objects", "shards", "quarantined frames"], rows, "lrrrr")
 
 
 def _curation(params: Mapping[str, Any]) -> list[str]:

@@ -21,6 +21,7 @@ from itertools import combinations
 
 import numpy as np
 
+from pipeline.core import markdown
 from pipeline.metrics.hierarchical import kendall_tau, t_quantile
 from pipeline.reporting.agreement import expected_tau, mean_tau, ranking_agreement, simulated_tau
 from pipeline.reporting.claims import Verdict
@@ -62,17 +63,16 @@ def _mean(values: list[float | None]) -> float | None:
 def constant_block(run: SeededResults, depth_variants: list[str], t: Targets = TARGETS) -> list[str]:
     """(a): the variant x seed table of ratios, whether every one is below 1, and the best variant's ratio."""
     seeds = list(run.seeds)
-    lines = ["| variant | " + " | ".join(f"seed {s}" for s in seeds) + " | mean | beats it in every seed |",
-             "| :--- | " + " | ".join(":---:" for _ in seeds) + " | :---: | :---: |"]
-    every, means = True, {}
+    every, means, rows = True, {}, []
     for v in depth_variants:
         r = ratios(run, v)
         beats = all(x is not None and x < 1 for x in r)
         every &= beats
         means[v] = _mean(r)
-        cells = ["--" if x is None else f"{x:.2f}" for x in r]
-        lines.append(f"| {v} | " + " | ".join(cells) + f" | {'--' if means[v] is None else f'{means[v]:.2f}'} | "
-                     f"{'yes' if beats else 'no'} |")
+        rows.append([v, *("--" if x is None else f"{x:.2f}" for x in r),
+                     "--" if means[v] is None else f"{means[v]:.2f}", "yes" if beats else "no"])
+    lines = markdown.table(["variant", *(f"seed {s}" for s in seeds), "mean", "beats it in every seed"], rows,
+                           "l" + "c" * (len(seeds) + 2))
     known = {v: m for v, m in means.items() if m is not None}
     best = min(known, key=lambda v: (known[v], v)) if known else None
     losers = [v for v in depth_variants if not all(x is not None and x < 1 for x in ratios(run, v))]
@@ -91,14 +91,13 @@ def kendall_block(run: SeededResults, depth_variants: list[str], t: Targets = TA
     seeds = list(run.seeds)
     per_variant = [points(run, v, "male") for v in depth_variants]
     male = {s: [p[i] for p in per_variant] for i, s in enumerate(seeds)}
-    lines = ["| seeds | Kendall's tau | variants ranked |", "| :--- | :---: | :---: |"]
-    taus = []
+    taus, rows = [], []
     for a, b in combinations(seeds, 2):
         both = [(x, y) for x, y in zip(male[a], male[b]) if x is not None and y is not None]
         tau = kendall_tau([x for x, _ in both], [y for _, y in both]) if len(both) > 1 else float("nan")
         taus.append(tau)
-        lines.append(f"| {a} vs {b} | {'--' if tau != tau else f'{tau:.2f}'} | {len(both)} of "
-                     f"{len(depth_variants)} |")
+        rows.append([f"{a} vs {b}", "--" if tau != tau else f"{tau:.2f}", f"{len(both)} of {len(depth_variants)}"])
+    lines = markdown.table(["seeds", "Kendall's tau", "variants ranked"], rows, "lcc")
     if not taus:
         return [f"- Kendall's tau between seeds: {verdict(None)} (one seed: no pair to compare; params.yaml `seeds`)"]
     rows = [p for p in per_variant if all(v is not None and v > 0 for v in p)]
@@ -155,17 +154,14 @@ def detector_block(run: SeededResults, detector: str | None, t: Targets = TARGET
     coco = points(run, detector, "map")
     seeds = list(run.seeds)
     aps = _class_aps(run, detector)
-    lines = ["| seed | class-agnostic mAP | COCO mAP | " + " | ".join(f"AP {c}" for c in aps) + " |",
-             "| :--- | :---: | :---: | " + " | ".join(":---:" for _ in aps) + " |"]
-    for i, s in enumerate(seeds):
-        lines.append(f"| {s} | {_pct(agnostic[i])} | {_pct(coco[i])} | "
-                     + " | ".join(_pct(v[i]) for v in aps.values()) + " |")
+    rows = [[s, _pct(agnostic[i]), _pct(coco[i]), *(_pct(v[i]) for v in aps.values())] for i, s in enumerate(seeds)]
     mean = _mean(agnostic)
     sd = statistics.stdev(agnostic) if mean is not None and len(agnostic) > 1 else None
     # the mean's 95 % interval over seeds (the seeds' t): the target is met within noise when it lies inside or below
     upper = None if sd is None else mean + t_quantile(0.975, len(agnostic) - 1) * sd / len(agnostic) ** 0.5
-    lines.append(f"| mean | {_pct(mean)} | {_pct(_mean(coco))} | "
-                 + " | ".join(_pct(_mean(v)) for v in aps.values()) + " |")
+    rows.append(["mean", _pct(mean), _pct(_mean(coco)), *(_pct(_mean(v)) for v in aps.values())])
+    lines = markdown.table(["seed", "class-agnostic mAP", "COCO mAP", *(f"AP {c}" for c in aps)], rows,
+                           "l" + "c" * (len(aps) + 2))
     zero_all = [c for c, v in aps.items() if v and all(x == 0 for x in v)]
     zero_some = [c for c, v in aps.items() if any(x == 0 for x in v) and c not in zero_all]
     ok_mean = None if upper is None else upper >= t.detector_map
@@ -201,13 +197,10 @@ def _last(curve: Curve | None, metric: str) -> str:
 def curves_block(curves: dict[str, dict[int, dict[str, Curve]]], detectors: list[str], depth_variants: list[str],
                  seeds: list[int], png: str | None) -> list[str]:
     """(e): the figure and each seed's last validation value of every variant (the figure's numbers: its CSV)."""
+    rows = [[v, metric, *(_last(((curves.get(v) or {}).get(s) or {}).get(metric), metric) for s in seeds)]
+            for v, metric in [(d, DETECTOR_METRIC) for d in detectors] + [(d, DEPTH_METRIC) for d in depth_variants]]
     lines = [f"![learning curves]({png})" if png else "(no learning-curve figure)", "",
-             "| variant | metric | " + " | ".join(f"seed {s}" for s in seeds) + " |",
-             "| :--- | :--- | " + " | ".join(":---:" for _ in seeds) + " |"]
-    for v, metric in [(d, DETECTOR_METRIC) for d in detectors] + [(d, DEPTH_METRIC) for d in depth_variants]:
-        per_seed = curves.get(v) or {}
-        lines.append(f"| {v} | {metric} | "
-                     + " | ".join(_last((per_seed.get(s) or {}).get(metric), metric) for s in seeds) + " |")
+             *markdown.table(["variant", "metric", *(f"seed {s}" for s in seeds)], rows, "ll" + "c" * len(seeds))]
     trained = sum(1 for v in detectors + depth_variants for s in seeds if (curves.get(v) or {}).get(s))
     lines += ["", f"- Curves found for {trained} of {len(detectors + depth_variants) * len(seeds)} trainings "
                   "(variant x seed; `results/curves/<variant>/seed<S>/`)"]

@@ -21,7 +21,10 @@ import yaml
 
 from pipeline import depthbins
 from pipeline.aot.classes import CLASSES
+from pipeline.aot.facts import AOT_FLIGHTS, AOT_HEIGHT_PX, AOT_HFOV_DEG, AOT_SEQUENCE_S, AOT_VFOV_DEG, AOT_WIDTH_PX
+from pipeline.core import markdown
 from pipeline.curation.divergence import js_divergence
+from pipeline.sources.synthetic.scene import SIZE_M
 from pipeline.core.errors import AOTFormatError
 from pipeline.core.hashing import sha256_file
 from pipeline.reporting.figures import SPLITS, class_counts, depth_counts
@@ -79,14 +82,7 @@ def cross_part_section(splits: pl.DataFrame) -> list[str]:
             *_table(["split", "cross-part flights"], [[s, counts[s]] for s in SPLITS]), ""]
 
 
-# AOT's facts the synthetic default is compared with (docs/AOT.md). pipeline/sources/synthetic/camera.py holds the
-# same camera numbers (tests/test_datasheet.py checks that they agree); they are repeated here so that the datasheet
-# does not import the generator.
-AOT_WIDTH_PX, AOT_HEIGHT_PX = 2448, 2048
-AOT_HFOV_DEG, AOT_VFOV_DEG = 67.8, 56.8
-AOT_SEQUENCE_S = 120
-AOT_FLIGHTS = "1,311 / 1,312 / 1,531 flights in part1 / part2 / part3"
-AIRCRAFT_M = 11.0          # the generator's nominal airplane / helicopter size
+AIRCRAFT_M = SIZE_M["Airplane"][0]   # the generator's nominal airplane (and helicopter) size
 SYNTHETIC_KEYS = ("width", "height", "hfov_deg", "vfov_deg", "flights", "seconds")
 
 
@@ -119,7 +115,8 @@ def synthetic_departures(params: Mapping[str, Any], flights_by_split: Mapping[st
               f"than {2 * focal * AIRCRAFT_M / w:.0f} m and than the whole frame nearer than {focal * AIRCRAFT_M / w:.0f} "
               "m; such boxes are clipped at the border (AOT's full frame would hold them).",
               f"- **Flights**: {synth['flights']} flights of {float(synth['seconds']):g} s (AOT: about "
-              f"{AOT_SEQUENCE_S} s each, {AOT_FLIGHTS}), {sum(flights_by_split.values())} flight ids in the splits "
+              f"{AOT_SEQUENCE_S} s each, {' / '.join(f'{n:,}' for n in AOT_FLIGHTS.values())} flights in "
+              f"{' / '.join(AOT_FLIGHTS)}), {sum(flights_by_split.values())} flight ids in the splits "
               f"({', '.join(f'{s} {flights_by_split[s]}' for s in SPLITS)}). Why: the evaluation resamples test "
               "flights (the flight bootstrap), so val and test need many flight ids; short flights give more of them "
               "for the same number of frames, each still long enough for one encounter.",
@@ -137,9 +134,7 @@ def _table(header: list[str], rows: list[list[Any]]) -> list[str]:
     """A Markdown table; columns holding only numbers are right-aligned."""
     numeric = [bool(rows) and all(isinstance(r[i], (int, float)) or r[i] == "n/a" or _is_number(r[i])
                                   for r in rows) for i in range(len(header))]
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---:" if n else "---" for n in numeric) + "|"]
-    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return out
+    return markdown.table(header, rows, "".join("r" if n else "l" for n in numeric))
 
 
 def _is_number(text: Any) -> bool:

@@ -12,6 +12,7 @@ import csv
 import io
 from pathlib import Path
 
+from pipeline.core import markdown
 from pipeline.reporting.table import Table
 
 _LATEX_SPECIALS = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{", "}": r"\}",
@@ -73,16 +74,15 @@ def to_latex(table: Table, pm: bool = False) -> str:
 
 def to_markdown(table: Table) -> str:
     n_labels = len(table.rows[0].labels)
-    aligns = [":---" if a == "l" else ":---:" for a in table.align.split()]
-    lines = ["| " + " | ".join(table.header) + " |", "| " + " | ".join(aligns) + " |"]
+    rows = []
     for section in table.sections:
         for group in section:
             for ri, row in enumerate(group):
                 labels = list(row.plain)
                 if n_labels > 1 and ri > 0:
                     labels[0] = ""          # the Markdown stand-in for \multirow
-                lines.append("| " + " | ".join(labels + [c.markdown() for c in row.cells]) + " |")
-    return "\n".join(lines) + "\n"
+                rows.append(labels + [c.markdown() for c in row.cells])
+    return "\n".join(markdown.table(table.header, rows, table.align)) + "\n"
 
 
 def to_csv(table: Table) -> str:

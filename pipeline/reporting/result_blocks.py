@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 
+from pipeline.core import markdown
 from pipeline.reporting.claims import Verdict, fmt_diff
 from pipeline.reporting.paper_tables import source_of
 from pipeline.reporting.render import to_markdown
@@ -38,8 +39,7 @@ def operating_points(metrics: dict[str, dict], variants: list[str]) -> list[str]
     def pct(v):
         return "--" if v is None else f"{100 * v:.1f} %"
 
-    lines = ["| variant | Fitness | t_c | t_IoU | mF1_OD | mF1_DE | mAP@.5 | MALE | source |",
-             "| :--- | :---: | :---: | :---: | :---: | :---: | :---: | :---: | :--- |"]
+    rows = []
     for v in variants:
         m = metrics.get(v)
         if m is None:
@@ -47,23 +47,25 @@ def operating_points(metrics: dict[str, dict], variants: list[str]) -> list[str]
         male = "--" if m.get("male") is None else f"{m['male']:.1f} m"
         tc = "--" if m.get("t_c") is None else f"{m['t_c']:.2f}"
         ti = "--" if m.get("t_iou") is None else f"{m['t_iou']:.2f}"
-        lines.append(f"| {v} | {pct(m.get('fitness'))} | {tc} | {ti} | {pct(m.get('mf1_od'))} | "
-                     f"{pct(m.get('mf1_de'))} | {pct(m.get('map50'))} | {male} | `{source_of('results/metrics', v)}` |")
-    return lines
+        rows.append([v, pct(m.get("fitness")), tc, ti, pct(m.get("mf1_od")), pct(m.get("mf1_de")),
+                     pct(m.get("map50")), male, f"`{source_of('results/metrics', v)}`"])
+    return markdown.table(["variant", "Fitness", "t_c", "t_IoU", "mF1_OD", "mF1_DE", "mAP@.5", "MALE", "source"],
+                          rows, "lcccccccl")
 
 
 def against_constant(metrics: dict[str, dict], variants: list[str]) -> list[str]:
     """Each depth model's MALE beside the constant predictor's (the median training range) on the same objects."""
-    lines = ["| variant | MALE | constant predictor | ratio | objects | source |",
-             "| :--- | :---: | :---: | :---: | :---: | :--- |"]
+    rows = []
     for v in variants:
         m = metrics.get(v) or {}
         if m.get("male") is None or m.get("male_constant") is None:
             continue
         ratio = m["male"] / m["male_constant"] if m["male_constant"] else float("nan")
-        lines.append(f"| {v} | {m['male']:.1f} m | {m['male_constant']:.1f} m ({m['constant_range_m']:.0f} m) | "
-                     f"{ratio:.2f} | {_num(m['male_pairs'])} | `{source_of('results/metrics', v)}` |")
-    return lines if len(lines) > 2 else ["(no depth model evaluated)"]
+        rows.append([v, f"{m['male']:.1f} m", f"{m['male_constant']:.1f} m ({m['constant_range_m']:.0f} m)",
+                     f"{ratio:.2f}", _num(m["male_pairs"]), f"`{source_of('results/metrics', v)}`"])
+    if not rows:
+        return ["(no depth model evaluated)"]
+    return markdown.table(["variant", "MALE", "constant predictor", "ratio", "objects", "source"], rows, "lccccl")
 
 
 def by_class(metrics: dict[str, dict], variants: list[str]) -> list[str]:
@@ -83,18 +85,17 @@ def by_class(metrics: dict[str, dict], variants: list[str]) -> list[str]:
     def pct(v):
         return "--" if v is None else f"{100 * v:.1f}"
 
-    lines = ["| variants | mAP / mAP@.5 | class-agnostic | "
-             + " | ".join(f"{c} ({top['map_by_class'][c]['truths']})" for c in classes) + " |",
-             "| :--- | :---: | :---: | " + " | ".join(":---:" for _ in classes) + " |"]
+    rows = []
     for names in groups.values():
         m = metrics[names[0]]
         label = names[0] if len(names) == 1 else f"{names[0]} and {len(names) - 1} more"
         cells = [f"{pct(m['map_by_class'].get(c, {}).get('ap'))} / {pct(m['map_by_class'].get(c, {}).get('ap50'))}"
                  for c in classes]
-        lines.append(f"| {label} | {pct(m.get('map'))} / {pct(m.get('map50'))} | "
-                     f"{pct(m.get('map_class_agnostic'))} / {pct(m.get('map50_class_agnostic'))} | "
-                     + " | ".join(cells) + " |")
-    return lines
+        rows.append([label, f"{pct(m.get('map'))} / {pct(m.get('map50'))}",
+                     f"{pct(m.get('map_class_agnostic'))} / {pct(m.get('map50_class_agnostic'))}", *cells])
+    header = ["variants", "mAP / mAP@.5", "class-agnostic",
+              *(f"{c} ({top['map_by_class'][c]['truths']})" for c in classes)]
+    return markdown.table(header, rows, "l" + "c" * (len(header) - 1))
 
 
 def class_confusion(metrics: dict[str, dict], variant: str) -> list[str]:
@@ -105,10 +106,9 @@ def class_confusion(metrics: dict[str, dict], variant: str) -> list[str]:
     columns = list(next(iter(c["by_true_class"].values())))
     lines = [f"What `{variant}` detected each truth as (every detection down to predict's threshold, matched to "
              f"the truths of any class at IoU >= {c['iou']:.1f} by COCO's greedy rule):", "",
-             "| true class | " + " | ".join(columns) + " |",
-             "| :--- | " + " | ".join(":---:" for _ in columns) + " |"]
-    lines += [f"| {name} | " + " | ".join(_num(row[k]) for k in columns) + " |"
-              for name, row in c["by_true_class"].items()]
+             *markdown.table(["true class", *columns],
+                             [[name, *(_num(row[k]) for k in columns)] for name, row in c["by_true_class"].items()],
+                             "l" + "c" * len(columns))]
     return lines + [""]
 
 
@@ -151,39 +151,38 @@ def paired_comparisons(metrics: dict[str, dict], run: SeededResults | None, vari
         return ["(no per-seed results: no paired comparison)"]
     best_fit = _best_of(metrics, variants, "fitness", "max")
     best_male = _best_of(metrics, variants, "male", "min")
-    lines = [f"| variant | Fitness - best ({best_fit}) | MALE - best ({best_male}) | Fitness - constant | "
-             "MALE - constant |", "| :--- | :---: | :---: | :---: | :---: |"]
+    rows = []
     for v in variants:
         if (metrics.get(v) or {}).get("fitness") is None or v not in run.metrics:
             continue
-        cells = [_diff_cell(run, "fitness", v, best_fit), _diff_cell(run, "male", v, best_male),
-                 _diff_cell(run, "fitness", v, v, "fitness_constant"), _diff_cell(run, "male", v, v, "male_constant")]
-        lines.append(f"| {v} | " + " | ".join(cells) + " |")
-    return lines if len(lines) > 2 else ["(no depth model evaluated)"]
+        rows.append([v, _diff_cell(run, "fitness", v, best_fit), _diff_cell(run, "male", v, best_male),
+                     _diff_cell(run, "fitness", v, v, "fitness_constant"), _diff_cell(run, "male", v, v, "male_constant")])
+    if not rows:
+        return ["(no depth model evaluated)"]
+    return markdown.table(["variant", f"Fitness - best ({best_fit})", f"MALE - best ({best_male})",
+                           "Fitness - constant", "MALE - constant"], rows, "lcccc")
 
 
 def matchings(metrics: dict[str, dict], variants: list[str]) -> list[str]:
-    lines = ["| variant | IoU: Fitness | IoU: MALE | IoU: mAP | centre: Fitness | centre: MALE | centre: AP |",
-             "| :--- | :---: | :---: | :---: | :---: | :---: | :---: |"]
+    rows = []
     for v in variants:
         by = (metrics.get(v) or {}).get("by_matching")
         if not by:
             continue
         iou, cen = by.get("iou") or {}, by.get("centre") or {}
-        lines.append(f"| {v} | {_pct_or_m('fitness', iou.get('fitness'))} | {_pct_or_m('male', iou.get('male'))} | "
-                     f"{_pct_or_m('map', iou.get('map'))} | {_pct_or_m('fitness', cen.get('fitness'))} | "
-                     f"{_pct_or_m('male', cen.get('male'))} | {_pct_or_m('map', cen.get('ap_centre'))} |")
+        rows.append([v, _pct_or_m("fitness", iou.get("fitness")), _pct_or_m("male", iou.get("male")),
+                     _pct_or_m("map", iou.get("map")), _pct_or_m("fitness", cen.get("fitness")),
+                     _pct_or_m("male", cen.get("male")), _pct_or_m("map", cen.get("ap_centre"))])
+    lines = markdown.table(["variant", "IoU: Fitness", "IoU: MALE", "IoU: mAP", "centre: Fitness", "centre: MALE",
+                            "centre: AP"], rows, "lcccccc")
     return lines if len(lines) > 2 else ["(no variant evaluated)"]
 
 
 def claims_table(verdicts: list[Verdict]) -> list[str]:
     if not verdicts:
         return ["(no claims checked)"]
-    lines = ["| claim | verdict | this run | to decide it (80 % power) | the paper |",
-             "| :--- | :--- | :--- | :--- | :--- |"]
-    for c in verdicts:
-        lines.append(f"| {c.text} | **{c.verdict}** | {c.numbers} | {c.needs or '--'} | {c.paper} |")
-    return lines
+    return markdown.table(["claim", "verdict", "this run", "to decide it (80 % power)", "the paper"],
+                          [[c.text, f"**{c.verdict}**", c.numbers, c.needs or "--", c.paper] for c in verdicts])
 
 
 def bootstrap_line(metrics: dict[str, dict], run: SeededResults | None) -> str:
@@ -226,31 +225,33 @@ def training_curves(curves: dict[str, dict[int, dict]], variants: list[str], see
             epochs = sorted({e for curve in c.values() for e, _ in curve})
             if len(epochs) < 2:
                 continue
-            out += [f"`{v}`, seed {s}, per epoch:", "", "| epoch | train loss | lr (end) | val mAP | val mAP@.5 | "
-                    "val Fitness | val MALE |", "|---:|---:|---:|---:|---:|---:|---:|"]
-            out += [f"| {e} | {_value(c, 'train/loss/total', e, '')} | {_value(c, 'train/lr', e, 'lr')} | "
-                    f"{_value(c, 'val/map', e, 'pct')} | {_value(c, 'val/map50', e, 'pct')} | "
-                    f"{_value(c, 'val/fitness', e, 'pct')} | {_value(c, 'val/male', e, 'm')} |" for e in epochs]
+            out += [f"`{v}`, seed {s}, per epoch:", ""]
+            out += markdown.table(["epoch", "train loss", "lr (end)", "val mAP", "val mAP@.5", "val Fitness",
+                                   "val MALE"],
+                                  [[e, _value(c, "train/loss/total", e, ""), _value(c, "train/lr", e, "lr"),
+                                    _value(c, "val/map", e, "pct"), _value(c, "val/map50", e, "pct"),
+                                    _value(c, "val/fitness", e, "pct"), _value(c, "val/male", e, "m")] for e in epochs],
+                                  "r")
             out.append("")
-    out += ["Last epoch of every variant and seed:", "",
-            "| variant | seed | epochs | train loss | val mAP | val Fitness | val MALE |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
+    rows = []
     for v in variants:
         for s in seeds:
             c = (curves.get(v) or {}).get(s)
             if not c or not any(c.values()):
-                out.append(f"| {v} | {s} | -- | -- | -- | -- | -- |")
+                rows.append([v, s, "--", "--", "--", "--", "--"])
                 continue
             e = max(e for curve in c.values() for e, _ in curve)
-            out.append(f"| {v} | {s} | {e} | {_value(c, 'train/loss/total', e, '')} | "
-                       f"{_value(c, 'val/map', e, 'pct')} | {_value(c, 'val/fitness', e, 'pct')} | "
-                       f"{_value(c, 'val/male', e, 'm')} |")
+            rows.append([v, s, e, _value(c, "train/loss/total", e, ""), _value(c, "val/map", e, "pct"),
+                         _value(c, "val/fitness", e, "pct"), _value(c, "val/male", e, "m")])
+    out += ["Last epoch of every variant and seed:", "",
+            *markdown.table(["variant", "seed", "epochs", "train loss", "val mAP", "val Fitness", "val MALE"], rows,
+                            "lrrrrrr")]
     return out
 
 
-def demote(markdown: str) -> str:
+def demote(text: str) -> str:
     """Datasheet headings two levels down, so that its title nests under the report's "## Datasheet"."""
-    return "\n".join("##" + ln if ln.startswith("#") else ln for ln in markdown.splitlines())
+    return "\n".join("##" + ln if ln.startswith("#") else ln for ln in text.splitlines())
 
 
 def entropy_block(interp: Table) -> list[str]:

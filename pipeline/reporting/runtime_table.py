@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.core import markdown
 from pipeline.core.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES, INTERPOLATIONS
 from pipeline.core.params import ParamsError
@@ -167,14 +168,12 @@ def where_measured(runtime: dict[str, dict], runtime_dir: str = "results/runtime
     newer keys: shown as --)."""
     if not runtime:
         return [f"(no {runtime_dir}/*.json)"]
-    lines = ["| name | " + " | ".join(f"{k} [rounds]" for k in SPREAD_KEYS) + " | "
-             + " | ".join(MEASUREMENT_KEYS) + " | source |",
-             "| :--- | " + " | ".join(":---" for _ in (*SPREAD_KEYS, *MEASUREMENT_KEYS)) + " | :--- |"]
+    rows = []
     for name, r in runtime.items():
         spread = [_with_spread(r, k) for k in SPREAD_KEYS]
         cells = ["--" if r.get(k) is None else str(r.get(k)).replace("|", "/") for k in MEASUREMENT_KEYS]
-        lines.append(f"| {name} | " + " | ".join(spread + cells) + f" | `{runtime_dir}/{name}.json` |")
-    return lines
+        rows.append([name, *spread, *cells, f"`{runtime_dir}/{name}.json`"])
+    return markdown.table(["name", *(f"{k} [rounds]" for k in SPREAD_KEYS), *MEASUREMENT_KEYS, "source"], rows)
 
 
 def _with_spread(r: dict[str, Any], key: str) -> str:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import statistics
 
+from pipeline.core import markdown
 from pipeline.reporting.over_seeds import SeededResults, points
 
 SEED_METRICS = (("map", "mAP", 100, " %"), ("fitness", "Fitness", 100, " %"), ("male", "MALE", 1, " m"))
@@ -41,15 +42,12 @@ def seed_table(record: dict, this_run: dict[str, dict] | None = None) -> list[st
     sample sd, then each seed) and in how many seeds MALE beats the constant predictor; with ``this_run`` (the
     run's metrics by variant) each metric's single-run value beside its seeds."""
     seeds = ", ".join(map(str, record.get("seeds", [])))
-    head, rule, rows = ["variant"], ["---"], []
+    head, rows = ["variant"], []
     for _, name, _, _ in SEED_METRICS:
         if this_run is not None:
             head.append(f"{name} (this run)")
-            rule.append("---:")
         head.append(f"{name} (seeds {seeds})")
-        rule.append("---:")
     head.append("MALE < constant")
-    rule.append("---:")
     for variant, row in record.get("variants", {}).items():
         per_seed = row.get("per_seed", {})
         cells = [variant]
@@ -59,8 +57,8 @@ def seed_table(record: dict, this_run: dict[str, dict] | None = None) -> list[st
                 cells.append("--" if v is None else f"{v * scale:.1f}{unit}")
             cells.append(_over_seeds(per_seed.get(key) or [], scale, unit))
         cells.append(_beats_constant(per_seed))
-        rows.append("| " + " | ".join(cells) + " |")
-    return ["| " + " | ".join(head) + " |", "|" + "|".join(rule) + "|", *rows]
+        rows.append(cells)
+    return markdown.table(head, rows, "l" + "r" * (len(head) - 1))
 
 
 def run_record(run: SeededResults, variants: list[str]) -> dict:

@@ -217,7 +217,16 @@ function download() {
   say(`downloaded ${rows.length} row(s)`);
 }
 
+// Every item must carry exactly the fields of pipeline/review/items.json (DATA.fields): a page built by other code
+// says so instead of rendering half an item.
+function checkFields() {
+  const want = [...DATA.fields].sort().join(",");
+  const bad = DATA.items.filter((item) => Object.keys(item).sort().join(",") !== want);
+  if (bad.length) throw new Error(`${bad.length} item(s) without the fields of items.json (${want})`);
+}
+
 function init() {
+  checkFields();
   for (const [key, id] of Object.entries(FILTERS)) {
     const select = document.getElementById(id);
     for (const value of DATA.options[key]) select.append(el("option", { value: value }, value));

@@ -28,11 +28,11 @@ import polars as pl
 
 from pipeline.aot import image_key
 from pipeline.curation.audit import _crop
+from pipeline.curation.decisions import COLUMNS as DECISION_HEADER
 from pipeline.curation.rules import RULE_BY_NAME
 from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import ParamsError, config_from_section
 
-DECISION_HEADER = ("part", "flight_id", "frame", "object_id", "action", "rule", "value", "reason", "reviewer")
 AUDIT_COLUMNS = ("part", "flight_id", "frame", "object_id", "class", "rule", "action", "field", "before", "after")
 DECISION_COLUMNS = ("reviewer", "reason", "decision_line")   # added by the decisions; absent in older audits
 KINDS = ("fix", "suspect", "flag", "decision")   # the page's order: fixes first, then suspects by rank, ...
@@ -86,6 +86,23 @@ def decision_lines(path: str | Path | None) -> dict[int, str]:
 
 # ------------------------------------------------------------------------------------------------------ items
 
+def item_fields() -> tuple[str, ...]:
+    """The fields of a page item, in order (items.json: the one list page.js also checks)."""
+    return tuple(json.loads(_asset("items.json"))["fields"])
+
+
+SET_WHEN_SHOWN = {"crops": None, "id": None}   # items.json fields that write_crops and build_page fill in
+
+
+def item(**values: Any) -> dict[str, Any]:
+    """One page item with exactly the fields of items.json (a missing or unknown one is a programming error)."""
+    values = {**SET_WHEN_SHOWN, **values}
+    fields = item_fields()
+    if set(values) != set(fields):
+        raise AssertionError(f"page item fields {sorted(values)} are not items.json's {sorted(fields)}")
+    return {name: values[name] for name in fields}
+
+
 def _key(part: str, flight_id: str, object_id: str) -> str:
     return f"{part}/{flight_id}/{object_id}"
 
@@ -136,12 +153,11 @@ def audit_items(audit: pl.DataFrame, tracks: Mapping[str, list[int]], lines: Map
         if decided:
             evidence += f" by {first['reviewer']}: {first['reason']}" if first["reviewer"] else ""
             evidence += f" (decisions line {line})" if line is not None else ""
-        items.append({
-            "kind": kind, "part": part, "flight_id": flight_id, "object_id": object_id, "class": first["class"],
-            "split": None, "rule": rule, "source": "decision" if decided else "rule", "check": rule, "action": action,
-            "field": first["field"], "frames": frames, "changes": changes, "evidence": evidence, "rank": None,
-            "score": None, "rows": rows, "track": key,
-        })
+        items.append(item(
+            kind=kind, part=part, flight_id=flight_id, object_id=object_id, split=None, rule=rule,
+            source="decision" if decided else "rule", check=rule, action=action, field=first["field"],
+            frames=frames, changes=changes, evidence=evidence, rank=None, score=None, rows=rows, track=key,
+            **{"class": first["class"]}))
     return items
 
 
@@ -159,13 +175,11 @@ def suspect_items(suspects: pl.DataFrame) -> list[dict]:
             rows.append({"frames": [frame], "action": action, "rule": "", "value": value,
                          "reason": f"suspect {r['check']}: confirmed"})
         key = _key(r["part"], r["flight_id"], r["object_id"])
-        items.append({
-            "kind": "suspect", "part": r["part"], "flight_id": r["flight_id"], "object_id": r["object_id"],
-            "class": r["class"], "split": r["split"], "rule": "", "source": r["source"], "check": r["check"],
-            "action": "suspect", "field": "", "frames": [] if frame is None else [frame], "changes": [],
-            "evidence": r["evidence"], "rank": int(r["rank"]), "score": float(r["score"]), "rows": rows,
-            "track": key,
-        })
+        items.append(item(
+            kind="suspect", part=r["part"], flight_id=r["flight_id"], object_id=r["object_id"], split=r["split"],
+            rule="", source=r["source"], check=r["check"], action="suspect", field="",
+            frames=[] if frame is None else [frame], changes=[], evidence=r["evidence"], rank=int(r["rank"]),
+            score=float(r["score"]), rows=rows, track=key, **{"class": r["class"]}))
     return items
 
 
@@ -328,7 +342,8 @@ def build_page(audit: pl.DataFrame, suspects: pl.DataFrame | None, objects: pl.D
     summary = (f"{len(items)} items ({', '.join(f'{n} {k}' for k, n in by_kind.items())}); {len(shown)} shown"
                + (f", {left_out} left out (review.max_items = {opts.max_items}; fixes first, then suspects by rank)"
                   if left_out else ""))
-    data = {"header": list(DECISION_HEADER), "items": shown, "tracks": track_data(objects, audit, shown),
+    data = {"header": list(DECISION_HEADER), "fields": list(item_fields()), "items": shown,
+            "tracks": track_data(objects, audit, shown),
             "options": _options(shown), "summary": summary, "left_out": left_out, "total": len(items)}
     out.mkdir(parents=True, exist_ok=True)
     (out / "index.html").write_text(render(data), encoding="utf-8", newline="\n")

@@ -16,9 +16,9 @@ from typing import Any, NamedTuple
 import polars as pl
 
 from pipeline.aot.classes import CLASSES
+from pipeline.aot.facts import AOT_HFOV_DEG   # AOT's camera: 2448 px over 67.8 degrees
 from pipeline.core.errors import AOTFormatError
 
-AOT_HFOV_DEG = 67.8          # AOT's camera: 2448 px over 67.8 degrees (docs/AOT.md)
 TRACK = ["part", "flight_id", "object_id"]
 # The rows every check returns (keyed by track; ``with_names`` adds part, flight_id, object_id, split); ``ratio``
 # >= 1 (past the threshold), turned into ``score`` by the queue.

@@ -13,11 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-AOT_WIDTH, AOT_HEIGHT = 2448, 2048
-AOT_HFOV_DEG, AOT_VFOV_DEG = 67.8, 56.8
+from pipeline.aot.facts import AOT_HEIGHT_PX, AOT_HFOV_DEG, AOT_VFOV_DEG, AOT_WIDTH_PX
+
 # Degrees per pixel of the real camera (about 0.48 mrad).
-AOT_DEG_PER_PX_X = AOT_HFOV_DEG / AOT_WIDTH
-AOT_DEG_PER_PX_Y = AOT_VFOV_DEG / AOT_HEIGHT
+AOT_DEG_PER_PX_X = AOT_HFOV_DEG / AOT_WIDTH_PX
+AOT_DEG_PER_PX_Y = AOT_VFOV_DEG / AOT_HEIGHT_PX
 
 # The default training input is 320 px square: the width fits it exactly, the height keeps AOT's aspect
 # (320 x 2048 / 2448 = 267.7 -> 268), so a letterbox to 320 does not resize the frame at all.
