@@ -1,9 +1,18 @@
 """Checkpoints: written atomically once per epoch, loaded safely (weights_only), and partial weight loading
-for initialisation (a 2D-only checkpoint into a depth model, or official COCO YOLOX-Tiny weights)."""
+for initialisation (a 2D-only checkpoint into a depth model, or official COCO YOLOX-Tiny weights).
+
+A checkpoint's bytes are a function of its values alone, never of the process's history, so that a run resumed
+after a kill writes the file an uninterrupted run writes: every tensor is saved as its own contiguous CPU copy
+(no storage shared with another tensor, no stride the process happened to choose), and the pickle carries no memo
+(pickle refers back to an object it has already written by identity: a key string unpickled on resume is another
+object than the same literal in a fresh process, and the two files then differ).
+"""
 
 from __future__ import annotations
 
-import os
+import io
+import pickle
+import types
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -11,16 +20,46 @@ from typing import Any
 import torch
 from torch import nn
 
+from pipeline.core.atomic import write_bytes_atomic
+
 CHECKPOINT_NAME = "last.pt"
 FORMAT_VERSION = 1
 
 
+class _MemolessPickler(pickle.Pickler):
+    """pickle in "fast" mode: no memo, every object written out in full where it occurs."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.fast = True
+
+
+_MEMOLESS = types.ModuleType("memoless_pickle")   # torch.save's pickle_module: only its Pickler is used
+_MEMOLESS.Pickler = _MemolessPickler
+
+
+def canonical(value: Any) -> Any:
+    """``value`` with every tensor a contiguous CPU copy of its own and every container rebuilt (dict order kept)."""
+    if isinstance(value, torch.Tensor):
+        return value.detach().to("cpu", copy=True, memory_format=torch.contiguous_format)
+    if isinstance(value, Mapping):
+        return {k: canonical(v) for k, v in value.items()}
+    if type(value) in (list, tuple):
+        return type(value)(canonical(v) for v in value)
+    return value
+
+
+def checkpoint_bytes(state: Mapping[str, Any]) -> bytes:
+    """The file ``save_checkpoint`` writes for ``state``."""
+    buf = io.BytesIO()
+    torch.save(canonical({"format_version": FORMAT_VERSION, **state}), buf, pickle_module=_MEMOLESS)
+    return buf.getvalue()
+
+
 def save_checkpoint(path: str | Path, state: Mapping[str, Any]) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format_version": FORMAT_VERSION, **state}, tmp)
-    os.replace(tmp, path)  # an interruption never leaves a half-written last.pt
+    """Serialised in memory (its size is then known: a full disk is named with the space it needs), then written
+    through a temporary name and a rename: an interruption never leaves a half-written last.pt."""
+    write_bytes_atomic(path, checkpoint_bytes(state))
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:

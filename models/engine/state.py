@@ -20,6 +20,7 @@ from models.engine.distributed import World, same_on_all_ranks
 from models.engine.ema import ModelEMA, unwrap
 from models.engine.identity import differences
 from models.engine.schedule import DEPTH_HEAD_PREFIXES, freeze_for, param_groups
+from pipeline.core.atomic import remove_temporaries
 
 
 @dataclass
@@ -48,7 +49,9 @@ def new_state(model: nn.Module, cfg: TrainConfig, device: torch.device, precisio
 
 def resume(state: TrainState, ckpt_path: Path, cfg: TrainConfig, world: World) -> None:
     """Load an unfinished checkpoint of the same identity into ``state``; a finished or different one is left to
-    be replaced (DVC only re-runs a stage when its inputs changed)."""
+    be replaced (DVC only re-runs a stage when its inputs changed). What a killed save left is removed first."""
+    if world.is_main:
+        remove_temporaries(ckpt_path.parent)
     if not ckpt_path.exists():
         return
     ckpt = load_checkpoint(ckpt_path)  # on the CPU: a checkpoint of any device resumes on this one
@@ -58,6 +61,7 @@ def resume(state: TrainState, ckpt_path: Path, cfg: TrainConfig, world: World) -
         state.ema.ema.load_state_dict(ckpt["ema"])
         state.ema.updates = int(ckpt["ema_updates"])
         state.optimizer.load_state_dict(ckpt["optimizer"])  # moves its state to the parameters' device
+        _like_parameters(state.optimizer)
         state.precision.load_state_dict(ckpt.get("scaler"))
         _set_rng_state(ckpt["rng"])
         state.epoch, state.history = int(ckpt["epoch"]), list(ckpt["history"])
@@ -81,16 +85,28 @@ def save(state: TrainState, ckpt_path: Path, iters_per_epoch: int) -> None:
     """The checkpoint after ``state.epoch`` epochs (rank 0 only)."""
     save_checkpoint(ckpt_path, {
         "fingerprint": state.identity, "epoch": state.epoch, "iteration": state.epoch * iters_per_epoch,
-        "model": _cpu(state.model.state_dict()), "ema": _cpu(state.ema.ema.state_dict()),
-        "ema_updates": state.ema.updates, "optimizer": state.optimizer.state_dict(),
+        "model": state.model.state_dict(), "ema": state.ema.ema.state_dict(),   # to the CPU: save_checkpoint
+        "ema_updates": state.ema.updates, "optimizer": _optimizer_state(state.optimizer),
         "scaler": state.precision.state_dict(), "rng": _rng_state(), "history": state.history,
         "network": asdict(unwrap(state.model).config), "init": dict(state.init_report or {}),
     })
 
 
-def _cpu(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """State moved to the CPU before saving: the checkpoint loads on a machine without the training device."""
-    return {k: v.detach().cpu() for k, v in state.items()}
+def _optimizer_state(optimizer: torch.optim.Optimizer) -> dict[str, Any]:
+    """The optimizer's state_dict with its per-parameter state in parameter order, whichever step first filled
+    each one in."""
+    sd = optimizer.state_dict()
+    return {**sd, "state": dict(sorted(sd["state"].items()))}
+
+
+def _like_parameters(optimizer: torch.optim.Optimizer) -> None:
+    """Loaded optimizer buffers take their parameter's memory layout (a checkpoint holds contiguous tensors; an
+    uninterrupted run's momentum is channels_last where its weights are): the same values either way, and the
+    same speed."""
+    for param, slots in optimizer.state.items():
+        for name, value in slots.items():
+            if isinstance(value, torch.Tensor) and value.shape == param.shape and value.dtype == param.dtype:
+                slots[name] = torch.empty_like(param).copy_(value)
 
 
 def _rng_state() -> dict[str, Any]:
