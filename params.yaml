@@ -31,6 +31,9 @@ download:
     hfov_deg: 8.86         # horizontal field of view, degrees (pinhole)
     vfov_deg: 7.43         # vertical field of view, degrees
     workers: 2             # processes building flights (the bytes do not depend on it)
+    defects: null          # planted label defects with a known truth (pipeline/sources/synthetic/defects.py: the
+                           # kinds, each rate per its unit), written to planted_defects.csv beside the tree; null:
+                           # none. profiles/planted.yaml plants them (docs/REVIEW.md "Measured on planted defects")
   s3:                      # the real dataset (pipeline/sources/s3/); needs internet, no AWS account
     bucket: airborne-obj-detection-challenge-training
     parts: [part1]

@@ -152,3 +152,20 @@ def test_the_default_planned_ranges_spread_over_the_bins_and_stay_mostly_in_view
     shares = [bins[b] / n for b in range(7)]
     assert n > 1000 and all(s >= 0.03 for s in shares[:5]) and max(shares) <= 0.4, shares
     assert clipped / n <= 0.2, f"{clipped} of {n} planned boxes touch the border"
+
+
+def test_the_default_partial_set_has_aots_empty_frames(default):
+    """AOT.md: inside an encounter, a frame where the planned object has a short label gap and nothing else is
+    labelled is selected with no object. The default has such frames on the 2 Hz grid, so every stage carries them."""
+    empty, frames = 0, 0
+    for part, doc in default["docs"].items():
+        windows = _encounter_windows(default, part)
+        for fid, sample in doc["samples"].items():
+            labelled = defaultdict(int)
+            for e in sample["entities"]:
+                frame = e["blob"]["frame"]
+                if frame % KEEP_EVERY == 0 and any(a <= frame <= b for a, b in windows[fid]):
+                    labelled[frame] += "id" in e
+            frames += len(labelled)
+            empty += sum(1 for n in labelled.values() if n == 0)
+    assert 10 <= empty <= 0.05 * frames, (empty, frames)

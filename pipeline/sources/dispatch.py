@@ -16,7 +16,8 @@ SOURCES = ("synthetic", "s3", "local")
 # naming the key, never a silent default, and a count like ``flights: 1.5`` is refused, not truncated.
 SOURCE_KEYS: dict[str, dict[str, Any]] = {
     "synthetic": {"seed": int, "parts": list, "flights": int, "seconds": float, "images": bool, "width": int,
-                  "height": int, "hfov_deg": float, "vfov_deg": float, "workers": int},
+                  "height": int, "hfov_deg": float, "vfov_deg": float, "workers": int,
+                  "defects": dict | None},   # planted label defects: checked by pipeline.sources.synthetic.defects
     "s3": {"bucket": str, "parts": list, "partial": bool, "flights": int | None, "workers": int, "attempts": int,
            "endpoint_url": str | None, "profile": str | None},
     "local": {"root": str | None, "parts": list, "partial": bool, "flights": int | None, "workers": int,

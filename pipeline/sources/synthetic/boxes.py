@@ -49,7 +49,7 @@ def flight_items(plan: FlightPlan) -> list[list[Item]]:
     t = (np.asarray(plan.frames, dtype=np.float64) - plan.first_frame) / FPS
     per_frame: list[list[Item]] = [[] for _ in range(len(t))]
     for obj in plan.objects:
-        for k, item in sorted(_object_items(obj, t, plan.camera).items()):
+        for k, item in sorted(_object_items(obj, np.asarray(plan.frames), t, plan.camera).items()):
             per_frame[k].append(item)
     return per_frame
 
@@ -59,10 +59,10 @@ def _shape_at(obj: ObjectPlan, static: Prepared | None, t: float) -> Prepared:
     return static if static is not None else prepare(shapes.silhouette(obj.kind, obj.variant, t), *pose)
 
 
-def _object_items(obj: ObjectPlan, t: np.ndarray, cam: Camera) -> dict[int, Item]:
+def _object_items(obj: ObjectPlan, frames: np.ndarray, t: np.ndarray, cam: Camera) -> dict[int, Item]:
     r = obj.range_law(t)
     x, y = obj.path(t)
-    visible = (t >= obj.t_in) & (t <= obj.t_out) & (r <= obj.max_range_m)
+    visible = obj.in_view(frames, t, r)
     pose = (obj.variant["rotation"], obj.variant["aspect"])
     static = None if obj.kind == "bird" else prepare(shapes.silhouette(obj.kind, obj.variant), *pose)  # birds flap
     ks = np.flatnonzero(visible)

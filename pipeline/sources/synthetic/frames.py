@@ -34,11 +34,12 @@ class FrameState:
 def iter_frames(plan: FlightPlan) -> Iterator[FrameState]:
     cam = plan.camera
     t = (np.asarray(plan.frames, dtype=np.float64) - plan.first_frame) / FPS
+    frames = np.asarray(plan.frames)
     tracks = []
     for obj in plan.objects:
         r = obj.range_law(t)
         x, y = obj.path(t)
-        visible = (t >= obj.t_in) & (t <= obj.t_out) & (r <= obj.max_range_m)
+        visible = obj.in_view(frames, t, r)
         pose = (obj.variant["rotation"], obj.variant["aspect"])
         static = None if obj.kind == "bird" else prepare(shapes.silhouette(obj.kind, obj.variant), *pose)  # birds flap
         tracks.append((obj, r, x, y, visible, static, pose))

@@ -12,7 +12,7 @@ import hashlib
 import json
 import multiprocessing
 import shutil
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import groupby
 from pathlib import Path
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from pipeline.core.atomic import open_atomic, write_bytes_atomic, write_text_atomic
 from pipeline.aot.encounters import MAX_RANGE_M, derive_encounters, rows_from_entities, write_encounters
 from pipeline.aot.groundtruth import FILE_METADATA, FlightMeta, write_groundtruth
 from pipeline.aot.layout import GROUNDTRUTH_JSON, PART_RE, VALID_ENCOUNTERS_JSON, image_key, imagesets_key, validate_part
@@ -28,6 +29,7 @@ from pipeline.core.hashing import md5_file
 from pipeline.sources.manifest import MANIFEST_NAME, write_manifest
 from pipeline.sources.synthetic.backdrop import make_backdrop
 from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_HFOV_DEG, DEFAULT_VFOV_DEG, DEFAULT_WIDTH, Camera
+from pipeline.sources.synthetic.defects import TRUTH_NAME, DefectOptions, defect_options, options_dict, plant, write_truth
 from pipeline.sources.synthetic.frames import iter_frames
 from pipeline.sources.synthetic.labels import flight_entities, frame_entities
 from pipeline.sources.synthetic.render import encode_png, render_frame
@@ -50,6 +52,7 @@ class FlightTask:
     images: bool
     out: str
     source: tuple[str, int] | None = None   # a camera-1 re-recording: the (part, index) of the camera-0 flight
+    defects: DefectOptions | None = None    # planted label defects (defects.py); None: the labels as drawn
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class FlightResult:
     entities_json: str     # the flight's entity list as groundtruth.json writes it
     encounter_rows: list   # its labels that can enter an encounter (range <= the rule's maximum)
     files: list[dict]      # manifest rows of the frames written
+    truth: list[dict]      # the planted defects' truth rows (empty without defects)
 
 
 def build_flight(task: FlightTask) -> FlightResult:
@@ -80,17 +84,23 @@ def build_flight(task: FlightTask) -> FlightResult:
             entities.extend(frame_entities(plan, state))
             data = encode_png(render_frame(plan, backdrop, state, rng))
             key = image_key(task.part, task.flight_id, state.time_ns)
-            (Path(task.out) / key).write_bytes(data)
+            write_bytes_atomic(Path(task.out) / key, data)
             files.append({"key": key, "size": len(data), "etag": None, "md5": hashlib.md5(data).hexdigest(),
                           "path": key, "verified": True})
     else:
         entities = flight_entities(plan)   # batched boxes, the same labels (boxes.py)
+    truth: list[dict] = []
+    if task.defects is not None:
+        # ranges of planned objects only, and none inside a glitch run's track (the glitch rule drops those)
+        ranged_ok = {o.object_id for o in plan.objects if o.planned and not o.bogus}
+        entities, truth = plant(entities, opts=task.defects, seed=task.seed, part=task.part, index=task.index,
+                                width=task.camera.width, height=task.camera.height, ranged_ok=ranged_ok)
     meta = FlightMeta(task.flight_id, number_of_frames=len(plan.frames), width=task.camera.width,
                       height=task.camera.height)
     # Encoded here, in the worker (write_groundtruth writes the text as it is),
     # and only rows within the rule's range can enter an encounter (derive_encounters drops the rest first).
     rows = [row for row in rows_from_entities(entities) if row.range_m is not None and row.range_m <= MAX_RANGE_M]
-    return FlightResult(task.part, meta, json.dumps(entities), rows, files)
+    return FlightResult(task.part, meta, json.dumps(entities), rows, files, truth)
 
 
 CAMERA1_PART = "part3"   # AOT's part3 is camera 1; the other parts are camera 0
@@ -102,7 +112,7 @@ def camera_of(part: str) -> int:
 
 
 def plan_tasks(out: Path, *, seed: int, parts: Sequence[str], flights: int, seconds: float, camera: Camera,
-               images: bool) -> list[FlightTask]:
+               images: bool, defects: DefectOptions | None = None) -> list[FlightTask]:
     """Flights spread evenly over the parts (earlier parts take the remainder), ordered by part then index.
 
     Camera-0 parts share no flight id (as in AOT). In camera 1's part, flights 0, 2, 4, ... re-record the
@@ -114,8 +124,8 @@ def plan_tasks(out: Path, *, seed: int, parts: Sequence[str], flights: int, seco
     for part, count in zip(parts, counts):
         if camera_of(part) == 1:
             continue
-        tasks += [FlightTask(seed, part, i, flight_id_for(seed, part, i), seconds, camera, images, str(out))
-                  for i in range(count)]
+        tasks += [FlightTask(seed, part, i, flight_id_for(seed, part, i), seconds, camera, images, str(out),
+                             defects=defects) for i in range(count)]
     camera0 = sorted(tasks, key=lambda t: (t.index, t.part))  # interleaved: part1 0, part2 0, part1 1, ...
     for part, count in zip(parts, counts):
         if camera_of(part) != 1:
@@ -125,10 +135,10 @@ def plan_tasks(out: Path, *, seed: int, parts: Sequence[str], flights: int, seco
             if index % RERECORD_EVERY == 0 and k < len(camera0):
                 src = camera0[k]
                 tasks.append(FlightTask(seed, part, index, src.flight_id, seconds, camera, images, str(out),
-                                        source=(src.part, src.index)))
+                                        source=(src.part, src.index), defects=defects))
             else:
                 tasks.append(FlightTask(seed, part, index, flight_id_for(seed, part, index), seconds, camera, images,
-                                        str(out)))
+                                        str(out), defects=defects))
     order = {p: i for i, p in enumerate(parts)}
     return sorted(tasks, key=lambda t: (order[t.part], t.index))
 
@@ -158,8 +168,9 @@ def _prepare_out(out: Path, settings: dict[str, Any]) -> None:
             if child.is_dir() and PART_RE.fullmatch(child.name):
                 shutil.rmtree(child)
         (out / MANIFEST_NAME).unlink(missing_ok=True)
+        (out / TRUTH_NAME).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
-    (out / MARKER).write_text(json.dumps(settings, sort_keys=True) + "\n", encoding="utf-8")
+    write_text_atomic(out / MARKER, json.dumps(settings, sort_keys=True) + "\n")
 
 
 def _validate(seed: int, parts: Sequence[str], flights: int, seconds: float, workers: int) -> None:
@@ -192,22 +203,29 @@ def generate(
     hfov_deg: float = DEFAULT_HFOV_DEG,
     vfov_deg: float = DEFAULT_VFOV_DEG,
     workers: int = DEFAULT_WORKERS,
+    defects: Mapping[str, Any] | None = None,
     progress: bool = True,
 ) -> None:
     """Writes the tree under ``out`` (see the module doc); same arguments -> byte-identical files.
 
     ``flights`` counts all parts together; ``seconds`` is each flight's length at 10 Hz; ``images=False`` writes
-    the ground truth and encounters only (the manifest then lists the ImageSets files alone).
+    the ground truth and encounters only (the manifest then lists the ImageSets files alone). ``defects``
+    (params.yaml ``download.synthetic.defects``, defects.py): plants label defects and writes their truth to
+    ``planted_defects.csv`` beside the tree (not in the manifest: it is no AOT file); None plants none.
     """
     out = Path(out)
     parts = list(parts)
     _validate(seed, parts, flights, seconds, workers)
+    defect_opts = defect_options(defects)
     camera = Camera(width=width, height=height, hfov_deg=float(hfov_deg), vfov_deg=float(vfov_deg))
     settings = {"seed": seed, "parts": parts, "flights": flights, "seconds": seconds, "images": images,
-                "width": width, "height": height, "hfov_deg": hfov_deg, "vfov_deg": vfov_deg}
+                "width": width, "height": height, "hfov_deg": hfov_deg, "vfov_deg": vfov_deg,
+                "defects": options_dict(defect_opts)}
     _prepare_out(out, settings)
-    tasks = plan_tasks(out, seed=seed, parts=parts, flights=flights, seconds=seconds, camera=camera, images=images)
+    tasks = plan_tasks(out, seed=seed, parts=parts, flights=flights, seconds=seconds, camera=camera, images=images,
+                       defects=defect_opts)
     manifest_rows: list[dict] = []
+    truth: list[dict] = []
     with tqdm(total=len(tasks), unit="flight", desc="aotdepth synth", disable=not progress) as bar:
         for part, results in groupby(_run(tasks, workers), key=lambda r: r.part):
             (out / part / "ImageSets").mkdir(parents=True, exist_ok=True)
@@ -220,11 +238,13 @@ def generate(
                 for r in results:
                     planned_rows.extend(r.encounter_rows)
                     manifest_rows.extend(r.files)
+                    base = truth[-1]["defect"] if truth else 0   # defect numbers unique in the tree
+                    truth.extend({**t, "defect": base + t["defect"]} for t in r.truth)
                     bar.update(1)
                     yield r.meta, r.entities_json
 
             gt_key = imagesets_key(part, GROUNDTRUTH_JSON)
-            with open(out / gt_key, "w", encoding="utf-8", newline="\n") as fh:
+            with open_atomic(out / gt_key, "w", newline="\n") as fh:
                 write_groundtruth(fh, flights_of(), metadata)
             enc_key = imagesets_key(part, VALID_ENCOUNTERS_JSON)
             write_encounters(str(out / enc_key), derive_encounters(planned_rows))
@@ -232,3 +252,5 @@ def generate(
                 manifest_rows.append({"key": key, "size": (out / key).stat().st_size, "etag": None,
                                       "md5": md5_file(out / key), "path": key, "verified": True})
     write_manifest(out / MANIFEST_NAME, manifest_rows)
+    if defect_opts is not None:
+        write_truth(out / TRUTH_NAME, truth)

@@ -1,6 +1,7 @@
 """The plan of one flight: frames and times, the objects with their sizes and paths, the horizon, and the
 label quirks of the real ground truth (frames not starting at 0, gaps, ``BIrd`` ids, missing range keys,
-glitch runs of bogus planned ranges).
+glitch runs of bogus planned ranges, and the planned object's label gaps of 1-3 frames that make AOT's empty
+frames inside an encounter).
 
 Cameras: part1 and part2 are camera 0, part3 is camera 1, mounted about 57 degrees to the right of camera 0.
 A camera-1 flight either is its own or re-records a camera-0 flight (:func:`camera1_view`): the same flight
@@ -64,6 +65,11 @@ GLITCH_CHANCE = 0.1
 # Flights of at least this many frames may have one long gap of 4-8 frames (the showcase always does): the
 # default's 16 s flights (160 frames) keep the quirk.
 LONG_GAP_MIN_FRAMES = 150
+# The planned object's label gaps (AOT.md: inside an encounter, a frame where the planned object has a gap of up
+# to 3 frames and nothing else is labelled is selected with no object). AOT publishes no rate: an assumption. In a
+# gap the object is not drawn either (it drops out of view), so a gap is an empty frame, not an overlooked label.
+DROPOUT_GAPS = (2, 6)          # tries per planned object (integers in [lo, hi)); a try that lands badly is skipped
+DROPOUT_FRAMES = (1, 2)        # frames per gap (inclusive): a frame step of at most 3, so no encounter is split
 CAMERA1_YAW_DEG = 57.0         # camera 1 (part3) looks this far to the right of camera 0
 CAMERA1_IN_VIEW = 0.6          # chance that camera 1 sees a re-recorded flight's planned object at all
 CAMERA1_OFFSET_MS = (10, 90)   # |camera 1 time - camera 0 time| of the same frame number
@@ -83,6 +89,7 @@ class ObjectPlan:
     tone: float
     range_key: bool = True                       # False: the label has no range_distance_m at all
     bogus: dict = field(default_factory=dict)    # frame -> bogus range label (m), for planned objects
+    hidden: tuple[int, ...] = ()                 # frames where the object is neither drawn nor labelled (a gap)
 
     @property
     def kind(self) -> str:
@@ -91,6 +98,11 @@ class ObjectPlan:
     @property
     def max_range_m(self) -> float:
         return MAX_PLANNED_RANGE_M if self.planned else math.inf
+
+    def in_view(self, frames: np.ndarray, t: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Per frame: drawn (and labelled) -- inside its time window and range, and not in one of its gaps."""
+        visible = (t >= self.t_in) & (t <= self.t_out) & (r <= self.max_range_m)
+        return visible & ~np.isin(frames, self.hidden) if self.hidden else visible
 
 
 @dataclass(frozen=True)
@@ -116,7 +128,8 @@ def part_number(part: str) -> int:
 
 
 def flight_seed(seed: int, part: str, index: int, stream: int = 0) -> np.random.SeedSequence:
-    """Seed of one flight (stream 0: the plan, 1: the image noise), independent of how flights meet workers."""
+    """Seed of one flight (stream 0: the plan, 1: the image noise, 2: the label gaps), independent of how flights
+    meet workers."""
     return np.random.SeedSequence(entropy=int(seed), spawn_key=(zlib.crc32(part.encode()), int(index), int(stream)))
 
 
@@ -239,6 +252,7 @@ def plan_flight(seed: int, part: str, index: int, seconds: float, camera: Camera
     objects = [] if planned is None else [_planned(rng, camera, planned, duration, t_min)]
     objects += _unplanned_objects(rng, camera, duration, t_min, showcase, planned)
     objects = _with_glitches(rng, objects, frames, first, showcase)
+    objects = _with_dropouts(np.random.default_rng(flight_seed(seed, part, index, stream=2)), objects, frames, first)
     return FlightPlan(part=part, index=index, flight_id=flight_id, camera=camera, first_frame=first,
                       frames=tuple(frames), times_ns=tuple(times), objects=tuple(sorted(objects, key=lambda o: o.object_id)),
                       horizon=_horizon(rng, camera, showcase), visibility_m=float(rng.uniform(3000.0, 10000.0)))
@@ -283,6 +297,32 @@ def _with_glitches(rng, objects: list[ObjectPlan], frames: list[int], first: int
             if o.planned and (showcase or rng.random() < GLITCH_CHANCE) else o for o in objects]
 
 
+def _with_dropouts(rng, objects: list[ObjectPlan], frames: list[int], first: int) -> list[ObjectPlan]:
+    """The planned object's label gaps: DROPOUT_GAPS gaps of DROPOUT_FRAMES frames each, among its visible frames,
+    each between two present neighbours one frame away (so the frame step across a gap stays within the
+    encounter rule's 3) and never at the track's first or last two frames. Drawn from the flight's own stream,
+    so the rest of the plan does not depend on them."""
+    out = []
+    for o in objects:
+        if not o.planned:
+            out.append(o)
+            continue
+        t = (np.asarray(frames) - first) / FPS
+        seen = [f for f, ti, r in zip(frames, t, o.range_law(t)) if o.t_in <= ti <= o.t_out and r <= o.max_range_m]
+        hidden: set[int] = set()
+        for _ in range(int(rng.integers(*DROPOUT_GAPS))):
+            n = int(rng.integers(DROPOUT_FRAMES[0], DROPOUT_FRAMES[1] + 1))
+            if len(seen) < n + 6:
+                break
+            at = int(rng.integers(2, len(seen) - n - 2))
+            # a gap only where the neighbours are present and contiguous (no missing frame beside it), and not
+            # next to another gap
+            if seen[at + n] - seen[at - 1] == n + 1 and not hidden & set(range(seen[at - 1], seen[at + n] + 1)):
+                hidden.update(seen[at:at + n])
+        out.append(replace(o, hidden=tuple(sorted(hidden))) if hidden else o)
+    return out
+
+
 def _horizon(rng, camera: Camera, showcase: bool) -> Horizon | None:
     if not (showcase or rng.random() < 0.45):
         return None
@@ -307,12 +347,14 @@ def camera1_view(source: FlightPlan, seed: int, part: str, index: int) -> Flight
         span = o.t_out - o.t_in
         t_in = o.t_in + float(rng.uniform(0.0, 0.5)) * span
         t_out = t_in + float(rng.uniform(0.4, 1.0)) * (o.t_out - t_in)
-        objects.append(replace(o, t_in=t_in, t_out=t_out, bogus={},
+        objects.append(replace(o, t_in=t_in, t_out=t_out, bogus={}, hidden=(),
                                path=_path(rng, camera, t_in, t_out, crossing=rng.random() < 0.5)))
     t_min = 0.1 * duration if showcase else 0.0
     planned = next((o.cls for o in source.objects if o.planned), None)   # its id is reserved in this camera too
     objects += _unplanned_objects(rng, camera, duration, t_min, showcase, planned)
     objects = _with_glitches(rng, objects, list(source.frames), source.first_frame, showcase=False)
+    objects = _with_dropouts(np.random.default_rng(flight_seed(seed, part, index, stream=2)), objects,
+                             list(source.frames), source.first_frame)
     return FlightPlan(part=part, index=index, flight_id=source.flight_id, camera=camera,
                       first_frame=source.first_frame, frames=source.frames, times_ns=tuple(times),
                       objects=tuple(sorted(objects, key=lambda o: o.object_id)), horizon=_horizon(rng, camera, showcase),
