@@ -1,6 +1,6 @@
-# The embedded default profile: a synthetic AOT tree and every variant over 3 training seeds, sized for a 2-core CPU
-# machine (37.9 min measured from an empty data/ on a 2-core AMD EPYC whose reference train step ran a median 7.62
-# images/s in the same sitting; README gives the breakdown). profiles/paper.yaml records the paper's protocol.
+# The embedded default profile: a synthetic AOT tree and every variant over the training seeds of `seeds`, sized for
+# a 2-core CPU machine (its measured cost: docs/HISTORY.md). profiles/paper.yaml records the paper's protocol.
+# Why each value is what it is, with the runs that decided it: docs/HISTORY.md "Decisions".
 
 # The profile applied to this file (written by `python -m pipeline.core.profiles`, e.g. paper); null: the embedded
 # default. REPORT.md names it.
@@ -146,52 +146,44 @@ review:
   max_items: 300                  # items on the page (fixes first, then suspects by rank, flags, decisions);
                                   # the page says how many were left out
 
-# detector@<seed> and train@<variant>-<seed> (models/train.py, models/engine/): YOLOX-Tiny as YOLOX trains it, sized
-# for the 2-core CPU default: 2d_only 6 epochs of 160 px windows of the 1,126 train frames per seed (native 320 x 268
-# frames in the 320 letterbox), each depth variant one epoch of head-only steps from its seed's 2d_only checkpoint,
-# on the stem features features@<seed> cached once. A variant's `train:` block overrides keys of this section.
+# detector@<seed> and train@<variant> (models/train.py, models/engine/): YOLOX-Tiny as YOLOX trains it, sized for
+# the 2-core CPU default: 2d_only 6 epochs of 160 px windows of the train frames per seed (native 320 x 268 frames
+# in the 320 letterbox), each depth variant one epoch of head-only steps from its seed's 2d_only checkpoint, on the
+# stem features features@<seed> cached once. A variant's `train:` block overrides keys of this section.
 train:
   input_size: 320            # square letterbox side (multiple of 32); synthetic frames 320 x 268: native scale
   crop: 160                  # train on 160 x 160 windows of that input, each around one of the frame's objects, at
                              # the same scale (models/data.py crop_window); prediction sees whole frames. A quarter of
-                             # the pixels: 3.5x the images/s of whole frames on this CPU, and more epochs in the hour
-                             # (seed 0, class-agnostic test mAP: 2 whole-frame epochs 9.7 %; crops: 5 epochs 20.6 %, 6
-                             # epochs 22.7 %; 128 px crops cut the helicopters: 8 epochs 17.0 %).
-                             # null: whole frames (profiles/paper.yaml)
+                             # the pixels, so more epochs in the budget; null: whole frames (profiles/paper.yaml)
   crop_small_power: 0.0      # the window's object is drawn with probability ~ (box side)^-p (side: sqrt of the box
-                             # area; 0: uniformly): more windows for the small objects. No clear gain at 1 (class-
-                             # agnostic test mAP after 5 epochs: seed 0 20.6 -> 24.3 %, seed 2 16.4 -> 13.3 %)
-  epochs: 6                  # 1,126 synthetic train frames x 6 = 846 iterations of 8 (5 epochs: seed 0 20.6 %, seed
-                             # 2 16.4 %; 6: 22.7 and 19.7 %, class-agnostic test mAP)
-  batch: 8                   # 16 is 1.2x the images/s on this CPU but half the steps: 17.6 % after 6 epochs (seed 0)
-  lr_per_image: 0.00015625   # YOLOX: 0.01 per 64 images (4x: 19.9 % after 5 epochs, seed 0: no gain)
+                             # area); 0: uniformly
+  epochs: 6                  # the detector's epochs (a depth variant's own are in its `train:` block)
+  batch: 8                   # the global batch (split over the ranks under torchrun)
+  lr_per_image: 0.00015625   # YOLOX's 0.01 per 64 images
   warmup_epochs: 1           # quadratic warm-up, then cosine to min_lr_ratio * lr
   min_lr_ratio: 0.05
   no_aug_epochs: 1           # final epochs: augmentation off, L1 box loss on, constant min lr
   weight_decay: 0.0005       # conv weights only (not BN, not biases)
   momentum: 0.9              # SGD, nesterov
   ema_decay: 0.99            # the predicting weights: an EMA whose decay after n steps is ema_decay * (1 - exp(-n /
-  ema_ramp: 100              # ema_ramp)). YOLOX's 0.9998 and 2000 suit 10^5 steps: over these 846 the decay stayed
-                             # under 0.35, the last step or two. 0.99/100 averages about the last 100 (class-agnostic
-                             # test mAP, seed 0: 22.7 -> 25.3 %, seed 2: 19.7 -> 23.4 %; 0.995: 25.3, 22.8; 0.998:
-                             # seed 2 21.2 %)
+  ema_ramp: 100              # ema_ramp)): about the last 100 steps of a run of ~850 (YOLOX's 0.9998 / 2000 suit
+                             # 10^5 steps: profiles/paper.yaml)
   augment:                   # depth-safe only: no scale augmentation (it would change apparent distance)
     hflip: 0.5               # probability
     translate: 0.1           # max shift, fraction of input_size
     brightness: 0.1          # max additive change, fraction of 255
     contrast: 0.2            # gain in [1 - c, 1 + c]
-  workers: 0                 # data-loader worker processes per rank (0: none); results do not depend on it. On
-                             # 2 cores, 0 is fastest (bench.bench_train: 3.93 images/s vs 3.17 with 2, bare step 4.49):
-                             # the workers compete with torch's threads; on a GPU machine use 4-8 per GPU
+  workers: 0                 # data-loader worker processes per rank (0: none); results do not depend on it. On 2
+                             # cores 0 is fastest (the workers compete with torch's threads); on a GPU machine 4-8
   trainable: all             # all | depth_head (detector frozen, only the depth head learns)
   resize: letterbox          # letterbox (keep aspect, pad grey) | stretch (each axis to input_size, the paper's)
   device: auto               # auto (CUDA when present) | cpu | cuda | cuda:N; not part of the resume fingerprint
   precision: fp32            # fp32 | fp16 (CUDA, with GradScaler) | bf16 (autocast; the loss stays fp32)
-  channels_last: true        # NHWC memory format: faster convolutions on recent GPUs, and on this 2-core CPU too
-                             # (bench_reference --channels-last: bare step 1.48x NCHW); false: NCHW (other rounding)
+  channels_last: true        # NHWC memory format: faster convolutions on recent GPUs and on CPUs
+                             # (bench_reference --channels-last); false: NCHW (other rounding)
   sync_bn: false             # SyncBatchNorm across DDP ranks (CUDA only)
-  launcher: python           # runs `<launcher> -m stages.train`: python (one process) or e.g. "torchrun --standalone
-                             # --nproc_per_node 2" (DDP over 2 GPUs; batch stays the global batch)
+  launcher: python           # runs `<launcher> -m stages.detector` / `stages.train`: python (one process) or e.g.
+                             # "torchrun --standalone --nproc_per_node 2" (DDP over 2 GPUs; batch stays the global one)
   dist_timeout_s: 600        # a DDP collective waiting longer than this fails the run (a dead rank never hangs it)
   val_split: val             # after epochs, rank 0 scores the EMA weights on this split (predict's defaults, IoU
                              # matching, the paper's grid; models/engine/validation.py): the val mAP/Fitness/MALE of
@@ -200,8 +192,8 @@ train:
   val_every: 2               # validate after every N-th epoch (and always after the last): a validation costs about
                              # a sixth of a detector epoch here
 
-# Prediction (models/predict.py) in features@<seed> (2d_only) and train@<variant>-<seed> (each depth variant, from
-# the cached frames): score = objectness x class probability; class-aware NMS.
+# Prediction (models/predict.py) in features@<seed> (2d_only) and train@<variant> (each depth variant, from the
+# cached frames): score = objectness x class probability; class-aware NMS.
 predict:
   conf_threshold: 0.01
   nms_iou: 0.65
@@ -233,8 +225,8 @@ runtime:
 # test flights (pipeline/metrics/hierarchical.py). A variant's init may name its seed's checkpoint as {seed}.
 seeds: [0, 1, 2]
 
-# The depth variants of the registry below, in its order (dvc.yaml's matrix of train@<variant>-<seed> needs them
-# as a list; pipeline/core/variants.py checks that it names exactly the registry's variants with a depth head).
+# The depth variants of the registry below, in its order (dvc.yaml's foreach of train@<variant> needs them as a
+# list; pipeline/core/variants.py checks that it names exactly the registry's variants with a depth head).
 depth_variants:
   - direct_sl1
   - direct_mse
@@ -258,8 +250,8 @@ depth_variants:
 # variants fine-tuned from 2d_only use `train: *depth_finetune` (below).
 # How every depth variant fine-tunes from the 2d_only checkpoint on the CPU default: one epoch, the detector frozen
 # and only the shared depth head trained (trainable: depth_head) from the stem features that features@<seed>
-# cached once for all 15 heads; the 2D boxes stay identical to 2d_only's. The paper trains everything jointly (profiles/paper.yaml:
-# trainable: all); init from 2d_only plays the role of the paper's COCO weights.
+# cached once for all 15 heads; the 2D boxes stay identical to 2d_only's. The paper trains everything jointly
+# (profiles/paper.yaml: trainable: all); init from 2d_only plays the role of the paper's COCO weights.
 depth_finetune: &depth_finetune {epochs: 1, warmup_epochs: 0.1, no_aug_epochs: 0, trainable: depth_head}
 
 variants:
@@ -268,41 +260,28 @@ variants:
     w_de: 0.0
     init: null
   # The 15 depth variants: the depth rows of the paper's table 00_results (docs/PAPER.md "Depth variants"). `depth`
-  # is read by models/depth/codec.py build_codec, which rejects unknown keys. All start from the trained 2D-only detector and fine-tune briefly.
-  # w_de, per family -- figures are L_DE (and the per-object gradient |dL/draw|) at initialisation, for a depth
-  # output ~0 and ranges spread over (10, 700) m:
-  # - O(1) targets (Sigmoid, ReLU-like, bins, ordinal): w_de * L_DE ~ 1. Sigmoid SL1 0.91, MSE 2.94; ReLU SL1 1.27,
-  #   MSE 3.96; CE ln 8 = 2.08; Soft-Argmax (index 3.5 vs the target bin) SL1 1.29, MSE 4.12; ordinal 7 ln 2 = 4.85.
-  # - Metre-scale targets (Direct, Log): w_de * L_DE ~ 1 would starve the head (Direct SL1 356 -> w_de 0.003 gives
-  #   each object a gradient of 0.003: a toy head did not move in 400 SGD steps), so w_de makes the per-object
-  #   gradient ~1 instead: Direct SL1 (grad 1), MSE (712 -> 0.002), berHu (2.6 -> 0.4); Log SL1 (1), MSE (11 -> 0.3).
-  #   Their loss at init is mostly an offset of the output; codec.initial_bias() on the fresh head removes it.
-  # - Inverse: 1/d in metres is ~0.003 with far ranges 0.0017 apart; scale_m: 100 (y = 100 m / d) gives targets
-  #   in (0.14, 10) (the paper's 1/d in metres left a toy head at > 800 m MAE). Then SL1 0.33 -> 3, MSE 1.47 -> 1.
-  # Then tuned on val Fitness as the paper tunes w_DE (the head-only fine-tune's gradient is w_de * dL_DE, so w_de is
-  # the head's learning rate): each w_de above against 4x it, mean val Fitness of seeds 0 and 1 (the test split and
-  # seed 2 unseen); 4x kept where it gained >= 1 pp (log_mse, sigmoid_sl1, relu_mse, cls_ce). Direct's weights must
-  # grow to metre scale in 141 steps: w_de 1 left it worse than the constant (val MALE 161 m); Direct was swept
-  # over 1-800x, and the value one doubling below the best is kept, since 4x the best diverged (NaN or collapse).
+  # is read by models/depth/codec.py build_codec, which rejects unknown keys. All fine-tune from the trained 2D-only
+  # detector. w_de sets the depth head's learning rate (its gradient is w_de * dL_DE): scaled per family so that an
+  # object's gradient starts near 1 (O(1) targets: Sigmoid, ReLU-like, bins, ordinal; metre-scale ones: Direct, Log;
+  # Inverse on y = 100 m / d), then tuned on val Fitness as the paper tunes w_DE (docs/HISTORY.md "w_de").
   direct_sl1:
     depth: {head: regression, encoding: direct, loss: sl1}
-    w_de: 100.0              # val Fitness (seeds 0, 1) 20.5 % at 1, 26.8 at 50, 27.2 at 100, 27.4 at 200, 400 collapsed
+    w_de: 100.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   direct_mse:
     depth: {head: regression, encoding: direct, loss: mse}
-    w_de: 0.2                # val Fitness 21.0 % at 0.002, 24.6 at 0.1, 26.2 at 0.2, 26.6 at 0.4; 0.8 gave NaN
+    w_de: 0.2
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   direct_berhu:
     depth: {head: regression, encoding: direct, loss: berhu, c_fraction: 0.2}
-    w_de: 40.0               # val Fitness 21.2 % at 0.4, 24.5 at 20, 27.8 at 40, 28.2 at 80; 160 collapsed
+    w_de: 40.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   inverse_sl1:
     depth: {head: regression, encoding: inverse, loss: sl1, scale_m: 100.0}
-    w_de: 3.0                # chosen on val over two trainings of 2d_only: 3 -> val MALE 76.9 m, then 59.1 m; 30 ->
-                             # 65.8 m, then 1,164 m (its head collapsed: 1 % of test ranges at the 10 km clamp)
+    w_de: 3.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   inverse_mse:
@@ -317,12 +296,12 @@ variants:
     train: *depth_finetune
   log_mse:
     depth: {head: regression, encoding: log, loss: mse}
-    w_de: 1.2                # val Fitness 26.9 % at 0.3, 28.3 at 1.2
+    w_de: 1.2
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   sigmoid_sl1:
     depth: {head: regression, encoding: sigmoid, loss: sl1, d_min: 0.0, d_max: 700.0}
-    w_de: 4.0                # val Fitness 25.5 % at 1, 27.4 at 4
+    w_de: 4.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   sigmoid_mse:
@@ -337,12 +316,12 @@ variants:
     train: *depth_finetune
   relu_mse:
     depth: {head: regression, encoding: relu, loss: mse, a: 100.0, b: 350.0}
-    w_de: 1.0                # val Fitness 24.5 % at 0.25, 26.9 at 1
+    w_de: 1.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   cls_ce:
     depth: {head: classification, encoding: bins, loss: ce}
-    w_de: 2.0                # val Fitness 25.3 % at 0.5, 29.7 at 2
+    w_de: 2.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   # Soft-Argmax (softmax(beta * raw), beta = 3, as the paper writes it): its gradient vanishes on a one-hot
@@ -351,12 +330,12 @@ variants:
   # bin heads uniform (the trainer must apply it). w_de below were tuned on val with the saturated start.
   cls_sa_sl1:
     depth: {head: classification, encoding: bins, loss: sa_sl1, beta: 3.0}
-    w_de: 5.0                # chosen on val: 1 -> val Fitness 13.5 %, 5 -> 14.8 % (and MALE 118 m vs 163 m constant)
+    w_de: 5.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   cls_sa_mse:
     depth: {head: classification, encoding: bins, loss: sa_mse, beta: 3.0}
-    w_de: 3.0                # chosen on val: 0.25 -> val Fitness 13.5 %, MALE above the constant's; 3 -> 14.9 %
+    w_de: 3.0
     init: results/checkpoints/2d_only/seed{seed}/last.pt
     train: *depth_finetune
   ordinal:

@@ -288,7 +288,7 @@ def _without(table: pl.DataFrame, key: dict) -> pl.DataFrame:
 
 
 def test_a_decision_on_a_suspect_changes_exactly_that_object(smoke_repo, tmp_path):
-    """Issue 26's round trip: a suspect from the queue, its decision appended to review/decisions.csv, `dvc repro`:
+    """The review round trip: a suspect from the queue, its decision appended to review/decisions.csv, `dvc repro`:
     that object (and only it) changes in the curated tables and the shards, the audit shows the decision, every
     other byte is identical, and the histograms and splits regenerate deterministically.
 

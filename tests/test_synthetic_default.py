@@ -21,7 +21,7 @@ from pipeline.sources.synthetic.camera import DEFAULT_HEIGHT, DEFAULT_WIDTH
 PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
 GT = "ImageSets/groundtruth.json"
 ENC = "ImageSets/valid_encounters_maxRange700_maxGap3_minEncLen30.json"
-MIN_EVAL_FLIGHT_IDS = 12     # per val and test split: what the flight bootstrap needs (bench_coverage, issue 25)
+MIN_EVAL_FLIGHT_IDS = 12     # per val and test split: what the flight bootstrap needs (bench_coverage)
 KEEP_EVERY = 5               # subsample's 10 Hz -> 2 Hz (params.yaml subsample.keep_every)
 
 
