@@ -100,6 +100,18 @@ def check_space(path: str | Path, needed: int, replaced: int = 0) -> None:
         raise DiskFullError(path, needed, free)
 
 
+def abandon(path: str | Path, exc: BaseException, size: int | None = None) -> BaseException:
+    """Removes ``path``'s temporary file after ``exc`` and returns the error to raise: a full disk as DiskFullError
+    (``size``: the bytes the file needed; unknown, the bytes written before the disk filled), else ``exc``."""
+    path, tmp = Path(path), temporary_path(path)
+    written = tmp.stat().st_size if tmp.exists() else 0
+    tmp.unlink(missing_ok=True)
+    if is_disk_full(exc) and not isinstance(exc, DiskFullError):
+        return DiskFullError(path, size if size is not None else written, free_bytes(path.parent),
+                             at_least=size is None)
+    return exc
+
+
 @contextmanager
 def atomic_path(path: str | Path, *, size: int | None = None) -> Iterator[Path]:
     """Yields the temporary path to write ``path`` through (for writers that take a path); renamed into place when
@@ -111,12 +123,10 @@ def atomic_path(path: str | Path, *, size: int | None = None) -> Iterator[Path]:
         yield tmp
         os.replace(tmp, path)
     except BaseException as exc:
-        written = tmp.stat().st_size if tmp.exists() else 0
-        tmp.unlink(missing_ok=True)
-        if is_disk_full(exc) and not isinstance(exc, DiskFullError):
-            raise DiskFullError(path, size if size is not None else written, free_bytes(path.parent),
-                                at_least=size is None) from None
-        raise
+        error = abandon(path, exc, size)
+        if error is exc:
+            raise
+        raise error from None
 
 
 @contextmanager

@@ -1,4 +1,5 @@
-"""File digests, streamed (``hashlib.file_digest``): md5 to compare with S3 ETags, sha256 for shard manifests."""
+"""File digests, streamed (``hashlib.file_digest``): md5 to compare with S3 ETags, sha256 for shard manifests; and
+the check of a file against the sha256 its writer recorded, made once per process while the file stays unchanged."""
 
 from __future__ import annotations
 
@@ -17,3 +18,22 @@ def md5_file(path: str | Path) -> str:
 
 def sha256_file(path: str | Path) -> str:
     return file_digest(path, "sha256")
+
+
+# Files found to hold the recorded content, by (path, size, mtime, inode, sha256): a reader that opens the same file
+# again (a training's shards every epoch, a feature cache once per seed and use) does not hash it again, and a file
+# rewritten since is hashed anew.
+_MATCHED: set[tuple] = set()
+
+
+def sha256_mismatch(path: str | Path, expected: str) -> str | None:
+    """None when the file at ``path`` has sha256 ``expected``; else the sha256 it has."""
+    st = Path(path).stat()
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns, st.st_ino, expected)
+    if key in _MATCHED:
+        return None
+    found = sha256_file(path)
+    if found != expected:
+        return found
+    _MATCHED.add(key)
+    return None

@@ -1,7 +1,9 @@
 """``manifest.json`` of one split: every shard with its counts, size and sha256, and the quarantined frames.
 
 Downstream DVC stages depend on the manifests (not on the large shards), which change whenever a shard does.
-Written with sorted keys and a fixed indent, so equal shards give equal bytes.
+Written with sorted keys and a fixed indent, so equal shards give equal bytes. The readers check each shard against
+its entry before they use it (:func:`verified_shard`): a changed byte is one error naming the file and both hashes,
+never a sample trained or evaluated on.
 """
 
 from __future__ import annotations
@@ -10,8 +12,9 @@ import json
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core.errors import AOTFormatError
-from pipeline.core.hashing import sha256_file
+from pipeline.core.hashing import sha256_mismatch
 
 MANIFEST_NAME = "manifest.json"
 FORMAT_VERSION = 1
@@ -47,7 +50,7 @@ def build_manifest(
 
 def write_manifest(split_dir: str | Path, manifest: dict[str, Any]) -> Path:
     path = Path(split_dir) / MANIFEST_NAME
-    path.write_text(json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False) + "\n", encoding="utf-8")
+    write_text_atomic(path, json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False) + "\n")
     return path
 
 
@@ -65,18 +68,32 @@ def read_manifest(split_dir: str | Path) -> dict[str, Any]:
     return manifest
 
 
+def verified_shard(split_dir: str | Path, entry: dict[str, Any]) -> Path:
+    """The path of one shard file (a manifest entry ``{name, bytes, sha256}``), once its size and sha256 are those
+    the shard stage recorded (hashed once per process: pipeline.core.hashing.sha256_mismatch); an AOTFormatError
+    naming the file and the expected and found values otherwise."""
+    path = Path(split_dir) / entry["name"]
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise AOTFormatError(f"missing, but {MANIFEST_NAME} lists it (rerun the shard stage)", file=str(path)) from None
+    if size != entry["bytes"]:
+        raise AOTFormatError(f"{size} bytes, but {MANIFEST_NAME} records {entry['bytes']}: the shard changed since it "
+                             f"was written (rerun the shard stage)", file=str(path))
+    found = sha256_mismatch(path, entry["sha256"])
+    if found is not None:
+        raise AOTFormatError(f"sha256 {found}, but {MANIFEST_NAME} records {entry['sha256']}: the shard changed since "
+                             f"it was written (rerun the shard stage)", file=str(path))
+    return path
+
+
 def verify_shards(split_dir: str | Path) -> list[str]:
     """Problems found re-hashing every shard against the manifest (empty list: all good)."""
-    split_dir = Path(split_dir)
     problems = []
     for shard in read_manifest(split_dir)["shards"]:
         for kind in ("tar", "parquet"):
-            entry = shard[kind]
-            path = split_dir / entry["name"]
-            if not path.exists():
-                problems.append(f"{path}: missing")
-            elif path.stat().st_size != entry["bytes"]:
-                problems.append(f"{path}: {path.stat().st_size} bytes, manifest says {entry['bytes']}")
-            elif sha256_file(path) != entry["sha256"]:
-                problems.append(f"{path}: sha256 differs from the manifest")
+            try:
+                verified_shard(split_dir, shard[kind])
+            except AOTFormatError as exc:
+                problems.append(str(exc))
     return problems

@@ -15,6 +15,8 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.core.atomic import write_bytes_atomic
+
 OBJECT_TYPE = pa.struct([
     ("object_id", pa.string()),
     ("class", pa.string()),
@@ -72,6 +74,5 @@ def write_parquet_shard_hashed(path: str | Path, metas: Sequence[dict[str, Any]]
     write_parquet_shard(sink, metas, row_group_size=row_group_size, images=images)
     data = sink.getvalue()
     digest = hashlib.sha256(data).hexdigest()
-    with open(path, "wb") as fh:
-        fh.write(data)
+    write_bytes_atomic(path, memoryview(data))
     return data.size, digest

@@ -24,7 +24,7 @@ import numpy as np
 import polars as pl
 
 from pipeline.core.errors import AOTFormatError
-from pipeline.shards.manifest import read_manifest
+from pipeline.shards.manifest import read_manifest, verified_shard
 from pipeline.shards.parquet import SCHEMA
 
 DEFAULT_BUFFER = 256
@@ -46,9 +46,8 @@ class SampleRef(NamedTuple):
 
 
 def shard_paths(shard_dir: str | Path) -> list[Path]:
-    """The tar shards of a split in manifest order."""
-    shard_dir = Path(shard_dir)
-    return [shard_dir / s["tar"]["name"] for s in read_manifest(shard_dir)["shards"]]
+    """The tar shards of a split in manifest order, each checked against its manifest entry (once per process)."""
+    return [verified_shard(shard_dir, s["tar"]) for s in read_manifest(shard_dir)["shards"]]
 
 
 def _grouped(path: Path, mode: str, value: Callable[[tarfile.TarFile, tarfile.TarInfo], Any],
@@ -181,7 +180,7 @@ def read_split_index(shard_dir: str | Path) -> pl.DataFrame:
     shard_dir = Path(shard_dir)
     frames = []
     for shard in read_manifest(shard_dir)["shards"]:
-        df = pl.read_parquet(shard_dir / shard["parquet"]["name"],
+        df = pl.read_parquet(verified_shard(shard_dir, shard["parquet"]),
                              columns=["key", "part", "flight_id", "frame", "time_ns", "img_name", "width",
                                       "height", "objects"])
         frames.append(df.with_columns(pl.lit(shard["tar"]["name"]).alias("shard")))

@@ -20,6 +20,8 @@ import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from pipeline.core.atomic import DiskFullError, free_bytes, is_disk_full, temporary_path
+
 BLOCK = 512
 END_OF_ARCHIVE = b"\0" * (2 * BLOCK)
 _ZEROS = b"\0" * BLOCK
@@ -72,12 +74,14 @@ def _padding(size: int) -> bytes:
 
 
 class TarWriter:
-    """Writes one tar file; ``close()`` returns ``(bytes written, sha256 hex)``. Use as a context manager: on an
-    exception the partial shard is removed."""
+    """Writes one tar file, under its temporary name until ``close()`` renames it into place and returns ``(bytes
+    written, sha256 hex)``. Use as a context manager: on an exception the partial shard is removed. ``size``: the
+    shard's planned size, named if the disk fills."""
 
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    def __init__(self, path: str | Path, size: int | None = None):
+        self.path, self.size = Path(path), size
+        self._tmp = temporary_path(self.path)
+        self._fd = os.open(self._tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self._sha = hashlib.sha256()
         self._size = 0
         self._names: set[str] = set()
@@ -86,11 +90,18 @@ class TarWriter:
         for chunk in chunks:
             self._sha.update(chunk)
         total = sum(len(c) for c in chunks)
-        done = os.writev(self._fd, chunks)
-        if done != total:  # a short write: finish the rest chunk by chunk
-            view = memoryview(b"".join(chunks))[done:]
-            while view:
-                view = view[os.write(self._fd, view):]
+        try:
+            done = os.writev(self._fd, chunks)
+            if done != total:  # a short write: finish the rest chunk by chunk
+                view = memoryview(b"".join(chunks))[done:]
+                while view:
+                    view = view[os.write(self._fd, view):]
+        except OSError as exc:
+            if not is_disk_full(exc):
+                raise
+            self.abort()
+            raise DiskFullError(self.path, self.size or self._size + total, free_bytes(self.path.parent),
+                                at_least=self.size is None) from None
         self._size += total
 
     def add_members(self, members: Sequence[tuple[str, bytes | memoryview]]) -> None:
@@ -110,6 +121,7 @@ class TarWriter:
         self._writev([END_OF_ARCHIVE])
         os.close(self._fd)
         self._fd = -1
+        os.replace(self._tmp, self.path)
         return self._size, self._sha.hexdigest()
 
     def abort(self) -> None:
@@ -117,7 +129,7 @@ class TarWriter:
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
-        self.path.unlink(missing_ok=True)
+        self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> "TarWriter":
         return self

@@ -18,6 +18,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from pipeline.core.atomic import check_space
 from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import ParamsError, config_from_section
 from pipeline.shards.manifest import MANIFEST_NAME, build_manifest, write_manifest
@@ -119,7 +120,7 @@ def write_shard(split_dir: Path, split: str, index: int, count: int, samples: Se
     tar_path = split_dir / tar_name(split, index)
     images: list[bytes] | None = [] if opts.embed_images else None
     reader = FileReader()
-    with TarWriter(tar_path) as tar:
+    with TarWriter(tar_path, size=_tar_bytes([_sample_bytes(s) for s in samples], 1)) as tar:
         for rec, size in samples:
             data = reader.read(rec.image_path, size)
             tar.add_members(((f"{rec.key}.json", rec.json_bytes), (f"{rec.key}.png", data)))
@@ -162,18 +163,49 @@ def shard_pool(workers: int):
     return multiprocessing.get_context("spawn").Pool(workers)
 
 
+def _stale_shards(split_dir: Path, split: str) -> list[Path]:
+    return [p for pattern in (f"{split}-*.tar", f"{split}-*-of-*.parquet", MANIFEST_NAME)
+            for p in split_dir.glob(pattern)]
+
+
 def _clear_split_dir(split_dir: Path, split: str) -> None:
     """Removes shards of an earlier run so that no stale shard survives a run that writes fewer."""
-    for pattern in (f"{split}-*.tar", f"{split}-*-of-*.parquet", MANIFEST_NAME):
-        for path in split_dir.glob(pattern):
-            path.unlink()
+    for path in _stale_shards(split_dir, split):
+        path.unlink()
+
+
+def _sample_bytes(good: tuple[SampleRecord, int]) -> int:
+    """A sample's bytes in its tar shard: its two members."""
+    rec, size = good
+    return member_size(len(rec.json_bytes)) + member_size(size)
+
+
+def _tar_bytes(sample_bytes: Sequence[int], shards: int) -> int:
+    return sum(sample_bytes) + shards * len(END_OF_ARCHIVE)
+
+
+def _split_bytes(good: Sequence[tuple[SampleRecord, int]], opts: ShardOptions) -> int:
+    """About what one split's shards take: the tars exactly, their Parquet twins at most the sample JSONs (and the
+    images, where they embed them)."""
+    sample_bytes = [_sample_bytes(g) for g in good]
+    tars = _tar_bytes(sample_bytes, len(plan_shards(sample_bytes, opts.samples_per_shard, opts.bytes_per_shard)))
+    return tars + sum(len(rec.json_bytes) + (size if opts.embed_images else 0) for rec, size in good)
+
+
+def check_shard_space(out_dir: Path, checked: Mapping[str, tuple[list, list]], opts: ShardOptions) -> None:
+    """Refuses a run whose shards cannot fit, before any is written: one line naming ``out_dir`` and the space
+    needed (the shards of an earlier run, which the run replaces, count as free)."""
+    needed = sum(_split_bytes(good, opts) for good, _ in checked.values())
+    replaced = sum(p.stat().st_size for s in checked for p in _stale_shards(out_dir / s, s))
+    check_space(out_dir, needed, replaced)
 
 
 def write_split(records: Sequence[SampleRecord], split_dir: str | Path, split: str, opts: ShardOptions,
-                *, progress: bool = False, pool=None) -> dict[str, Any]:
-    """Writes every shard of one split and its manifest; returns the manifest."""
+                *, progress: bool = False, pool=None, checked: tuple[list, list] | None = None) -> dict[str, Any]:
+    """Writes every shard of one split and its manifest; returns the manifest. ``checked``: the records'
+    :func:`quarantine` already made."""
     split_dir = Path(split_dir)
-    good, bad = quarantine(records, progress=progress)
+    good, bad = checked or quarantine(records, progress=progress)
     if bad and opts.strict:
         first = bad[0]
         path = next(r.image_path for r in records if r.key == first["key"])
@@ -183,7 +215,7 @@ def write_split(records: Sequence[SampleRecord], split_dir: str | Path, split: s
         )
     split_dir.mkdir(parents=True, exist_ok=True)
     _clear_split_dir(split_dir, split)
-    sample_bytes = [member_size(len(rec.json_bytes)) + member_size(size) for rec, size in good]
+    sample_bytes = [_sample_bytes(g) for g in good]
     plan = plan_shards(sample_bytes, opts.samples_per_shard, opts.bytes_per_shard)
     jobs = [(split_dir, split, index, len(plan), [good[i] for i in span], opts) for index, span in enumerate(plan)]
     shards = []
@@ -198,13 +230,18 @@ def write_split(records: Sequence[SampleRecord], split_dir: str | Path, split: s
 
 def shard_dataset(curated_dir: str | Path, raw_dir: str | Path, out_dir: str | Path, opts: ShardOptions,
                   *, progress: bool = False) -> dict[str, dict[str, Any]]:
-    """Every split of the curated tables -> ``out_dir/<split>/``; returns the manifests by split."""
+    """Every split of the curated tables -> ``out_dir/<split>/``; returns the manifests by split. A disk too small
+    for them all stops the run before anything is written (:func:`check_shard_space`)."""
     frames, objects, splits = read_curated(curated_dir)
     by_split = build_split_records(frames, objects, splits, raw_dir, read_raw_paths(raw_dir))
+    checked = {s: quarantine(by_split[s], progress=progress) for s in SPLITS}
+    check_shard_space(Path(out_dir), checked, opts)
     if opts.workers <= 1:
-        return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress) for s in SPLITS}
+        return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress, checked=checked[s])
+                for s in SPLITS}
     with shard_pool(opts.workers) as pool:
-        return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress, pool=pool) for s in SPLITS}
+        return {s: write_split(by_split[s], Path(out_dir) / s, s, opts, progress=progress, pool=pool,
+                               checked=checked[s]) for s in SPLITS}
 
 
 def shard_metrics(manifests: dict[str, dict[str, Any]]) -> dict[str, Any]:
