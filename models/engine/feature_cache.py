@@ -7,7 +7,8 @@ fine-tune would see (models.engine.loader, same plan and seed) and stores them; 
 stem outputs and the raw 2D outputs of the val/test frames, made as predict_samples makes them (fused, NHWC, the
 same batches), so that a head applied to them gives predict_split's rows.
 
-Layout of ``out`` (numpy ``.npy``: memory-mappable, byte-deterministic), every file hashed in ``manifest.json``:
+Layout of ``out`` (numpy ``.npy``: memory-mappable, byte-deterministic), every file hashed in ``manifest.json``
+(written last; each file is written under a temporary name and renamed once complete):
 
 - ``train/stem{k}.npy`` [images, C, H_k, W_k] (``train_dtype``), image rows in batch order, epoch after epoch;
 - ``train/batches.npy`` int64 [batches, 5]: epoch, first image row, images, first fg row, fg rows;
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +42,7 @@ from models.engine.train_config import TrainConfig
 from models.yolox_loss import assign_targets, detector_losses
 from models.predict import (PredictConfig, Detections, captured_stems, detection_rows, inference_model,
                             memory_format_of)
+from pipeline.core.atomic import atomic_path, final_path, reserve, temporary_path, write_text_atomic
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -107,10 +110,24 @@ def _levels(model: torch.nn.Module, size: int) -> list[tuple[int, int, int]]:
     return [(stem.conv.out_channels, size // s, size // s) for stem, s in zip(model.head.stems, model.strides)]
 
 
+def _new_array(path: Path, shape: tuple[int, ...], dtype) -> np.memmap:
+    """A new ``.npy`` memory-mapped under its temporary name (:func:`_publish` renames it), its space reserved."""
+    tmp = temporary_path(path)
+    array = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=shape)
+    reserve(tmp, tmp.stat().st_size)
+    return array
+
+
+def _publish(arrays: list[np.memmap]) -> None:
+    """Flushed and renamed to their final names, once completely written."""
+    for array in arrays:
+        array.flush()
+        os.replace(array.filename, final_path(array.filename))
+
+
 def _memmaps(folder: Path, n: int, levels, dtype) -> list[np.memmap]:
     folder.mkdir(parents=True, exist_ok=True)
-    return [np.lib.format.open_memmap(folder / f"stem{k}.npy", mode="w+", dtype=dtype, shape=(n, *shape))
-            for k, shape in enumerate(levels)]
+    return [_new_array(folder / f"stem{k}.npy", (n, *shape), dtype) for k, shape in enumerate(levels)]
 
 
 @torch.no_grad()
@@ -152,12 +169,11 @@ def cache_train(model: torch.nn.Module, train_shards: Path, cfg: TrainConfig, ou
             row, fg_start = row + n, fg_start + len(fg)
             bar.update(n)
     bar.close()
-    for m in stems_out:
-        m.flush()
-    np.save(out / "train" / "batches.npy", np.asarray(batches, dtype=np.int64))
-    np.save(out / "train" / "fg.npy", np.concatenate(fg_rows).astype(np.int64).reshape(-1, 2))
-    np.save(out / "train" / "fg_range.npy", np.concatenate(fg_range).astype(np.float32))
-    np.save(out / "train" / "losses.npy", np.asarray(losses, dtype=np.float32))
+    _publish(stems_out)
+    _save_array(out / "train" / "batches.npy", np.asarray(batches, dtype=np.int64))
+    _save_array(out / "train" / "fg.npy", np.concatenate(fg_rows).astype(np.int64).reshape(-1, 2))
+    _save_array(out / "train" / "fg_range.npy", np.concatenate(fg_range).astype(np.float32))
+    _save_array(out / "train" / "losses.npy", np.asarray(losses, dtype=np.float32))
     return {"images": row, "images_per_epoch": per_epoch, "num_samples": source.num_samples,
             "batches": len(batches), "fg": fg_start}
 
@@ -174,8 +190,8 @@ def cache_eval(model: torch.nn.Module, shard_dir: Path, spec: EvalSpec, out: Pat
     folder = out / "eval" / spec.name
     levels = _levels(model, cfg.input_size)
     stems_out = _memmaps(folder, n, levels, np.float32)
-    raw_out = np.lib.format.open_memmap(folder / "raw.npy", mode="w+", dtype=np.float32,
-                                        shape=(n, sum(h * w for _, h, w in levels), 5 + model.config.num_classes))
+    raw_out = _new_array(folder / "raw.npy", (n, sum(h * w for _, h, w in levels), 5 + model.config.num_classes),
+                         np.float32)
     device = next(model.parameters()).device
     memory_format = memory_format_of(model)
     frames: dict[str, list] = {"keys": [], "ratios": [], "offsets": [], "frame_whs": []}
@@ -199,8 +215,7 @@ def cache_eval(model: torch.nn.Module, shard_dir: Path, spec: EvalSpec, out: Pat
     bar.close()
     if row != n:
         raise FeatureCacheError(f"{shard_dir}: the manifest lists {n} samples, the shards hold {row}")
-    for m in (*stems_out, raw_out):
-        m.flush()
+    _publish([*stems_out, raw_out])
     _write_json(folder / "frames.json", {"batch": cfg.batch, **frames})
     return n
 
@@ -261,10 +276,11 @@ class CachedBatch:
 
 
 class FeatureCache:
-    """An opened cache folder: its manifest (and that file's hash, the cache's identity) and arrays."""
+    """An opened cache folder: its manifest (and that file's hash, the cache's identity) and arrays, every file
+    checked against the sha256 the manifest records before any is used (each hashed once per process)."""
 
     def __init__(self, folder: str | Path):
-        from pipeline.core.hashing import sha256_file
+        from pipeline.core.hashing import sha256_file, sha256_mismatch
 
         self.folder = Path(folder)
         path = self.folder / MANIFEST
@@ -275,6 +291,11 @@ class FeatureCache:
         missing = [f for f in self.manifest.get("files", {}) if not (self.folder / f).exists()]
         if missing:
             raise FeatureCacheError(f"{self.folder}: incomplete feature cache, missing {', '.join(missing[:3])}")
+        for name, expected in sorted(self.manifest.get("files", {}).items()):   # once per process and file
+            found = sha256_mismatch(self.folder / name, expected)
+            if found is not None:
+                raise FeatureCacheError(f"{self.folder / name}: sha256 {found}, but {path} records {expected}: the "
+                                        f"cache changed since it was made (rerun features@<seed>)")
         self.has_train = self.manifest.get("train_cache") is not None   # none without a frozen variant
         train = self.folder / "train"
         empty = np.zeros((0, 5), dtype=np.int64)
@@ -344,5 +365,9 @@ def predict_identity(cfg: PredictConfig) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+
+def _save_array(path: Path, array: np.ndarray) -> None:
+    with atomic_path(path, size=array.nbytes) as tmp:
+        np.save(tmp, array)
