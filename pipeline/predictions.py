@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.core.atomic import atomic_path
 from pipeline.aot.classes import CLASSES
 from pipeline.core.errors import AOTFormatError
 
@@ -38,8 +39,8 @@ def to_table(rows: Iterable[Mapping[str, Any]]) -> pa.Table:
 
 def write_predictions(path: str | Path, table: pa.Table) -> None:
     validate(table, file=str(path))
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table, path, row_group_size=65536, compression="zstd")
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, row_group_size=65536, compression="zstd")
 
 
 def read_predictions(path: str | Path) -> pa.Table:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import sys
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.export.card import write_card
 from pipeline.export.croissant import write_croissant
 from pipeline.core.params import load_params, section
@@ -26,8 +27,7 @@ def shard(args) -> None:
     write_croissant(args.out, params)
     write_card(args.out, params)
     metrics = shard_metrics(manifests)
-    args.metrics_out.parent.mkdir(parents=True, exist_ok=True)
-    args.metrics_out.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    write_text_atomic(args.metrics_out, json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     for split, m in metrics["splits"].items():
         print(f"shard: {split}: {m['samples']} samples, {m['objects']} objects, {m['shards']} shard(s), "
               f"{m['quarantined']} quarantined")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sys
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core.params import load_params
 from pipeline.reporting.tables_config import tables_config
 from pipeline.reporting.inputs import read_report_inputs, read_table_inputs
@@ -44,7 +45,7 @@ def run(args) -> int:
     detector = report.detector()
     write_learning_curves(report.curves, [] if detector is None else [detector], report.depth(), report.seeds,
                           args.curves_out)
-    args.report_out.write_text(render_report(report), encoding="utf-8")
+    write_text_atomic(args.report_out, render_report(report))
     held = sum(v.verdict == "holds" for v in report.claims)
     print(f"tables: {', '.join(t.name for t in tables)} -> {args.tables_out}; report -> {args.report_out} "
           f"({len(report.variants)} variants x seeds {', '.join(map(str, report.seeds))}; {held} of "

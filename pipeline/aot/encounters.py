@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core.errors import AOTFormatError
 
 MAX_RANGE_M = 700.0
@@ -129,8 +130,7 @@ def format_encounters(records: Iterable[Mapping[str, Any]]) -> str:
 
 
 def write_encounters(path: str, records: Iterable[Mapping[str, Any]]) -> None:
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(format_encounters(records))
+    write_text_atomic(path, format_encounters(records))
 
 
 def parse_encounters(text: str, *, file: str = "<valid encounters>") -> list[dict[str, Any]]:

@@ -7,12 +7,15 @@ pandas metadata, no timestamps.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from pipeline.core.atomic import abandon, temporary_path, write_text_atomic
 
 ROW_GROUP_ROWS = 65536
 
@@ -57,14 +60,15 @@ def conform(table: pa.Table, schema: pa.Schema) -> pa.Table:
 
 
 class ParquetSink:
-    """Appends tables to one Parquet file in row groups of exactly ``row_group_rows`` (the last one shorter)."""
+    """Appends tables to one Parquet file in row groups of exactly ``row_group_rows`` (the last one shorter), under
+    its temporary name until ``close`` renames it into place (pipeline.core.atomic); a failure removes it."""
 
     def __init__(self, path: str | Path, schema: pa.Schema, row_group_rows: int = ROW_GROUP_ROWS):
         self.path, self.schema, self.row_group_rows = Path(path), schema, row_group_rows
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # Dictionaries only where values repeat (keys, classes); unique strings such as img_name would only pay.
         dictionary = [n for n in schema.names if n in DICTIONARY_COLUMNS]
-        self.writer = pq.ParquetWriter(self.path, schema, compression="zstd", store_schema=False,
+        self.writer = pq.ParquetWriter(temporary_path(self.path), schema, compression="zstd", store_schema=False,
                                        use_dictionary=dictionary)
         self.pending: list[pa.Table] = []
         self.pending_rows = 0
@@ -76,7 +80,7 @@ class ParquetSink:
         self.pending.append(conform(table, self.schema))
         self.pending_rows += table.num_rows
         if self.pending_rows >= self.row_group_rows:
-            self._flush(final=False)
+            self._guarded(self._flush, final=False)
 
     def _flush(self, *, final: bool) -> None:
         table = pa.concat_tables(self.pending) if self.pending else self.schema.empty_table()
@@ -88,14 +92,35 @@ class ParquetSink:
         self.rows += n
 
     def close(self) -> None:
-        self._flush(final=True)
-        self.writer.close()
+        self._guarded(self._flush, final=True)
+        self._guarded(self.writer.close)
+        os.replace(temporary_path(self.path), self.path)
+
+    def _guarded(self, step, **kwargs) -> None:
+        try:
+            step(**kwargs)
+        except BaseException as exc:
+            self.abort(exc)
+
+    def abort(self, exc: BaseException) -> None:
+        """Drops the partial file and raises ``exc`` (a full disk as one line naming the file)."""
+        try:
+            self.writer.close()
+        except Exception:   # already failing: the first error is the one to report
+            pass
+        error = abandon(self.path, exc)
+        if error is exc:
+            raise exc
+        raise error from None
 
     def __enter__(self) -> ParquetSink:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc is None:
+            self.close()
+        else:
+            self.abort(exc)
 
 
 def write_table(path: str | Path, table: pa.Table, schema: pa.Schema) -> None:
@@ -109,6 +134,4 @@ def read_table(path: str | Path, schema: pa.Schema) -> pa.Table:
 
 def write_metrics(path: str | Path, metrics: Mapping[str, Any]) -> None:
     """A stage's counts as a small, stable JSON (DVC metrics)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    write_text_atomic(path, json.dumps(metrics, indent=2, sort_keys=True) + "\n")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+from pipeline.core.atomic import open_atomic
 from pipeline.core.errors import AOTFormatError
 
 
@@ -29,9 +30,7 @@ def read_split_flights(splits_csv: str | Path, split: str) -> set[tuple[str, str
 
 def write_splits_csv(path: str | Path, assignment: dict[tuple[str, str], str]) -> None:
     """``part,flight_id,split`` sorted by flight, LF line ends: small, stable, diffable."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with open_atomic(path, "w", newline="") as fh:
         fh.write("part,flight_id,split\n")
         for (part, fid), split in sorted(assignment.items()):
             fh.write(f"{part},{fid},{split}\n")

@@ -19,6 +19,7 @@ from typing import Any
 import pyarrow as pa
 import yaml
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core import markdown
 from pipeline.curation.rules import RULES
 from pipeline.export.croissant import (AOT_BIBTEX, AOT_LICENSE, AOT_LICENSE_SPDX, AOT_URL, CROISSANT_NAME,
@@ -148,5 +149,5 @@ def write_card(shards_dir: str | Path, params: Mapping[str, Any]) -> Path:
     shards_dir = Path(shards_dir)
     manifests = {s: read_manifest(shards_dir / s) for s in SPLITS}
     path = shards_dir / CARD_NAME
-    path.write_text(card_text(manifests, params), encoding="utf-8")
+    write_text_atomic(path, card_text(manifests, params))
     return path

@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.export.images import clear, place_image
 from pipeline.export.split_tables import (
     CATEGORY_IDS,
@@ -64,7 +65,7 @@ def write_coco(out: Path, tables: SplitTables, *, raw: Path, images: str = "none
     data = coco_dataset(tables, quarantined)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{tables.split}.json"
-    path.write_text(dumps(data), encoding="utf-8")
+    write_text_atomic(path, dumps(data))
     image_root = out / "images" / tables.split
     clear(image_root)
     placed = skipped = 0

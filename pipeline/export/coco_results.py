@@ -17,6 +17,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core.errors import AOTFormatError
 from pipeline.export.split_tables import CATEGORY_IDS, CATEGORY_NAMES, image_id_map
 from pipeline.predictions import to_table, validate
@@ -109,9 +110,7 @@ def predictions_to_results(table: pa.Table, image_ids: Mapping[str, int]) -> lis
 
 
 def write_results(path: str | Path, results: list[dict[str, Any]]) -> None:
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(results, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n",
-                          encoding="utf-8")
+    write_text_atomic(path, json.dumps(results, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n")
 
 
 def _load_json(path: Path, what: str) -> Any:

@@ -28,6 +28,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from pipeline.core.atomic import write_bytes_atomic
 from pipeline.curation.rules import RULES
 from pipeline.shards.manifest import read_manifest
 from pipeline.shards.parquet import IMAGE_FIELD, OBJECT_TYPE, SCHEMA
@@ -313,5 +314,5 @@ def write_croissant(shards_dir: str | Path, params: Mapping[str, Any]) -> Path:
     shards_dir = Path(shards_dir)
     manifests = {s: read_manifest(shards_dir / s) for s in SPLITS}
     path = shards_dir / CROISSANT_NAME
-    path.write_bytes(croissant_bytes(build_croissant(manifests, params)))
+    write_bytes_atomic(path, croissant_bytes(build_croissant(manifests, params)))
     return path

@@ -14,6 +14,7 @@ import io
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.aot.classes import CLASSES
 from pipeline.core.errors import AOTFormatError
 from pipeline.export.images import clear, place_image
@@ -59,7 +60,7 @@ def _fmt(v: float | None) -> str:
 def write_yolo(out: Path, tables: SplitTables, *, raw: Path, images: str = "none",
                quarantined: dict[str, str] | None = None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "data.yaml").write_text(data_yaml(), encoding="utf-8")
+    write_text_atomic(out / "data.yaml", data_yaml())
     labels_dir, images_dir = out / "labels" / tables.split, out / "images" / tables.split
     clear(labels_dir)
     clear(images_dir)
@@ -72,7 +73,7 @@ def write_yolo(out: Path, tables: SplitTables, *, raw: Path, images: str = "none
         objects = tables.objects.get(frame["key"], [])
         lines = [label_line(o["class"], o["x"], o["y"], o["w"], o["h"], frame["width"], frame["height"])
                  for o in objects]
-        (labels_dir / f"{frame['key']}.txt").write_text("".join(f"{line}\n" for line in lines), encoding="utf-8")
+        write_text_atomic(labels_dir / f"{frame['key']}.txt", "".join(f"{line}\n" for line in lines))
         for i, o in enumerate(objects):
             writer.writerow((frame["key"], i + 1, o["object_id"], _fmt(o["range_m"]), _fmt(o["range_m_raw"]),
                              str(bool(o["placeholder_box"])).lower(),
@@ -84,6 +85,6 @@ def write_yolo(out: Path, tables: SplitTables, *, raw: Path, images: str = "none
         placed += place_image(raw / image_file_name(frame), images_dir / f"{frame['key']}.png", images)
     ranges_path = out / "ranges" / f"{tables.split}.csv"
     ranges_path.parent.mkdir(parents=True, exist_ok=True)
-    ranges_path.write_text(ranges.getvalue(), encoding="utf-8")
+    write_text_atomic(ranges_path, ranges.getvalue())
     return {"format": "yolo", "split": tables.split, "file": str(out / "data.yaml"), "images": len(tables.frames),
             "annotations": n_lines, "images_placed": placed, "images_missing": skipped}

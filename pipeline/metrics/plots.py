@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pipeline.core.atomic import atomic_path, open_atomic
 from pipeline.depthbins import BIN_WIDTH_M, LABELS, NUM_CLASSES, bin_index  # noqa: E402
 from pipeline.metrics.evaluate import Evaluation  # noqa: E402
 
@@ -32,7 +33,7 @@ def format_number(v: float, nd: int = 6) -> str:
 
 
 def write_csv(path: Path, header: list[str], rows) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with open_atomic(path, "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(header)
         w.writerows(rows)
@@ -40,7 +41,8 @@ def write_csv(path: Path, header: list[str], rows) -> None:
 
 def save_png(fig, path: Path) -> None:
     """The same figure gives the same bytes: fixed dpi, no Software tag."""
-    fig.savefig(path, dpi=100, metadata={"Software": None})
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, metadata={"Software": None})
     plt.close(fig)
 
 

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core.errors import AOTFormatError
 from pipeline.metrics.by_class import class_breakdown
 from pipeline.metrics.evaluate_config import EvaluateConfig
@@ -239,8 +240,7 @@ def dumps(data: Any) -> str:
 
 
 def _dump(path: Path, data: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(dumps(data), encoding="utf-8")
+    write_text_atomic(path, dumps(data))
 
 
 def output_json(folder: Path, variant: str, seed: int | None) -> Path:

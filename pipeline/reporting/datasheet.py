@@ -19,6 +19,7 @@ from typing import Any
 import polars as pl
 import yaml
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline import depthbins
 from pipeline.aot.classes import CLASSES
 from pipeline.aot.facts import AOT_FLIGHTS, AOT_HEIGHT_PX, AOT_HFOV_DEG, AOT_SEQUENCE_S, AOT_VFOV_DEG, AOT_WIDTH_PX
@@ -289,6 +290,5 @@ def write_datasheet(
         flights_by_split={s: splits.filter(pl.col("split") == s)["flight_id"].n_unique() for s in SPLITS},
         manifests=manifests, label_fixes=label_fixes, splits=splits, params=params, hashes=hashes,
     )
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(text, encoding="utf-8")
+    write_text_atomic(path, text)
     return text

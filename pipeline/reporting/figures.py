@@ -31,6 +31,7 @@ import polars as pl
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # no pyplot: no global state, no backend choice
 from matplotlib.figure import Figure
 
+from pipeline.core.atomic import atomic_path, write_text_atomic
 from pipeline import depthbins
 from pipeline.aot.classes import CLASSES
 
@@ -87,12 +88,12 @@ def _dat_text(first: str, xs: list[int], dist: Mapping[str, np.ndarray]) -> str:
 
 
 def write_class_dat(path: str | Path, dist: Mapping[str, np.ndarray]) -> None:
-    Path(path).write_text(_dat_text("x", list(range(len(CLASSES) + 1)), dist), encoding="utf-8")
+    write_text_atomic(path, _dat_text("x", list(range(len(CLASSES) + 1)), dist))
 
 
 def write_depth_dat(path: str | Path, dist: Mapping[str, np.ndarray]) -> None:
     edges = [int(e) for e in depthbins.EDGES_M]  # 0, 100, ..., 700: 7 bars + closing edge
-    Path(path).write_text(_dat_text("bin", edges, dist), encoding="utf-8")
+    write_text_atomic(path, _dat_text("bin", edges, dist))
 
 
 TEX_HEADER = """\
@@ -187,12 +188,12 @@ def depth_ymax(dist: Mapping[str, np.ndarray]) -> int:
 
 def write_depth_tex(path: str | Path, dist: Mapping[str, np.ndarray]) -> None:
     text = TEX_HEADER.format(dat=DEPTH_DAT) + DEPTH_TEX_BODY.replace("@YMAX@", str(depth_ymax(dist)))
-    Path(path).write_text(text, encoding="utf-8")
+    write_text_atomic(path, text)
 
 
 def write_class_tex(path: str | Path) -> None:
     text = TEX_HEADER.format(dat=CLASS_DAT) + CLASS_TEX_BODY.replace("@CLASSES@", ",".join(CLASSES))
-    Path(path).write_text(text, encoding="utf-8")
+    write_text_atomic(path, text)
 
 
 def _grouped_bars(labels: list[str], dist: Mapping[str, np.ndarray], *, log: bool, xlabel: str | None,
@@ -222,7 +223,8 @@ def _grouped_bars(labels: list[str], dist: Mapping[str, np.ndarray], *, log: boo
 
 def _save_png(fig: Figure, path: str | Path) -> None:
     # No "Software" text chunk: the bytes then depend on the pixels alone.
-    fig.savefig(path, format="png", dpi=PNG_DPI, metadata={"Software": None})
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=PNG_DPI, metadata={"Software": None})
 
 
 def plot_class_png(path: str | Path, dist: Mapping[str, np.ndarray]) -> None:

@@ -12,6 +12,7 @@ import csv
 import io
 from pathlib import Path
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core import markdown
 from pipeline.reporting.table import Table
 
@@ -112,6 +113,6 @@ def write_table(table: Table, out_dir: str | Path, latex_intervals: bool = False
     paths = []
     for name, text in files:
         p = out / name
-        p.write_text(text, encoding="utf-8")
+        write_text_atomic(p, text)
         paths.append(p)
     return paths

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core import markdown
 from pipeline.core.errors import AOTFormatError
 from pipeline.interpolation import DISPLAY_NAMES, INTERPOLATIONS
@@ -304,6 +305,5 @@ def write_runtime_report(params: dict[str, Any], runtime_dir: str | Path, tables
     inputs = read_runtime_inputs(params, tables_config(params.get("tables"), file=file), runtime_dir, file=file)
     table = runtime_table(inputs.runtime, inputs.rows, inputs.runtime_dir)
     write_table(table, tables_out)
-    Path(report_out).parent.mkdir(parents=True, exist_ok=True)
-    Path(report_out).write_text(render_runtime_report(table, inputs, str(tables_out)), encoding="utf-8")
+    write_text_atomic(report_out, render_runtime_report(table, inputs, str(tables_out)))
     return f"{table.name} -> {tables_out}; report -> {report_out} ({runtime_summary(inputs)})"

@@ -26,6 +26,7 @@ from typing import Any
 import cv2
 import polars as pl
 
+from pipeline.core.atomic import write_bytes_atomic, write_text_atomic
 from pipeline.aot import image_key
 from pipeline.curation.audit import _crop
 from pipeline.curation.decisions import COLUMNS as DECISION_HEADER
@@ -261,7 +262,7 @@ def write_crops(items: list[dict], objects: pl.DataFrame, frames: pl.DataFrame, 
                     ok, png = cv2.imencode(".png", _crop(image, *box))
                     if not ok:
                         raise OSError(f"could not encode the crop {name}")
-                    (crops_dir / name).write_bytes(png.tobytes())
+                    write_bytes_atomic(crops_dir / name, png.tobytes())
                     written += 1
                     cache[name] = None
             note = cache[name]
@@ -346,5 +347,5 @@ def build_page(audit: pl.DataFrame, suspects: pl.DataFrame | None, objects: pl.D
             "tracks": track_data(objects, audit, shown),
             "options": _options(shown), "summary": summary, "left_out": left_out, "total": len(items)}
     out.mkdir(parents=True, exist_ok=True)
-    (out / "index.html").write_text(render(data), encoding="utf-8", newline="\n")
+    write_text_atomic(out / "index.html", render(data))
     return {"items": len(items), "shown": len(shown), "left_out": left_out, **counts}

@@ -21,6 +21,7 @@ from typing import Any
 
 import polars as pl
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.curation.schemas import write_table
 from pipeline.core.params import ParamsError, check_keys, config_from_section
 from pipeline.review.model_checks import ModelOptions, depth_disagrees, detector_disagrees, read_variant_predictions
@@ -112,8 +113,7 @@ def rank_suspects(rows: pl.DataFrame) -> pl.DataFrame:
 def write_queue(parquet: str | Path, markdown: str | Path, queue: pl.DataFrame, *, top_n: int,
                 model_checks: bool) -> None:
     write_table(parquet, queue.to_arrow(), SUSPECTS)
-    Path(markdown).parent.mkdir(parents=True, exist_ok=True)
-    Path(markdown).write_text(summary_markdown(queue, top_n=top_n, model_checks=model_checks), encoding="utf-8")
+    write_text_atomic(markdown, summary_markdown(queue, top_n=top_n, model_checks=model_checks))
 
 
 def _cell(value: Any) -> str:
