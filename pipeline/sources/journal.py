@@ -8,6 +8,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.atomic import DiskFullError, free_bytes, is_disk_full
+
 PART_SUFFIX = ".part"
 JOURNAL_NAME = ".aotdepth-download.jsonl"
 
@@ -36,11 +38,17 @@ class Journal:
     def record(self, entry: dict[str, Any]) -> None:
         with self._lock:
             self.entries[entry["key"]] = entry
-            if self._fh is None:
-                self.path.parent.mkdir(parents=True, exist_ok=True)
-                self._fh = open(self.path, "a", encoding="utf-8")
-            self._fh.write(json.dumps(entry, sort_keys=True) + "\n")
-            self._fh.flush()
+            line = json.dumps(entry, sort_keys=True) + "\n"
+            try:
+                if self._fh is None:
+                    self.path.parent.mkdir(parents=True, exist_ok=True)
+                    self._fh = open(self.path, "a", encoding="utf-8")
+                self._fh.write(line)
+                self._fh.flush()
+            except OSError as exc:   # a torn last line is ignored when read back
+                if is_disk_full(exc):
+                    raise DiskFullError(self.path, len(line), free_bytes(self.path.parent)) from None
+                raise
 
     def compact(self) -> None:
         """Rewrites one line per key, sorted (atomically), so the journal does not grow run after run."""
@@ -51,7 +59,13 @@ class Journal:
             if not self.entries:
                 return
             tmp = self.path.with_name(self.path.name + PART_SUFFIX)
-            with open(tmp, "w", encoding="utf-8") as fh:
-                for key in sorted(self.entries):
-                    fh.write(json.dumps(self.entries[key], sort_keys=True) + "\n")
+            try:
+                with open(tmp, "w", encoding="utf-8") as fh:
+                    for key in sorted(self.entries):
+                        fh.write(json.dumps(self.entries[key], sort_keys=True) + "\n")
+            except OSError as exc:   # a full disk: the appended journal stays as it is, still valid
+                tmp.unlink(missing_ok=True)
+                if is_disk_full(exc):
+                    return
+                raise
             os.replace(tmp, self.path)

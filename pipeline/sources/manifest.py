@@ -9,6 +9,8 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.core.atomic import atomic_path
+
 
 SCHEMA = pa.schema([
     ("key", pa.string()),
@@ -27,8 +29,8 @@ def write_manifest(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> pa.Ta
     """Writes rows sorted by key (deterministic bytes); returns the table."""
     rows = sorted(rows, key=lambda r: r["key"])
     table = pa.Table.from_pylist([{k: r.get(k) for k in SCHEMA.names} for r in rows], schema=SCHEMA)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table, path, row_group_size=65536, compression="zstd")
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, row_group_size=65536, compression="zstd")
     return table
 
 

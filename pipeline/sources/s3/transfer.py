@@ -27,6 +27,7 @@ from botocore.exceptions import BotoCoreError, ClientError
 from tqdm import tqdm
 from urllib3.exceptions import HTTPError as Urllib3HTTPError
 
+from pipeline.core.atomic import DiskFullError, check_space, free_bytes, is_disk_full
 from pipeline.core.hashing import md5_file
 from pipeline.sources.journal import PART_SUFFIX, Journal
 from pipeline.sources.s3.client import DEFAULT_ATTEMPTS, DEFAULT_WORKERS, DownloadError, client_error
@@ -123,13 +124,18 @@ def _fetch_once(client, bucket: str, obj: RemoteObject, tmp: Path, credit: Calla
             offset = 0  # the server sent the whole object: start over
         hasher = hashlib.md5() if offset == 0 else None
         written = offset
-        with open(tmp, "ab" if offset else "wb") as fh:
-            for chunk in resp["Body"].iter_chunks(CHUNK):
-                fh.write(chunk)
-                if hasher is not None:
-                    hasher.update(chunk)
-                written += len(chunk)
-                credit(written)
+        try:
+            with open(tmp, "ab" if offset else "wb") as fh:
+                for chunk in resp["Body"].iter_chunks(CHUNK):
+                    fh.write(chunk)
+                    if hasher is not None:
+                        hasher.update(chunk)
+                    written += len(chunk)
+                    credit(written)
+        except OSError as exc:   # the .part stays: a re-run with space resumes it
+            if is_disk_full(exc):
+                raise DiskFullError(local_path_of(tmp), obj.size - offset, free_bytes(tmp.parent)) from None
+            raise
         md5 = hasher.hexdigest() if hasher is not None else None
     else:
         md5 = None  # a complete .part from a killed run: verify it below
@@ -144,6 +150,22 @@ def _fetch_once(client, bucket: str, obj: RemoteObject, tmp: Path, credit: Calla
         _discard(tmp, credit)
         raise _Retry(f"MD5 {md5} differs from ETag {obj.etag}")
     return md5, verified
+
+
+def missing_bytes(objects: Sequence[RemoteObject], out: str | Path) -> int:
+    """What fetching ``objects`` still writes: each absent file's size, less what its ``.part`` already holds."""
+    total = 0
+    for obj in objects:
+        path = local_path(out, obj.key)
+        if not path.exists():
+            part = path.with_name(path.name + PART_SUFFIX)
+            total += max(0, obj.size - (part.stat().st_size if part.exists() else 0))
+    return total
+
+
+def local_path_of(tmp: Path) -> Path:
+    """The final name of a ``.part`` file."""
+    return tmp.with_name(tmp.name[: -len(PART_SUFFIX)])
 
 
 def _discard(tmp: Path, credit: Callable[[int], None]) -> None:
@@ -169,6 +191,7 @@ def fetch_all(
     """Fetches ``objects`` with a thread pool; every object is tried even if others fail, then failures raise."""
     for obj in objects:  # refuse before anything is written
         local_path(out, obj.key)
+    check_space(out, missing_bytes(objects, out))
     bar = _Progress(sum(o.size for o in objects), desc, progress)
     rows, counts, failures = [], {"fetched": 0, "skipped": 0, "fetched_bytes": 0}, []
     todo = iter(objects)
