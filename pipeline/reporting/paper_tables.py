@@ -95,6 +95,8 @@ def results_table(metrics: dict[str, dict], metrics_dir: str = "results/metrics"
                  r"(MALE) individually evaluate object detection and depth estimation, respectively."),
         label="tab:results",
         header=("Method", "Loss function", "Fitness", "2D mAP", "MALE"),
+        # the paper's "2D mAP" is COCO's: the mean over classes (a class never detected counts as 0)
+        markdown_header=("Method", "Loss function", "Fitness", "2D mAP (COCO, class mean)", "MALE"),
         csv_header=("method", "loss_function", "variant", "fitness_percent", "map_percent", "male_m"),
         align="l l c c c",
         sections=tuple(sections),

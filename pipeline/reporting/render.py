@@ -83,7 +83,7 @@ def to_markdown(table: Table) -> str:
                 if n_labels > 1 and ri > 0:
                     labels[0] = ""          # the Markdown stand-in for \multirow
                 rows.append(labels + [c.markdown() for c in row.cells])
-    return "\n".join(markdown.table(table.header, rows, table.align)) + "\n"
+    return "\n".join(markdown.table(table.markdown_header or table.header, rows, table.align)) + "\n"
 
 
 def to_csv(table: Table) -> str:

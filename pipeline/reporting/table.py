@@ -87,6 +87,7 @@ class Table:
     keys: str = ""                                    # which JSON keys the cells read (for REPORT.md)
     intervals: bool = False                           # CSV: a _lo and _hi column after each value column
     companion: Table | None = None                    # written beside it as <companion.name>.md/.csv, no LaTeX
+    markdown_header: tuple[str, ...] | None = None    # Markdown's column names where they say more than LaTeX's
 
     @property
     def csv_columns(self) -> list[str]:
