@@ -12,7 +12,7 @@ download:
       range_stretch: 0.25
       class_track: 0.15            # per track of a confusable class (Bird / Flock / Airborne, Airplane / Helicopter)
       id_switch: 0.5               # per flight with two tracks labelled together on >= 10 frames
-      range_frame: 0.06            # per ranged object-frame
+      range_frame: 0.02            # per ranged object-frame
       class_frame: 0.03           # per object-frame of a confusable class
       box_shift: 0.025             # per object-frame with a real (not placeholder) box
       box_scale: 0.025

@@ -1,8 +1,9 @@
 """DVC stage ``suspects``: the ranked queue of suspect labels -> results/review/suspects.{parquet,md}.
 
-Model-free checks on every curated object (pipeline.review.physics), model-assisted checks on the val/test
-predictions of every variant (pipeline.review.model_checks); ``--physics-only`` skips the latter (benchmarks,
-or a pipeline that has not trained yet).
+Model-free checks on every curated object (pipeline.review.physics, pipeline.review.tracks), model-assisted checks
+on the val/test predictions of every variant and, with ``--crossfit`` (the crossfit stage's folder) where params
+``suspects.crossfit_folds`` is set, on the train split's out-of-sample ones (pipeline.review.model_checks);
+``--physics-only`` skips the model checks (benchmarks, or a pipeline that has not trained yet).
 """
 
 from __future__ import annotations
@@ -48,9 +49,20 @@ def suspects(args) -> None:
     hfov = camera_hfov_deg(opts.hfov_deg, params["download"])
     labels = prepare_objects(_table(args.objects, CURATED_OBJECTS), _table(args.frames, FRAMES),
                              _splits(args.splits), _fixes(args.fixes), hfov)
-    rows = [physics_suspects(labels, opts.physics)]
+    rows = [physics_suspects(labels, opts.physics, opts.tracks)]
     if not args.physics_only:
-        rows.append(model_suspects(labels, args.predictions, params["variants"], opts.model, file=args.params))
+        crossfit = None
+        if opts.crossfit_folds:
+            if args.crossfit is None:
+                raise ParamsError(f"{args.params}: suspects.crossfit_folds is {opts.crossfit_folds}: pass --crossfit "
+                                  "(the crossfit stage's folder)")
+            crossfit = args.crossfit
+            oof = crossfit / opts.model.detector_variant / f"seed{opts.model.seed}" / "train.parquet"
+            if not oof.is_file():
+                raise AOTFormatError("the train split's out-of-sample predictions are missing (run `dvc repro "
+                                     "crossfit`)", file=str(oof))
+        rows.append(model_suspects(labels, args.predictions, params["variants"], opts.model, tracks=opts.tracks,
+                                   crossfit=crossfit, file=args.params))
     queue = rank_suspects(pl.concat(rows))
     write_queue(args.queue_out, args.page_out, queue, top_n=opts.top_n, model_checks=not args.physics_only)
     counts = dict(sorted(queue.group_by("check").len().iter_rows()))
@@ -60,6 +72,8 @@ def suspects(args) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = stage_parser("suspects", __doc__)
     add_paths(parser, "frames", "objects", "splits", "fixes", "predictions", "queue-out", "page-out")
+    parser.add_argument("--crossfit", type=Path, default=None, metavar="PATH",
+                        help="the crossfit stage's out-of-sample train predictions (<variant>/seed<S>/train.parquet)")
     parser.add_argument("--physics-only", action="store_true",
                         help="only the model-free checks (no predictions read)")
     return run_stage("suspects", parser, suspects, argv)

@@ -90,6 +90,9 @@ def make_fixture(root: Path) -> dict:
         "source": ["physics", "model"], "check": ["size_vs_range", "detector_disagrees"], "score": [0.9, 0.4],
         "evidence": ["box 10 x 8 px at 456 m: 3x too large", "detector says Drone (0.8) on 7 of 10 frames"],
         "suggested_action": ["remove_range", "set_class"], "suggested_value": [None, "Drone"],
+        "checks": ["size_vs_range", "detector_disagrees"],
+        "decisions": [[{"frame": 22, "action": "remove_range", "value": None}],
+                      [{"frame": None, "action": "set_class", "value": "Drone"}]],
     }, schema_overrides={"frame": pl.Int64, "rank": pl.Int64})
     decisions = root / "decisions.csv"
     decisions.write_text(",".join(DECISION_HEADER) + "\n" + DECISION_LINE + "\n", encoding="utf-8")

@@ -98,7 +98,9 @@ def _planted():
 
 
 def _found(queue):
-    return {(r["check"], r["flight_id"], r["object_id"], r["frame"]) for r in queue.iter_rows(named=True)}
+    """(check, flight, object, frame) of every check that found a queue row (a row names them all in ``checks``)."""
+    return {(c, r["flight_id"], r["object_id"], r["frame"]) for r in queue.iter_rows(named=True)
+            for c in r["checks"].split(",")}
 
 
 def test_clean_tracks_give_no_suspects():
@@ -112,25 +114,34 @@ def test_planted_defects_are_found_and_ranked_first():
     assert ("class_change", F[2], "Airplane1", 100) in found
     assert ("box_jump", F[1], "Airplane1", 60) in found
     assert ("range_outlier", F[3], "Helicopter1", 95) in found
-    # Nothing else: the frames around the teleport and the spike are not suspects (the spike's size is, too).
-    assert found - {("size_vs_range", F[3], "Helicopter1", 95)} == {
-        ("size_vs_range", F[0], "Helicopter1", 50), ("class_change", F[2], "Airplane1", 100),
-        ("box_jump", F[1], "Airplane1", 60), ("range_outlier", F[3], "Helicopter1", 95)}
+    # Nothing else: the frames around the teleport and the spike are not suspects; each label is one row, which
+    # names every check that found it (the 10x box is off its track too, the spike off the line around it).
+    assert found == {
+        ("size_vs_range", F[0], "Helicopter1", 50), ("box_outlier", F[0], "Helicopter1", 50),
+        ("class_change", F[2], "Airplane1", 100),
+        ("box_jump", F[1], "Airplane1", 60), ("box_outlier", F[1], "Airplane1", 60),
+        ("range_outlier", F[3], "Helicopter1", 95), ("range_stretch", F[3], "Helicopter1", 95),
+        ("size_vs_range", F[3], "Helicopter1", 95)}
+    assert queue.height == 4
     assert queue["rank"].to_list() == list(range(1, queue.height + 1))
     assert queue["score"].is_sorted(descending=True) and queue["score"].is_between(0.5, 1).all()
-    assert queue["rank"][0] == 1 and queue["check"][0] in {"size_vs_range", "class_change"}   # 10x, 39:1 first
-    rows = {r["check"]: r for r in queue.iter_rows(named=True)}
-    assert rows["class_change"]["suggested_action"] == "set_class"
-    assert rows["class_change"]["suggested_value"] == "Airplane"
-    assert rows["box_jump"]["suggested_action"] == "set_box"
-    x, y, w, h = map(float, rows["box_jump"]["suggested_value"].split(" "))
+    assert queue["rank"][0] == 1 and queue["check"][0] in {"box_outlier", "class_change"}   # 10x, 39:1 first
+    rows = {(r["flight_id"], r["frame"]): r for r in queue.iter_rows(named=True)}
+    flip, teleport, spike, big = rows[(F[2], 100)], rows[(F[1], 60)], rows[(F[3], 95)], rows[(F[0], 50)]
+    assert flip["suggested_action"] == "set_class" and flip["suggested_value"] == "Airplane"
+    assert teleport["suggested_action"] == "set_box"
+    x, y, w, h = map(float, teleport["suggested_value"].split(" "))
     assert x == pytest.approx(1400 + 3 * 12, abs=1)                     # interpolated between its neighbours
-    assert rows["range_outlier"]["suggested_action"] == "set_range"
-    size_row = queue.filter((pl.col("check") == "size_vs_range") & (pl.col("flight_id") == F[0])).row(0, named=True)
-    assert size_row["suggested_action"] == "set_box"                     # the box disagrees with its track
-    assert "vs Helicopter median 12.0 m: 9.9" in size_row["evidence"] and size_row["split"] == "train"
+    assert spike["suggested_action"] == "set_range"
+    assert big["suggested_action"] == "set_box" and big["split"] == "train"   # the box disagrees with its track
+    assert "size 10.01x; also found by size_vs_range (0.77)" in big["evidence"]
+    size_row = physics.size_vs_range(_prepared(_planted()).objects, PhysicsOptions()).filter(pl.col("frame") == 50)
+    assert "vs Helicopter median 12.0 m: 9.9" in size_row["evidence"][0]
     clean_range = 900 + (500 - 900) * 19 / 39                          # frame 95 before the spike
-    assert float(rows["range_outlier"]["suggested_value"]) == pytest.approx(clean_range, abs=15)
+    assert float(spike["suggested_value"]) == pytest.approx(clean_range, abs=15)
+    for r in rows.values():   # one decision each, the first being the suggestion
+        assert [(d["frame"], d["action"], d["value"]) for d in r["decisions"]] == [
+            (r["frame"], r["suggested_action"], r["suggested_value"])]
 
 
 def test_placeholders_and_clipped_boxes_are_not_sized():
@@ -175,7 +186,7 @@ def test_whole_queue_bytes_are_deterministic(tmp_path):
     back = pl.read_parquet(tmp_path / "a.parquet")
     assert back.columns == SUSPECTS.names and back.schema["rank"] == pl.Int64 and back.schema["frame"] == pl.Int64
     md = (tmp_path / "a.md").read_text()
-    assert "| physics | box_jump | 1 |" in md and "## Top 5" in md and str(tmp_path) not in md
+    assert "| physics | box_jump | 1 |" in md and "## Top 4" in md and str(tmp_path) not in md
 
 
 # ------------------------------------------------------------------------------------------- model-assisted

@@ -23,12 +23,16 @@ TRACK = ["part", "flight_id", "object_id"]
 # The rows every check returns (keyed by track; ``with_names`` adds part, flight_id, object_id, split); ``ratio``
 # >= 1 (past the threshold), turned into ``score`` by the queue.
 CHECK_COLUMNS = ["track", "frame", "class", "source", "check", "ratio", "evidence", "suggested_action",
-                 "suggested_value"]
+                 "suggested_value", "decisions"]
 SUSPECT_COLUMNS = ["part", "flight_id", "frame", "object_id", "class", "split", "source", "check", "ratio",
-                   "evidence", "suggested_action", "suggested_value"]
+                   "evidence", "suggested_action", "suggested_value", "decisions"]
+# A row's suggested decisions, one per frame it would change (frame null: the whole track); most rows have one,
+# equal to (frame, suggested_action, suggested_value). A whole track's range or a stretch needs one per frame.
+DECISION = pl.Struct({"frame": pl.Int64, "action": pl.String, "value": pl.String})
 ROW_SCHEMA = {"part": pl.String, "flight_id": pl.String, "frame": pl.Int64, "object_id": pl.String,
               "class": pl.String, "split": pl.String, "source": pl.String, "check": pl.String, "ratio": pl.Float64,
-              "evidence": pl.String, "suggested_action": pl.String, "suggested_value": pl.String}
+              "evidence": pl.String, "suggested_action": pl.String, "suggested_value": pl.String,
+              "decisions": pl.List(DECISION)}
 CHECK_SCHEMA = {"track": pl.UInt32, **{c: ROW_SCHEMA[c] for c in CHECK_COLUMNS[1:]}}
 MAD_TO_SIGMA = 1.4826        # MAD of a normal sample x this = its standard deviation
 
@@ -49,10 +53,13 @@ class PhysicsOptions:
 
 
 class Labels(NamedTuple):
-    """The prepared labels: ``objects`` (one row per object-frame, sorted by track and frame) and ``tracks``
-    (track -> part, flight_id, object_id, split)."""
+    """The prepared labels: ``objects`` (one row per object-frame, sorted by track and frame), ``tracks``
+    (track -> part, flight_id, object_id, split) and ``frames`` (every curated frame, empty ones included: key,
+    part, flight_id, frame, time_ns, split, and ``flight``, the code the objects carry, null for a flight without
+    objects)."""
     objects: pl.DataFrame
     tracks: pl.DataFrame
+    frames: pl.DataFrame | None = None
 
 
 def with_names(rows: pl.DataFrame, tracks: pl.DataFrame) -> pl.DataFrame:
@@ -132,13 +139,23 @@ def prepare_objects(objects: pl.DataFrame | pl.LazyFrame, frames: pl.DataFrame |
         raise AOTFormatError(f"object of a frame not in frames.parquet: {row['part']}/{row['flight_id']} frame "
                              f"{row['frame']} {row['object_id']}", file=file)
     new_track = pl.any_horizontal(pl.col(c).ne(pl.col(c).shift()) for c in TRACK).fill_null(True)
+    new_flight = pl.any_horizontal(pl.col(c).ne(pl.col(c).shift()) for c in TRACK[:2]).fill_null(True)
     work = work.with_columns((new_track.cum_sum() - 1).cast(pl.UInt32).alias("track"),
+                             (new_flight.cum_sum() - 1).cast(pl.UInt32).alias("flight"),
                              focal_px(pl.col("width"), hfov_deg).alias("focal_px")).drop("width")
     names = (work.select("track", *TRACK).unique("track", keep="first").sort("track")
              .with_columns(pl.col(c).cast(pl.String) for c in TRACK)
              .join(splits.select("part", "flight_id", "split"), on=["part", "flight_id"], how="left")
              .select("track", *TRACK, "split").sort("track"))
-    return Labels(work.drop(TRACK), names)
+    flights = (work.select("flight", "part", "flight_id").unique("flight", keep="first")
+               .with_columns(pl.col(c).cast(pl.String) for c in TRACK[:2]))
+    curated = (frames.lazy().select(*key, "time_ns").unique(key, keep="first").collect()
+               .with_columns(pl.col(c).cast(pl.String) for c in TRACK[:2])
+               .join(flights, on=["part", "flight_id"], how="left")
+               .join(splits.select("part", "flight_id", "split"), on=["part", "flight_id"], how="left")
+               .with_columns(frame_key().alias("key")).sort(*key)
+               .select("key", *key, "time_ns", "split", "flight"))
+    return Labels(work.drop(TRACK), names, curated)
 
 
 def _code(work: pl.DataFrame, names: list[str], sizes: dict[str, int]) -> pl.Expr | None:
@@ -187,9 +204,22 @@ def _rules_note() -> pl.Expr:
     return pl.when(pl.col("rules").is_not_null()).then(pl.format("; rules fired: {}", "rules")).otherwise(pl.lit(""))
 
 
-def _finish(df: pl.DataFrame, check: str) -> pl.DataFrame:
-    df = df.with_columns(pl.lit("physics").alias("source"), pl.lit(check).alias("check")).select(CHECK_COLUMNS)
-    return df.cast(CHECK_SCHEMA)
+def one_decision() -> pl.Expr:
+    """The decisions of a row that suggests one: [(frame, suggested_action, suggested_value)] (none without an
+    action)."""
+    one = pl.concat_list(pl.struct(pl.col("frame").cast(pl.Int64), pl.col("suggested_action").alias("action"),
+                                   pl.col("suggested_value").alias("value")))
+    return pl.when(pl.col("suggested_action").is_not_null()).then(one).otherwise(pl.lit([], pl.List(DECISION)))
+
+
+def finish_rows(df: pl.DataFrame, check: str, source: str = "physics") -> pl.DataFrame:
+    """A check's rows in CHECK_COLUMNS (``decisions`` from the suggestion where the check gave none)."""
+    df = df.with_columns(pl.lit(source).alias("source"), pl.lit(check).alias("check"))
+    if "decisions" not in df.columns:
+        df = df.with_columns(pl.col("suggested_value").cast(pl.String), pl.col("frame").cast(pl.Int64))
+        df = df.with_columns(one_decision().alias("decisions"))
+    return df.select(CHECK_COLUMNS).cast(CHECK_SCHEMA)
+
 
 
 def size_vs_range(obj: pl.DataFrame, opts: PhysicsOptions) -> pl.DataFrame:
@@ -221,7 +251,7 @@ def size_vs_range(obj: pl.DataFrame, opts: PhysicsOptions) -> pl.DataFrame:
     k = (pl.col("med") - pl.col("log_size")).exp()          # the box scale that gives the class median size
     box_ok = (pl.col("side") / pl.col("track_side")).log().abs() < math.log(1.5)
     cx, cy = pl.col("x") + pl.col("w") / 2, pl.col("y") + pl.col("h") / 2
-    return _finish(out.with_columns(
+    return finish_rows(out.with_columns(
         pl.format("implied size {} m (range {} m x {} px / focal {} px) vs {} median {} m: {}x, robust z {} "
                   "(n={}); box {} px vs its track's {} px{}",
                   _num(pl.col("log_size").exp(), 2), _num("range_m"), _num("side"), _num("focal_px"), "class",
@@ -247,7 +277,7 @@ def class_change(obj: pl.DataFrame, opts: PhysicsOptions) -> pl.DataFrame:
     out = (obj.join(counts, on=["track", "class"]).join(major, on="track").join(total, on="track")
            .filter(pl.col("class") != pl.col("major"))
            .with_columns((pl.col("n_major") / pl.col("n_class")).alias("ratio")))
-    return _finish(out.with_columns(
+    return finish_rows(out.with_columns(
         pl.format("the track is {} in {} of {} frames; this frame says {} ({} frames){}", "major",
                   "n_major", "n_track", "class", "n_class", _rules_note()).alias("evidence"),
         pl.lit("set_class").alias("suggested_action"), pl.col("major").cast(pl.String).alias("suggested_value")),
@@ -295,7 +325,7 @@ def box_jump(obj: pl.DataFrame, opts: PhysicsOptions) -> pl.DataFrame:
                   _num("disp"), _num("pcx"), _num("pcy"), _num("cx"), _num("cy"), _num("dt", 3), _num("ratio_in"),
                   _num("allowed"), _rules_note()).alias("evidence"),
         pl.lit("drop_object").alias("suggested_action"), pl.lit(None, pl.String).alias("suggested_value"))
-    return _finish(pl.concat([spikes, steps]), "box_jump")
+    return finish_rows(pl.concat([spikes, steps]), "box_jump")
 
 
 def range_outlier(obj: pl.DataFrame, opts: PhysicsOptions) -> pl.DataFrame:
@@ -318,7 +348,7 @@ def range_outlier(obj: pl.DataFrame, opts: PhysicsOptions) -> pl.DataFrame:
                                           (pl.col("range_m") - pl.col("ref")).abs() / pl.col("allowed_m"))
                         .alias("ratio"))
           .filter(pl.col("ratio") >= 1))
-    return _finish(df.with_columns(
+    return finish_rows(df.with_columns(
         pl.format("range {} m vs {} m, the median of its track's {} ranged frames around it ({}x; {} m off, {} m "
                   "possible in {} s){}", _num("range_m"), _num("ref"), pl.lit(2 * k + 1), _num(pl.col("range_m")
                   / pl.col("ref"), 2), _num((pl.col("range_m") - pl.col("ref")).abs()), _num("allowed_m"),

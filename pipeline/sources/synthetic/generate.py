@@ -89,6 +89,10 @@ def build_flight(task: FlightTask) -> FlightResult:
                           "path": key, "verified": True})
     else:
         entities = flight_entities(plan)   # batched boxes, the same labels (boxes.py)
+    # Encoded here, in the worker (write_groundtruth writes the text as it is), and only rows within the rule's range
+    # can enter an encounter (derive_encounters drops the rest first). The encounters come from the true labels: the
+    # partial set's selection does not depend on planted defects, so every defect in its frames reaches curation.
+    rows = [row for row in rows_from_entities(entities) if row.range_m is not None and row.range_m <= MAX_RANGE_M]
     truth: list[dict] = []
     if task.defects is not None:
         # ranges of planned objects only, and none inside a glitch run's track (the glitch rule drops those)
@@ -97,9 +101,6 @@ def build_flight(task: FlightTask) -> FlightResult:
                                 width=task.camera.width, height=task.camera.height, ranged_ok=ranged_ok)
     meta = FlightMeta(task.flight_id, number_of_frames=len(plan.frames), width=task.camera.width,
                       height=task.camera.height)
-    # Encoded here, in the worker (write_groundtruth writes the text as it is),
-    # and only rows within the rule's range can enter an encounter (derive_encounters drops the rest first).
-    rows = [row for row in rows_from_entities(entities) if row.range_m is not None and row.range_m <= MAX_RANGE_M]
     return FlightResult(task.part, meta, json.dumps(entities), rows, files, truth)
 
 

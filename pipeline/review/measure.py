@@ -1,0 +1,122 @@
+"""A finder of label errors measured on planted ones: which planted defects a ranked list of review items finds,
+at which rank, and the recall, average precision and precision that follow (bench/bench_suspects.py).
+
+The truth is the synthetic source's ``planted_defects.csv`` (pipeline/sources/synthetic/defects.py), one row per
+affected object-frame; an *event* is one planted defect (its rows share ``defect``), the unit of recall: a whole
+track's wrong range is one defect however many frames it spans. Only the events with a row in the curated set
+count (a frame-level defect off the 2 Hz grid never reaches it).
+
+An *item* is one thing a reviewer looks at, in rank order: a queue row (part, flight_id, object_id, and its frames:
+``frame`` and the frames of its decisions; a whole-track row, frame null, covers every frame), or an image for a
+finder that ranks images (cleanlab's ``get_label_quality_scores``: object_id null). An item finds an event when it
+points at one of the event's curated object-frames (an overlooked object's is where its label is missing).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+
+import polars as pl
+
+TRUTH_KEY = ["part", "flight_id", "frame", "object_id"]
+
+
+def _box(text: pl.Expr, i: int) -> pl.Expr:
+    return text.str.split(" ").list.get(i).cast(pl.Float64)
+
+
+def still_planted(truth: pl.DataFrame, objects: pl.DataFrame) -> pl.Expr:
+    """Per truth row joined with its curated object (columns of ``objects``): the curated label still holds the
+    planted value (a label rule may already have changed it: the 10 m rule, a glitch run's dropped ranges)."""
+    planted = pl.col("planted_value")
+    box_same = pl.all_horizontal([(_box(planted, i) - pl.col(c)).abs() < 0.01 for i, c in enumerate("xywh")])
+    return (pl.when(pl.col("field") == "range_m").then((planted.cast(pl.Float64) - pl.col("range_m")).abs() < 0.05)
+            .when(pl.col("field") == "class").then(planted == pl.col("class"))
+            .when(pl.col("field") == "bb").then(box_same)
+            .otherwise(True).fill_null(False))
+
+
+def curated_truth(truth: pl.DataFrame, objects: pl.DataFrame, frames: pl.DataFrame) -> pl.DataFrame:
+    """The truth rows that reach the curated tables still planted: a planted label that is a curated object-frame
+    holding the planted value, or an overlooked one whose frame is a curated frame (its label was removed, so
+    there is no object row)."""
+    keys = objects.select(*TRUTH_KEY, "x", "y", "w", "h", "range_m", "class").unique(TRUTH_KEY)
+    frame_keys = frames.select("part", "flight_id", "frame").unique()
+    labelled = (truth.filter(pl.col("kind") != "overlooked").join(keys, on=TRUTH_KEY)
+                .filter(still_planted(truth, objects)).select(truth.columns))
+    missing = truth.filter(pl.col("kind") == "overlooked").join(frame_keys, on=["part", "flight_id", "frame"],
+                                                               how="semi")
+    return pl.concat([labelled, missing]).sort("defect", "frame", "object_id")
+
+
+def item_table(rows: Iterable[Mapping], *, image_items: bool = False) -> pl.DataFrame:
+    """Items -> (item, part, flight_id, object_id, frame) pointers, one per frame an item covers (frame null: the
+    whole track). ``rows``: queue rows in rank order (their ``decisions`` add frames), or, with ``image_items``,
+    (part, flight_id, frame) of images in rank order."""
+    out = []
+    for i, r in enumerate(rows, start=1):
+        if image_items:
+            out.append({"item": i, "part": r["part"], "flight_id": r["flight_id"], "object_id": None,
+                        "frame": int(r["frame"])})
+            continue
+        frames = {r["frame"]} | {d["frame"] for d in (r.get("decisions") or [])}
+        if r["frame"] is None:
+            frames = {None}
+        for f in sorted(frames, key=lambda v: -1 if v is None else v):
+            out.append({"item": i, "part": r["part"], "flight_id": r["flight_id"], "object_id": r["object_id"],
+                        "frame": f})
+    schema = {"item": pl.Int64, "part": pl.String, "flight_id": pl.String, "object_id": pl.String, "frame": pl.Int64}
+    return pl.DataFrame(out, schema=schema)
+
+
+def first_hits(items: pl.DataFrame, truth: pl.DataFrame) -> pl.DataFrame:
+    """Per (item, defect) that the item finds: the item's rank and the defect's kind (unique pairs)."""
+    pairs = items.join(truth.select("part", "flight_id", pl.col("frame").alias("tframe"),
+                                    pl.col("object_id").alias("tobject"), "defect", "kind"),
+                       on=["part", "flight_id"])
+    hit = ((pl.col("object_id").is_null() | (pl.col("object_id") == pl.col("tobject")))
+           & (pl.col("frame").is_null() | (pl.col("frame") == pl.col("tframe"))))
+    return pairs.filter(hit).select("item", "defect", "kind").unique().sort("item", "defect")
+
+
+def measure(items: pl.DataFrame, n_items: int, truth: pl.DataFrame, *, budgets: Mapping[str, int],
+            kinds: Sequence[str], groups: Mapping[str, Sequence[str]] = {}, top: int = 50) -> list[dict]:
+    """Per kind (then per group of kinds, then all): events, recall within each budget (the first K items), the
+    average precision of the ranking, and the items among the first ``top`` that find an event of the kind.
+
+    AP = the mean over the kind's events of the precision at the rank where each is first found (0 for an event
+    never found); precision at rank r = the share of items 1..r that find any planted event (a finder is not
+    penalised for finding another kind's defect)."""
+    hits = first_hits(items, truth)
+    useful_set = set(hits["item"].to_list())
+    # precision at each rank of the list
+    prec, good = {}, 0
+    for r in range(1, n_items + 1):
+        good += r in useful_set
+        prec[r] = good / r
+    first = hits.group_by("defect").agg(pl.col("item").min().alias("rank"))
+    events = truth.select("defect", "kind").unique().join(first, on="defect", how="left")
+    rows = []
+    wanted = [(k, [k]) for k in kinds] + list(groups.items()) + [("all", list(kinds))]
+    for name, members in wanted:
+        ev = events.filter(pl.col("kind").is_in(list(members)))
+        n = ev.height
+        ranks = [r for r in ev["rank"].to_list() if r is not None]
+        row = {"kind": name, "events": n, "found": len(ranks)}
+        for label, k in budgets.items():
+            row[f"recall@{label}"] = (sum(r <= k for r in ranks) / n) if n else math.nan
+        row["ap"] = (sum(prec[r] for r in ranks) / n) if n else math.nan
+        top_items = hits.filter(pl.col("kind").is_in(list(members)) & (pl.col("item") <= top))["item"].n_unique()
+        row[f"hits@{top}"] = top_items
+        rows.append(row)
+    return rows
+
+
+def precision_at(items: pl.DataFrame, n_items: int, truth: pl.DataFrame, top: int = 50) -> float:
+    """The share of the first ``top`` items (fewer if the list is shorter) that find a planted event."""
+    k = min(top, n_items)
+    if not k:
+        return math.nan
+    hits = first_hits(items.filter(pl.col("item") <= k), truth)
+    return hits["item"].n_unique() / k
