@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # DVC runs each stage's `python -m stages.X` through the shell: the venv's python must come first on PATH.
 export PATH := $(abspath $(BIN)):$(PATH)
 
-.PHONY: repro test smoke bench bench-env browser gpu-check venv lock clean-venv
+.PHONY: repro test smoke bench bench-report bench-env browser gpu-check venv lock clean-venv
 
 # The pinned environment (requirements.lock: every package, pip and setuptools included, torch's CPU build), then
 # the project itself without re-resolving dependencies. Regenerate the lock with `make lock` after a change.
@@ -38,17 +38,32 @@ browser:
 smoke: $(STAMP)
 	$(BIN)/python -m tests.smoke
 
-# The speed and memory targets, each measured side by side with its reference in one run (minutes each).
-bench: $(STAMP)
-	$(BIN)/python -m bench.bench_ingest
-	$(BIN)/python -m bench.bench_shards
-	$(BIN)/python -m bench.bench_download
-	$(BIN)/python -m bench.bench_fitness
-	$(BIN)/python -m bench.bench_train
-	$(BIN)/python -m bench.bench_inference
-	$(BIN)/python -m bench.bench_reference --channels-last
-	$(BIN)/python -m bench.bench_decode
-	$(BIN)/python -m bench.bench_coverage
+# The speed and memory targets, each measured side by side with its reference in one run (minutes each), in one
+# sitting: every bench writes its record to results/bench/ named with the sitting (BENCH_SITTING, its start), the
+# reference calibration opens and closes it, and bench.report regenerates docs/BENCHMARKS.md's table from them.
+BENCH_OUT := results/bench
+bench: export BENCH_SITTING := $(shell date -u +%Y-%m-%dT%H:%M:%SZ)
+bench: $(STAMP) bench-env
+	$(BIN)/python -m bench.bench_reference --channels-last --record $(BENCH_OUT)/bench_reference.json
+	$(BIN)/python -m bench.bench_ingest --record $(BENCH_OUT)/bench_ingest.json
+	$(BIN)/python -m bench.bench_shards --record $(BENCH_OUT)/bench_shards.json
+	$(BIN)/python -m bench.bench_shards --images aot-size --count 40 --samples-per-shard 10 \
+		--record $(BENCH_OUT)/bench_shards-aot-size.json
+	$(BIN)/python -m bench.bench_download --record $(BENCH_OUT)/bench_download.json
+	$(BIN)/python -m bench.bench_download --files 80 --size-kb 2560 --record $(BENCH_OUT)/bench_download-large.json
+	$(BIN)/python -m bench.bench_fitness --record $(BENCH_OUT)/bench_fitness.json
+	$(BIN)/python -m bench.bench_fitness --bootstrap 1000 --frames 375 --detections 5000 --flights 5 \
+		--record $(BENCH_OUT)/bench_fitness-bootstrap.json
+	$(BIN)/python -m bench.bench_train --record $(BENCH_OUT)/bench_train.json
+	$(BIN)/python -m bench.bench_inference --detections 10 100 --record $(BENCH_OUT)/bench_inference.json
+	$(BIN)/python -m bench.bench_decode --record $(BENCH_OUT)/bench_decode.json
+	$(BIN)/python -m bench.bench_coverage --record $(BENCH_OUT)/bench_coverage.json
+	$(BIN)/python -m bench.calibration --readings 3 --record $(BENCH_OUT)/calibration.json
+	$(BIN)/python -m bench.report
+
+# docs/BENCHMARKS.md's table again from the records in results/bench/ (no bench runs).
+bench-report: $(STAMP)
+	$(BIN)/python -m bench.report
 
 # The reference of bench_reference (Megvii's YOLOX 0.3.0), bench-only and never in $(VENV): its source package is
 # unpacked, not installed, because its setup.py always compiles a C++ COCO-eval op that training never uses (and

@@ -1,4 +1,4 @@
-"""Coverage of the flight bootstrap's 95 % intervals against a KNOWN truth (issue 25, item 2: measure first).
+"""Coverage of the flight bootstrap's 95 % intervals against a KNOWN truth.
 
 Run: python -m bench.bench_coverage [--flights 4 12 24] [--datasets 100] [--samples 500] [--seed 0] [--json OUT]
 
@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bench.record import Row, add_option, write
 from pipeline.aot.classes import CLASSES, CLASS_INDEX
 from pipeline.metrics.ap import ap_inputs, average_precision, mean_ap
 from pipeline.metrics.bootstrap import LEVEL, METHOD, METHODS, interval, run_bootstrap
@@ -335,6 +336,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--truth-seeds", type=int, default=40, help="seed level: seeds averaged for the truth")
     ap.add_argument("--better-noise", type=float, default=0.11,
                     help="seed level: the better variant's relative depth noise (the others': 0.15)")
+    add_option(ap)
     args = ap.parse_args(argv)
     args.seed_datasets = args.datasets if args.seed_datasets is None else args.seed_datasets
     t0 = time.perf_counter()
@@ -364,9 +366,58 @@ def main(argv: list[str] | None = None) -> None:
         print(seed_table(seeds["results"], args))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"args": vars(args), "level": LEVEL, "method": METHOD, "truth": truth,
-                       "results": {str(n): r for n, r in results.items()}, "seed_level": seeds}, fh, indent=1,
-                      sort_keys=True)
+            json.dump({"args": {k: v for k, v in vars(args).items() if k != "record"}, "level": LEVEL, "method": METHOD,
+                       "truth": truth, "results": {str(n): r for n, r in results.items()}, "seed_level": seeds}, fh,
+                      indent=1, sort_keys=True)
+    write(args.record, "bench_coverage", rows(results, seeds, args), argv,
+          figures={"truth": truth, "results": {str(n): r for n, r in results.items()}, "seed_level": seeds})
+
+
+NAMES = {"fitness": "Fitness", "male": "MALE", "map": "mAP"}
+
+
+def _within(r: dict, p: float, side: str) -> bool:
+    """A measured rate consistent with ``p`` at two binomial standard errors (``side``: both, or "at most")."""
+    se = float(np.sqrt(p * (1 - p) / r["n"]))
+    return abs(r["rate"] - p) <= 2 * se if side == "both" else r["rate"] <= p + 2 * se
+
+
+def _rates(res: dict, key: str, p: float, side: str) -> tuple[str, bool]:
+    parts, ok = [], True
+    for m in METRICS:
+        r = res[m][key]
+        good = _within(r, p, side)
+        ok &= good
+        parts.append(f"{NAMES[m]} {100 * r['rate']:.1f} ± {100 * r['se']:.1f} %" + ("" if good else " (off)"))
+    return ", ".join(parts), ok
+
+
+def _verdicts(what: str, res: dict) -> list[Row]:
+    """Coverage (target 95 % within two binomial standard errors) and the paired test's false positives for equal
+    variants (at most 5 % + two standard errors)."""
+    level = f"{LEVEL:.0%}"
+    coverage, cov_ok = _rates(res, "coverage", LEVEL, "both")
+    false_pos, fp_ok = _rates(res, "paired_false_positive", 0.05, "at most")
+    return [Row(f"{what}: coverage", coverage, target=f"{level} within 2 standard errors", met=cov_ok),
+            Row(f"{what}: two equal variants called distinguishable", false_pos,
+                target="<= 5 % (+ 2 standard errors)", met=fp_ok)]
+
+
+def rows(results: dict[int, dict], seeds: dict | None, args) -> list[Row]:
+    """Per flight count, then at the seed level (with the power for a better variant): coverage and false
+    positives."""
+    out = []
+    for n, res in results.items():
+        out += _verdicts(f"the flight bootstrap's {LEVEL:.0%} intervals against a known truth, {n} flights, "
+                         f"{args.datasets} splits, {args.samples} resamples", res)
+    if seeds:
+        res = seeds["results"]
+        what = (f"seed level: {args.seeds} seeds x {args.seed_flights} flights (`hierarchical.combine`, "
+                f"`paired_difference`), {args.seed_datasets} splits")
+        out += _verdicts(what, res)
+        power = ", ".join(f"{NAMES[m]} {100 * res[m]['power']['rate']:.1f} %" for m in METRICS)
+        out.append(Row(f"{what}: power for a better variant (depth noise {args.better_noise} against 0.15)", power))
+    return out
 
 
 if __name__ == "__main__":

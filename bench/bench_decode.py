@@ -9,12 +9,16 @@ with the workers while cores are free.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 from bench.bench_gpu import synthetic_samples
+from bench.record import Row, add_option, write, x
+
+LINEAR = 0.8   # "near-linear": w workers give at least 0.8 w x one worker's speed, while there are cores for them
 
 
 def decode_speed(samples, *, workers: int, size: int, batch: int, repeats: int) -> float:
@@ -42,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2])
+    add_option(parser)
     args = parser.parse_args(argv)
-    import os
 
     with tempfile.TemporaryDirectory() as tmp:
         samples = synthetic_samples(Path(tmp) / "synth", width=args.width, height=args.height, flights=1,
@@ -56,7 +60,25 @@ def main(argv: list[str] | None = None) -> int:
             speeds[w] = decode_speed(samples, workers=w, size=args.size, batch=args.batch, repeats=args.repeats)
             print(f"  workers {w}: {speeds[w]:.2f} images/s" +
                   (f"  ({speeds[w] / speeds[args.workers[0]]:.2f}x workers {args.workers[0]})" if w else ""))
+    what = (f"decoding + resizing {len(samples)} {args.width} x {args.height} PNGs ({mb:.1f} MB each) to "
+            f"{args.size} px with the training loader, batch {args.batch}, best of {args.repeats}, {os.cpu_count()} cores")
+    write(args.record, "bench_decode", rows(speeds, what), argv, figures={"images_per_s": speeds, "mb_per_frame": mb})
     return 0
+
+
+def rows(speeds: dict[int, float], what: str) -> list[Row]:
+    """Each worker count against the first; where a worker count has its cores, the target is near-linear growth
+    over one worker."""
+    first, *rest = speeds
+    out = []
+    for w in rest:
+        one = speeds.get(1)
+        applies = one is not None and 1 < w <= (os.cpu_count() or 1)
+        out.append(Row(f"{what}, {w} workers", f"{speeds[w]:.2f} images/s",
+                       f"{first} workers {speeds[first]:.2f} images/s",
+                       x(speeds[w] / speeds[first]), f">= {LINEAR * w:g}x one worker" if applies else "",
+                       speeds[w] >= LINEAR * w * one if applies else None))
+    return out
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.record import Row, add_option, write, x
 from pipeline.aot.layout import GROUNDTRUTH_JSON, VALID_ENCOUNTERS_JSON, image_key
 from pipeline.sources.s3.source import download
 from pipeline.sources.s3.client import make_client
@@ -81,14 +82,30 @@ def timed(fn, *args) -> tuple[int, float]:
     return n, time.perf_counter() - t0
 
 
+def rows(results: list[dict], args: argparse.Namespace) -> list[Row]:
+    """Ours against the starter kit, fresh and re-run (target: at least as fast)."""
+    by = {(r["approach"], r["run"]): r for r in results}
+    out = []
+    for run in ("fresh", "re-run"):
+        ours, kit = by[("aotdepth download", run)], by[("starter kit (download_file)", run)]
+        what = (f"S3 download, {args.files} x {args.size_kb:,} KiB against a local server, {args.workers} workers, "
+                f"{run}" + (" (everything present)" if run == "re-run" else ""))
+        out.append(Row(what, f"{ours['files_per_s']:,.0f} files/s, {ours['MB_per_s']:,.1f} MB/s",
+                       f"the starter kit's `download_file` pool: {kit['files_per_s']:,.0f} files/s, "
+                       f"{kit['MB_per_s']:,.1f} MB/s", x(kit["seconds"] / ours["seconds"]), ">= 1x",
+                       kit["seconds"] >= ours["seconds"]))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m bench.bench_download", description=__doc__.splitlines()[0])
     ap.add_argument("--files", type=int, default=300)
     ap.add_argument("--size-kb", type=int, default=256, help="average object size (KiB)")
     ap.add_argument("--workers", type=int, default=8)
     ap.add_argument("--rounds", type=int, default=2, help="fresh runs per approach (alternating); best is shown")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    add_option(ap)
     args = ap.parse_args(argv)
 
     results = []
@@ -115,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r['approach']} | {r['run']} | {r['files']} | {r['MB']} | {r['seconds']} | {r['files_per_s']} | {r['MB_per_s']} |")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    write(args.record, "bench_download", rows(results, args), argv, figures=results)
     return 0
 
 

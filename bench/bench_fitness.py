@@ -8,10 +8,12 @@ default's: e.g. ``--bootstrap 1000 --frames 375 --detections 5000 --flights 5``.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
 
+from bench.record import Row, add_option, write, x
 from pipeline.aot.classes import CLASSES
 from pipeline.metrics.evaluate import run_evaluation
 from pipeline.metrics.fitness import fitness_grid
@@ -41,16 +43,26 @@ def synthetic(frames: int, detections: int, seed: int = 0):
     return gt_frame, gt_labels, gt_boxes, gt_range, frame, labels, boxes, rng.random(detections), depth
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+GRID_TARGET_S = 2.0          # "a couple of seconds" for the grid on a split far larger than the default's
+BOOTSTRAP_TARGET_S = 5.0     # "a few seconds" for one variant's whole evaluation with its bootstrap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.bench_fitness", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=20_000)
     ap.add_argument("--detections", type=int, default=50_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--bootstrap", type=int, default=0, help="resamples (0: the plain grid benchmark)")
     ap.add_argument("--flights", type=int, default=5, help="flights of the split (bootstrap case)")
-    args = ap.parse_args()
-    if args.bootstrap:
-        return bench_bootstrap(args)
+    add_option(ap)
+    args = ap.parse_args(argv)
+    rows, figures = bench_bootstrap(args) if args.bootstrap else bench_grid(args)
+    write(args.record, "bench_fitness", rows, argv, figures=figures)
+    return 0
+
+
+def bench_grid(args) -> tuple[list[Row], dict]:
     gf, gl, gb, gr, df, dl, db, ds, dd = synthetic(args.frames, args.detections)
     c = len(CLASSES)
     times = []
@@ -74,8 +86,18 @@ def main() -> None:
     gt, table = _evaluation_inputs(keys, gf, gl, gb, gr, df, dl, db, ds, dd)
     t0 = time.perf_counter()
     res = run_evaluation(table, gt, with_map=False).summary
-    print(f"evaluate() without mAP, table to summary: {time.perf_counter() - t0:.3f} s "
+    evaluate_s = time.perf_counter() - t0
+    print(f"evaluate() without mAP, table to summary: {evaluate_s:.3f} s "
           f"(Fitness {res['fitness']:.4f}, MALE {res['male']:.1f} m)")
+    total = float(match_s + grid_s)
+    what = (f"Fitness grid (matching at 10 IoU thresholds, 101 x 10 operating points) + MALE, {args.frames:,} frames, "
+            f"{args.detections:,} detections, median of {args.repeat}")
+    rows = [Row(what, f"{total:.3f} s (matching {match_s:.3f} s)", target=f"<= {GRID_TARGET_S:g} s",
+                met=total <= GRID_TARGET_S),
+            Row(f"the evaluate path without mAP (predictions table to summary), {args.frames:,} frames",
+                f"{evaluate_s:.3f} s", target=f"<= {GRID_TARGET_S:g} s", met=evaluate_s <= GRID_TARGET_S)]
+    return rows, {"match_s": float(match_s), "grid_s": float(grid_s), "evaluate_s": evaluate_s,
+                  "fitness": float(grid.fitness), "male": float(err)}
 
 
 def _evaluation_inputs(keys, gf, gl, gb, gr, df, dl, db, ds, dd):
@@ -91,7 +113,7 @@ def _evaluation_inputs(keys, gf, gl, gb, gr, df, dl, db, ds, dd):
     return gt, table
 
 
-def bench_bootstrap(args) -> None:
+def bench_bootstrap(args) -> tuple[list[Row], dict]:
     gf, gl, gb, gr, df, dl, db, ds, dd = synthetic(args.frames, args.detections)
     # frames i belong to flight i * flights // frames (AOT's flights are runs of consecutive frames)
     keys = tuple(f"part1_{i * args.flights // args.frames:032d}_{i:06d}" for i in range(args.frames))
@@ -109,7 +131,15 @@ def bench_bootstrap(args) -> None:
           f"(bootstrap {t2 - t1 - (t1 - t0):.2f} s); centre matching evaluation {t3 - t2:.2f} s")
     print(f"Fitness {point.summary['fitness']:.4f} [{iv['fitness']['lo']:.4f}, {iv['fitness']['hi']:.4f}], "
           f"mAP {point.summary['map']:.4f} [{iv['map']['lo']:.4f}, {iv['map']['hi']:.4f}]")
+    plain, boot = t1 - t0, t2 - t1
+    rows = [Row(f"one variant's evaluation with the flight bootstrap ({args.bootstrap} resamples: Fitness, mAP, MALE, "
+                f"per bin, the constant predictor), {args.frames:,} frames in {args.flights} flights, "
+                f"{args.detections:,} detections",
+                f"{boot:.2f} s", f"the evaluation without the bootstrap {plain:.2f} s",
+                f"{x(boot / plain)} the plain evaluation",
+                f"<= {BOOTSTRAP_TARGET_S:g} s", boot <= BOOTSTRAP_TARGET_S)]
+    return rows, {"evaluation_s": plain, "with_bootstrap_s": boot, "centre_matching_s": t3 - t2}
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

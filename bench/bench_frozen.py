@@ -19,6 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench.record import Row, add_option, write, x
+
 
 def make_shards(root: Path, frames: int, width: int, height: int) -> Path:
     """A shard tree of 5 flights x ``frames`` random frames (tests/shard_tree.py's layout, resized)."""
@@ -60,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-val", action="store_true",
                         help="no per-epoch validation (its scoring, pipeline.metrics, costs the same both ways)")
     parser.add_argument("--train-dtype", choices=("fp32", "fp16"), default="fp32")
+    add_option(parser)
     args = parser.parse_args(argv)
 
     import torch
@@ -97,7 +100,8 @@ def main(argv: list[str] | None = None) -> int:
 
         def features():
             build_features(ckpt, shards, root / "features", cfg, val=EvalSpec("val", PredictConfig(input_size=args.size)),
-                           predict=[EvalSpec("test", pcfg)], train_dtype=args.train_dtype, progress=False)
+                           predict=[EvalSpec("test", pcfg)], train_dtype=args.train_dtype, variants=[variant.name],
+                           progress=False)
 
         def after():
             train_from_features(variant, root / "features", root / "after", seed=0, shards=shards, curated=curated,
@@ -118,6 +122,18 @@ def main(argv: list[str] | None = None) -> int:
               f"({k * t_before / (t_features + k * t_after):.1f}x)")
         print(f"cache: {size / 2**20:.1f} MiB ({train_size / 2**20:.1f} MiB train stems/targets, {args.train_dtype}); "
               f"{size / (5 * args.frames) / 2**10:.0f} KiB per frame")
+    what = (f"frozen-detector depth fine-tune (one epoch{'' if args.no_val else ', its validation'} and test "
+            f"predictions), {3 * args.frames} train / {args.frames} val / {args.frames} test random {args.width} x "
+            f"{args.height} frames at {args.size} px")
+    before_k, after_k = k * t_before, t_features + k * t_after
+    rows = [Row(f"{what}: one variant", f"head-only train + predict from the cache {t_after:.1f} s (the cache: "
+                f"`features@` once {t_features:.1f} s, {size / 2**20:.1f} MiB)",
+                f"the frozen detector's forward in every step: {t_before:.1f} s", x(t_before / t_after)),
+            Row(f"{what}: {k} variants", f"{after_k:.0f} s", f"{before_k:.0f} s", x(before_k / after_k),
+                f"faster for the {k} depth variants of a seed", before_k > after_k)]
+    write(args.record, "bench_frozen", rows, argv,
+          figures={"before_s": t_before, "features_s": t_features, "after_s": t_after, "cache_bytes": size,
+                   "train_cache_bytes": train_size, "variants": k})
     return 0
 
 

@@ -1,4 +1,4 @@
-"""The GPU check of issue 14 (``make gpu-check``): one script, no edits needed on a CUDA machine, about 10 minutes.
+"""The GPU check (``make gpu-check``): one script, no edits needed on a CUDA machine, about 10 minutes.
 
     python -m bench.bench_gpu                      # on a machine with a CUDA GPU
     python -m bench.bench_gpu --device cpu --width 256 --height 214 --size 128 --steps 4 --runs 3   # dry run
@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 import torch
+
+from bench.record import Row, add_option, write, x
 
 
 @dataclass
@@ -179,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0, help="seconds per synthetic flight at 10 Hz")
     parser.add_argument("--runs", type=int, default=100, help="timed runs per table-02 row")
     parser.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    add_option(parser)
     args = parser.parse_args(argv)
 
     if args.device.startswith("cuda") and not torch.cuda.is_available():
@@ -216,11 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         from pipeline.shards.reader import decode_png
 
         image = decode_png(samples[0].image, {"key": samples[0].key, **samples[0].meta})
-        rows = table02_rows(device=args.device, size=args.size, runs=args.runs, image=image)
-        results["table02"] = rows
-        print(f"table 02 rows at {args.size} px, batch 1 ({rows[0]['precision']}, {rows[0]['device']}); the paper "
-              f"(RTX 3090, TensorRT FP16): 2D only 21.5 ms, about +4 ms with a depth head")
-        for r in rows:
+        table02 = table02_rows(device=args.device, size=args.size, runs=args.runs, image=image)
+        results["table02"] = table02
+        print(f"table 02 rows at {args.size} px, batch 1 ({table02[0]['precision']}, {table02[0]['device']}); "
+              f"the paper (RTX 3090, TensorRT FP16): 2D only 21.5 ms, about +4 ms with a depth head")
+        for r in table02:
             print(f"  {r['name']:<20} inference {r['inference_ms']:8.2f} ms   post-processing "
                   f"{r['postprocess_ms']:7.2f} ms")
     if torch.cuda.device_count() >= 2:
@@ -228,7 +231,27 @@ def main(argv: list[str] | None = None) -> int:
               "(dvc repro train@2d_only; not timed here)")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2, sort_keys=True) + "\n")
+    write(args.record, "bench_gpu", rows(results, args), argv, figures=results,
+          extra_machine={"gpu": dev_name, "gpus": torch.cuda.device_count()} if cuda else None)
     return 0
+
+
+def rows(results: dict[str, Any], args: argparse.Namespace) -> list[Row]:
+    """What the GPU check measured; no targets (it checks that the paper's settings run, and how fast)."""
+    loop, speeds = results["train_loop"], results["bare_step_images_per_s"]
+    mem = f", peak GPU memory {loop['peak_gpu_mem_gib']:.1f} GiB" if loop["peak_gpu_mem_gib"] else ""
+    out = [Row(f"on {results['device']}: our training loop ({loop['precision']}, {args.size} px, {args.per_gpu} images "
+               f"per GPU, {args.workers} workers, {loop['steps']} steps on {args.width} x {args.height} frames)",
+               f"{loop['images_per_s']:.1f} images/s{mem}")]
+    (first, a), (second, b) = speeds.items()
+    out.append(Row(f"on {results['device']}: bare train step, {first} against {second}, {args.size} px, "
+                   f"{args.per_gpu} images", f"{first} {a:.1f} images/s", f"{second} {b:.1f} images/s", x(a / b)))
+    paper = "the paper (RTX 3090, TensorRT FP16, 2464 px): 21.5 ms for 2D only, about +4 ms with a depth head"
+    for i, r in enumerate(results["table02"]):
+        out.append(Row(f"on {results['device']}: table 02 row {r['name']} ({r['precision']}, {args.size} px, batch 1)",
+                       f"inference {r['inference_ms']:.2f} ms, post-processing {r['postprocess_ms']:.2f} ms",
+                       paper if i == 0 else ""))
+    return out
 
 
 if __name__ == "__main__":

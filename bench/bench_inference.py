@@ -21,9 +21,13 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
+from bench.record import Row, add_option, write, x
+
 WAYS = ("as trained (NCHW, BN, parallel SPP pools)", "SPP as repeated 5x5 pools", "+ channels_last",
         "+ BN folded (what predict@ runs)")
 PREDICT_WAYS = ("depth head on the whole maps", "only at the kept detections (predict@)")
+# "the same outputs": float rounding of BN folding (raw maps: logits and box pixels)
+TOLERANCE = {"forward": 1e-3, "depth": 1e-5}
 
 
 def trained_like(depth_outputs: int = 8, seed: int = 0) -> nn.Module:
@@ -126,28 +130,54 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--size", type=int, default=320, help="square input side, a multiple of 32")
     parser.add_argument("--rounds", type=int, default=6, help="timed rounds of each way (median)")
-    parser.add_argument("--detections", type=int, default=10,
+    parser.add_argument("--detections", type=int, nargs="+", default=[10],
                         help="anchors per frame the depth head runs at, as if NMS kept them (the default's test frames "
-                             "keep about 7)")
+                             "keep about 7); several: one comparison each")
+    add_option(parser)
     args = parser.parse_args(argv)
     from models.device import set_cpu_threads
 
     threads = set_cpu_threads()
-    result = measure(trained_like(), batch=args.batch, size=args.size, rounds=args.rounds)
-    base = result[WAYS[0]]["images_per_s"]
+    forward = measure(trained_like(), batch=args.batch, size=args.size, rounds=args.rounds)
+    base = forward[WAYS[0]]["images_per_s"]
     print(f"CPU, {threads} torch threads: forward of a batch of {args.batch} at {args.size} px, median of "
           f"{args.rounds} alternating rounds")
-    for name, r in result.items():
+    for name, r in forward.items():
         print(f"  {name:44s} {r['images_per_s']:6.2f} images/s  {r['images_per_s'] / base:4.2f}x  "
               f"max |diff| {r['max_abs_diff']:.2e}")
-    result = measure_predict(trained_like(), batch=args.batch, size=args.size, rounds=args.rounds,
-                             detections=args.detections)
-    base = result[PREDICT_WAYS[0]]["images_per_s"]
-    print(f"the forward's depth head, {result[PREDICT_WAYS[1]]['kept_per_frame']:.0f} detections kept per frame")
-    for name, r in result.items():
-        print(f"  {name:44s} {r['images_per_s']:6.2f} images/s  {r['images_per_s'] / base:4.2f}x  "
-              f"max |diff| {r['max_abs_diff']:.2e}")
+    predict = {}
+    for n in args.detections:
+        predict[n] = result = measure_predict(trained_like(), batch=args.batch, size=args.size, rounds=args.rounds,
+                                              detections=n)
+        base = result[PREDICT_WAYS[0]]["images_per_s"]
+        print(f"the forward's depth head, {result[PREDICT_WAYS[1]]['kept_per_frame']:.0f} detections kept per frame")
+        for name, r in result.items():
+            print(f"  {name:44s} {r['images_per_s']:6.2f} images/s  {r['images_per_s'] / base:4.2f}x  "
+                  f"max |diff| {r['max_abs_diff']:.2e}")
+    write(args.record, "bench_inference", rows(forward, predict, args), argv,
+          figures={"forward": forward, "predict": predict})
     return 0
+
+
+def rows(forward: dict, predict: dict, args: argparse.Namespace) -> list[Row]:
+    """Each way against the network as trained, then the depth head at the kept detections against the whole maps:
+    the target is faster with the same outputs (to float rounding)."""
+    setting = (f"batch {args.batch} at {args.size} px, the same weights and batch, median of {args.rounds} "
+               "alternating rounds")
+    groups = [(f"forward pass, {setting}", WAYS, forward, TOLERANCE["forward"])]
+    groups += [(f"the depth head at prediction, fused NHWC, {n} detections kept per frame, {setting}", PREDICT_WAYS, r,
+                TOLERANCE["depth"]) for n, r in predict.items()]
+    out = []
+    for what, ways, result, tol in groups:
+        base = result[ways[0]]["images_per_s"]
+        for way in ways[1:]:
+            r = result[way]
+            ratio = r["images_per_s"] / base
+            out.append(Row(f"{what}: {way}",
+                           f"{r['images_per_s']:.2f} images/s (largest difference {r['max_abs_diff']:.1e})",
+                           f"{ways[0]}: {base:.2f} images/s", x(ratio),
+                           f"faster, the same outputs (to {tol:g})", ratio > 1 and r["max_abs_diff"] <= tol))
+    return out
 
 
 if __name__ == "__main__":

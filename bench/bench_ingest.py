@@ -1,7 +1,7 @@
 """Benchmark: ingest of a part1-sized, labels-only ground truth vs the official flattening, side by side.
 
-    python bench/bench_ingest.py                  # the full size (~434 MiB, as part1's groundtruth.json)
-    python bench/bench_ingest.py --size-mib 32    # a quick run
+    python -m bench.bench_ingest                  # the full size (~434 MiB, as part1's groundtruth.json)
+    python -m bench.bench_ingest --size-mib 32    # a quick run
 
 The input is written with ``pipeline.aot.groundtruth.write_groundtruth/entity`` in the real file's shape (bare
 ``NaN`` for unplanned objects, empty-frame entities, one-decimal boxes, ~1200 frames a flight); the synthetic
@@ -15,16 +15,6 @@ Each contender runs in its own fresh subprocess, so its peak RSS (``ru_maxrss``)
 
 Throughput is file MiB over wall seconds of the work (imports excluded); CPU seconds are reported too, since a
 shared machine inflates wall time, and so is the 1-minute load average before each contender ran.
-
-Figures (429 MiB, 1,607,512 entities; 2-core VM shared with other jobs, 1-min load 1.3-1.7 during the run):
-
-              MiB/s   wall s   CPU s   peak RSS MiB
-    official   11.2    38.45   38.37           3325
-    ingest     59.3     7.24    9.43            213   (2 workers; CPU summed over both threads)
-
--> 5.31x wall throughput (4.07x CPU) at 0.06x memory. Same input and hour, ingest alone: the previous version
-10.38 s wall / 8.79 s CPU, this one with 1 worker 7.61 s / 7.24 s (5.3x the official's CPU), with 2 workers
-7.24 s / 9.43 s -- on a machine whose other jobs already hold ~1.5 cores, the second thread gains little wall time.
 """
 
 from __future__ import annotations
@@ -42,6 +32,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from bench.record import Row, add_option, write, x  # noqa: E402 (run as a file, the repository goes first)
 
 FRAMES_PER_FLIGHT = 1200
 T0 = 1566556046185850341
@@ -115,15 +107,31 @@ def run(kind: str, path: Path, out: Path, workers: int) -> dict:
     return {**json.loads(proc.stdout.strip().splitlines()[-1]), "load_before": load}
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+def rows(report: dict) -> list[Row]:
+    """The table's row: throughput and memory against the official flattening (targets: >= 5x, <= 0.5x)."""
+    met = report["speedup_wall"] >= 5 and report["memory_ratio"] <= 0.5
+    return [Row(f"ingest of a {report['input_mib']:,.0f} MiB labels-only ground truth ({report['entities']:,} "
+                f"entities; {report['workers']} parsing threads)",
+                f"{report['ingest_mib_per_s']:.1f} MiB/s, {report['ingest_seconds']:.1f} s, peak "
+                f"{report['ingest_peak_rss_mib']:,.0f} MiB",
+                f"official `json.load` + `json_normalize`: {report['official_mib_per_s']:.1f} MiB/s, "
+                f"{report['official_seconds']:.1f} s, peak {report['official_peak_rss_mib']:,.0f} MiB",
+                f"{x(report['speedup_wall'])} faster ({x(report['speedup_cpu'])} in CPU time), "
+                f"{x(report['memory_ratio'])} memory",
+                ">= 5x faster at <= 0.5x memory", met)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.bench_ingest", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size-mib", type=float, default=434.0, help="ground-truth size to ingest (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workdir", type=Path, help="keep the input and outputs here (default: a temporary folder)")
     ap.add_argument("--workers", type=int, default=2, help="ingest's parsing threads (default: %(default)s)")
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    add_option(ap)
     ap.add_argument("--child", nargs=4, metavar=("KIND", "PATH", "OUT", "WORKERS"), help=argparse.SUPPRESS)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if args.child:
         kind, path, out, workers = args.child
         child(kind, path, out, int(workers))
@@ -159,6 +167,7 @@ def main() -> int:
           f"(target: >= 5x throughput at <= 0.5x memory)")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
+    write(args.record, "bench_ingest", rows(report), argv, figures=report)
     return 0
 
 

@@ -39,6 +39,8 @@ from typing import Any, Callable
 
 import torch
 
+from bench.record import Row, add_option, write, x
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_ENV = ROOT / ".bench-env"
 YOLOX_DIR = "yolox-0.3.0"
@@ -46,7 +48,7 @@ YOLOX_VERSION = "0.3.0"
 SHIMS = Path(__file__).resolve().parent / "reference_shims"
 PARAMETERS = 5_034_321       # YOLOX-Tiny (depth 0.33, width 0.375) with 6 classes, both implementations
 NUM_CLASSES = 6
-TARGET = 1.2                 # issue 14: the whole loop at least 1.2x the reference's bare step
+TARGET = 1.2                 # the whole loop at least 1.2x the reference's bare step
 
 
 # ---------------------------------------------------------------- the bench-only environment
@@ -345,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--channels-last", action="store_true",
                         help="also time our bare step and loop with train.channels_last (NHWC)")
     parser.add_argument("--bench-env", type=Path, default=DEFAULT_ENV, help="the bench-only environment")
+    add_option(parser)
     args = parser.parse_args(argv)
     problem = missing_env(args.bench_env)
     if problem:
@@ -359,7 +362,36 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.size} px, {NUM_CLASSES} classes, one random batch for both bare steps")
     r = measure(args, args.bench_env)
     print("\n".join(report(r, args)))
+    write(args.record, "bench_reference", rows(r, args), argv, figures=r, calibration=calibration(r, args))
     return 0
+
+
+def calibration(r: dict[str, Any], args: argparse.Namespace) -> list[float]:
+    """The reference's bare step as the sitting's calibration reading: only at the CPU default's settings (batch 8
+    at 320 px, every core's thread), the only ones that readings of other sittings share."""
+    return [r["bare"]["reference"]] if (args.batch, args.size, args.threads) == (8, 320, None) else []
+
+
+def rows(r: dict[str, Any], args: argparse.Namespace) -> list[Row]:
+    """The bare steps side by side, then the whole loop against the reference's bare step (target: >= 1.2x)."""
+    ref = r["bare"]["reference"]
+    setting = (f"batch {args.batch} at {args.size} px, {NUM_CLASSES} classes, both {PARAMETERS:,} parameters, "
+               f"one random batch, alternating, {args.steps} steps each")
+    reference = f"Megvii's YOLOX {YOLOX_VERSION}, bare train step: {ref:.2f} images/s"
+    out = [Row(f"CPU training, bare train step (forward, loss, backward, SGD), {setting}",
+               f"{r['bare']['ours']:.2f} images/s", reference, x(r["bare"]["ours"] / ref))]
+    nhwc = r["bare"].get("ours, channels_last")
+    if nhwc is not None:
+        out.append(Row(f"CPU training, bare train step in channels_last (`train.channels_last`), {setting}",
+                       f"{nhwc:.2f} images/s ({x(nhwc / r['bare']['ours'])} ours in NCHW)", reference, x(nhwc / ref)))
+    loops = [(w, v, "") for w, v in r["loop"].items()]
+    loops += [(w, v, " in channels_last") for w, v in r.get("loop_channels_last", {}).items()]
+    for w, loop, layout in loops:
+        out.append(Row(f"CPU training, our whole `train@2d_only` loop{layout}, `train.workers` {w}, {args.loop_steps} "
+                       f"steps on {r['frames']} synthetic frames (the loop runs between the two halves of the bare "
+                       f"steps)", f"{loop:.2f} images/s", reference, x(loop / ref),
+                       f">= {TARGET}x the reference's bare step", loop / ref >= TARGET))
+    return out
 
 
 if __name__ == "__main__":

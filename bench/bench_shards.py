@@ -4,7 +4,7 @@
     python -m bench.bench_shards                       # synthetic AOT tree (pipeline.sources.synthetic)
     python -m bench.bench_shards --images aot-size     # 2448 x 2048 PNGs of real AOT size (~2-3 MB each)
 
-Targets (issue 4): within 1.5x of cp, and not slower than ShardWriter. "ours" is the whole job of the shard
+Targets: within 1.5x of cp, and not slower than ShardWriter. "ours" is the whole job of the shard
 stage for one split: PNG header checks, planning, tar shards with their sha256, Parquet shards, manifest.
 Each method runs --repeats times; the best time counts (the least disturbed by other load on the machine).
 "sha256 alone" hashes the same image bytes and writes nothing: the floor of any writer whose manifest carries the
@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 import webdataset as wds
 
+from bench.record import Row, add_option, write, x
 from pipeline.aot.classes import class_from_id
 from pipeline.aot.layout import GROUNDTRUTH_JSON, image_key, parse_image_key, sample_key
 from pipeline.shards.records import SampleRecord
@@ -138,6 +139,24 @@ def timed(fn, out_root: Path, name: str, repeats: int) -> list[float]:
     return times
 
 
+def rows(report: dict, args: argparse.Namespace) -> list[Row]:
+    """Ours against cp (target <= 1.5x) and ShardWriter (<= 1x); the sha256 floor and the workers, no target."""
+    best = report["best_s"]
+    what = (f"shard writing, {report['samples']} {args.images} samples ({report['image_bytes'] / 1e6:.1f} MB of PNG), "
+            f"best of {args.repeats}")
+    out = [Row(what, f"{best['ours']:.3f} s", f"`cp` {best['cp']:.3f} s", f"{x(report['ours_vs_cp'])} cp",
+               "<= 1.5x cp", report["ours_vs_cp"] <= 1.5),
+           Row(what, f"{best['ours']:.3f} s", f"`webdataset.ShardWriter` {best['wds.ShardWriter']:.3f} s",
+               f"{x(report['ours_vs_shardwriter'])} ShardWriter", "<= 1x ShardWriter",
+               report["ours_vs_shardwriter"] <= 1.0),
+           Row(f"{what}: the sha256 of the same bytes alone (the floor of any writer that hashes its shards)",
+               f"{best['sha256 alone']:.3f} s", f"`cp` {best['cp']:.3f} s", f"{x(report['sha256_alone_vs_cp'])} cp")]
+    for w, speedup in report["speedup_by_workers"].items():
+        out.append(Row(f"{what}, `shard.workers` {w}", f"{best[f'ours, {w} workers']:.3f} s",
+                       f"1 worker {best['ours']:.3f} s", f"{x(speedup)} the 1-worker speed"))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.bench_shards", description=__doc__.splitlines()[0])
     p.add_argument("--images", choices=("synthetic", "aot-size"), default="synthetic")
@@ -152,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
                         "smaller than the split (--samples-per-shard) so that there is work to spread")
     p.add_argument("--workdir", help="scratch folder (default: a temporary one, removed afterwards)")
     p.add_argument("--json", help="also write the figures to this JSON file")
+    add_option(p)
     args = p.parse_args(argv)
 
     scratch = Path(args.workdir or tempfile.mkdtemp(prefix="bench_shards_"))
@@ -206,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
             Path(args.json).write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+        write(args.record, "bench_shards", rows(report, args), argv, figures=report)
     finally:
         if not args.workdir:
             shutil.rmtree(scratch, ignore_errors=True)

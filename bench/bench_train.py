@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 
 from bench.bench_gpu import bare_step_speed, synthetic_samples
+from bench.record import Row, add_option, write, x
 
 
 def loop_speed(samples, *, steps: int, batch: int, size: int, workers: int, out_dir: Path,
@@ -45,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--size", type=int, default=320)
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
+    add_option(parser)
     args = parser.parse_args(argv)
     from models.device import set_cpu_threads
 
@@ -57,10 +59,19 @@ def main(argv: list[str] | None = None) -> int:
         bare = bare_step_speed(samples, device="cpu", size=args.size, batch=args.batch, precision="fp32",
                                steps=max(2, args.steps // 2), resize="letterbox")
         print(f"  bare train step:            {bare:6.2f} images/s")
+        loops = {}
         for w in args.workers:
-            loop = loop_speed(samples, steps=args.steps, batch=args.batch, size=args.size, workers=w,
-                              out_dir=Path(tmp) / f"ckpt{w}")
+            loops[w] = loop = loop_speed(samples, steps=args.steps, batch=args.batch, size=args.size, workers=w,
+                                         out_dir=Path(tmp) / f"ckpt{w}")
             print(f"  whole loop, workers {w}:      {loop:6.2f} images/s  ({loop / bare:.2f}x the bare step)")
+    setting = f"batch {args.batch} at {args.size} px, {len(samples)} synthetic frames"
+    rows = [Row(f"our bare train step (forward, loss, backward, SGD on one fixed batch), {setting}",
+                f"{bare:.2f} images/s")]
+    rows += [Row(f"the whole `train@2d_only` loop (data, augmentation, EMA, schedule, checkpoints), "
+                 f"`train.workers` {w}, {args.steps} steps, {setting}", f"{loop:.2f} images/s",
+                 f"our bare step {bare:.2f} images/s", f"{x(loop / bare)} the bare step") for w, loop in loops.items()]
+    write(args.record, "bench_train", rows, argv, figures={"bare_images_per_s": bare, "loop_images_per_s": loops,
+                                                           "threads": threads, "frames": len(samples)})
     return 0
 
 
