@@ -70,6 +70,7 @@ stages:
       - pipeline/aot/stream.py
       - pipeline/cli.py
       - pipeline/core/__init__.py
+      - pipeline/core/atomic.py
       - pipeline/core/code_deps.py
       - pipeline/core/errors.py
       - pipeline/core/hashing.py
@@ -148,6 +149,7 @@ stages:
       - pipeline/review/__init__.py
       - pipeline/review/audit_cli.py
       - pipeline/review/items.json
+      - pipeline/review/measure.py
       - pipeline/review/model_checks.py
       - pipeline/review/page.css
       - pipeline/review/page.html
@@ -156,6 +158,7 @@ stages:
       - pipeline/review/physics.py
       - pipeline/review/queue.py
       - pipeline/review/suspects.py
+      - pipeline/review/tracks.py
       - pipeline/shards/__init__.py
       - pipeline/shards/manifest.py
       - pipeline/shards/parquet.py
@@ -181,6 +184,7 @@ stages:
       - pipeline/sources/synthetic/boxes.py
       - pipeline/sources/synthetic/camera.py
       - pipeline/sources/synthetic/cli.py
+      - pipeline/sources/synthetic/defects.py
       - pipeline/sources/synthetic/frames.py
       - pipeline/sources/synthetic/generate.py
       - pipeline/sources/synthetic/labels.py
