@@ -21,6 +21,7 @@ COMMANDS = {
     "synth": "pipeline.sources.synthetic.cli",
     "download": "pipeline.sources.download_cli",
     "audit": "pipeline.review.audit_cli",
+    "diff": "pipeline.curation.diff_cli",
     "evaluate": "pipeline.metrics.cli",
     "export": "pipeline.export.cli",
 }
