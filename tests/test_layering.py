@@ -171,7 +171,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("models.yolox_loss", "models.build", "models.info"),
     ("models.predict",),
     ("models.engine",),
-    ("models.train", "models.runtime"),
+    ("models.train", "models.runtime", "models.crossfit"),
     ("models.cli", "models.predict_cli"),
     ("stages",),
 )

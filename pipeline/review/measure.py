@@ -83,19 +83,15 @@ def first_hits(items: pl.DataFrame, truth: pl.DataFrame) -> pl.DataFrame:
 def measure(items: pl.DataFrame, n_items: int, truth: pl.DataFrame, *, budgets: Mapping[str, int],
             kinds: Sequence[str], groups: Mapping[str, Sequence[str]] = {}, top: int = 50) -> list[dict]:
     """Per kind (then per group of kinds, then all): events, recall within each budget (the first K items), the
-    average precision of the ranking, and the items among the first ``top`` that find an event of the kind.
+    average precision of the ranking, and the kind's events found by the first ``top`` items.
 
     AP = the mean over the kind's events of the precision at the rank where each is first found (0 for an event
-    never found); precision at rank r = the share of items 1..r that find any planted event (a finder is not
-    penalised for finding another kind's defect)."""
+    never found); precision at rank r = the share of items 1..r that find an event no earlier item found (as
+    detection AP matches one detection per truth: an item that finds only what was found already -- the next
+    frame of a whole-track defect, say -- is no hit; a finder is not penalised for finding another kind's)."""
     hits = first_hits(items, truth)
-    useful_set = set(hits["item"].to_list())
-    # precision at each rank of the list
-    prec, good = {}, 0
-    for r in range(1, n_items + 1):
-        good += r in useful_set
-        prec[r] = good / r
     first = hits.group_by("defect").agg(pl.col("item").min().alias("rank"))
+    prec = _precision_curve(first["rank"].to_list(), n_items)
     events = truth.select("defect", "kind").unique().join(first, on="defect", how="left")
     rows = []
     wanted = [(k, [k]) for k in kinds] + list(groups.items()) + [("all", list(kinds))]
@@ -107,16 +103,81 @@ def measure(items: pl.DataFrame, n_items: int, truth: pl.DataFrame, *, budgets: 
         for label, k in budgets.items():
             row[f"recall@{label}"] = (sum(r <= k for r in ranks) / n) if n else math.nan
         row["ap"] = (sum(prec[r] for r in ranks) / n) if n else math.nan
-        top_items = hits.filter(pl.col("kind").is_in(list(members)) & (pl.col("item") <= top))["item"].n_unique()
-        row[f"hits@{top}"] = top_items
+        row[f"found@{top}"] = sum(r <= top for r in ranks)
         rows.append(row)
     return rows
 
 
+def _precision_curve(first_ranks: list[int], n_items: int) -> dict[int, float]:
+    """rank r -> the share of items 1..r that are the first to find some event."""
+    new = set(first_ranks)
+    prec, good = {}, 0
+    for r in range(1, n_items + 1):
+        good += r in new
+        prec[r] = good / r
+    return prec
+
+
 def precision_at(items: pl.DataFrame, n_items: int, truth: pl.DataFrame, top: int = 50) -> float:
-    """The share of the first ``top`` items (fewer if the list is shorter) that find a planted event."""
+    """The share of the first ``top`` items (fewer if the list is shorter) that find an event no earlier item
+    found."""
     k = min(top, n_items)
     if not k:
         return math.nan
     hits = first_hits(items.filter(pl.col("item") <= k), truth)
-    return hits["item"].n_unique() / k
+    return hits.group_by("defect").agg(pl.col("item").min())["item"].n_unique() / k
+
+
+RANGE_TOLERANCE = 0.1    # a restored range lies within 10 % of the truth
+BOX_MIN_IOU = 0.5        # a restored box overlaps the true one at IoU >= 0.5
+
+
+def _iou(a: tuple[pl.Expr, ...], b: tuple[pl.Expr, ...]) -> pl.Expr:
+    ax, ay, aw, ah = a
+    bx, by, bw, bh = b
+    iw = (pl.min_horizontal(ax + aw, bx + bw) - pl.max_horizontal(ax, bx)).clip(lower_bound=0)
+    ih = (pl.min_horizontal(ay + ah, by + bh) - pl.max_horizontal(ay, by)).clip(lower_bound=0)
+    inter = iw * ih
+    return inter / (aw * ah + bw * bh - inter)
+
+
+def restored(truth: pl.DataFrame, before: pl.DataFrame, after: pl.DataFrame,
+             kinds: Sequence[str]) -> tuple[list[dict], dict[str, int]]:
+    """What accepting suggestions did (``before``/``after``: the curated objects without and with them).
+
+    Per kind: the events whose every curated row is back to its true value (a range within RANGE_TOLERANCE, the
+    class, a box at IoU >= BOX_MIN_IOU with the true one, a spurious label gone, an overlooked one back) and those
+    changed at all. And the clean labels (no planted defect) that changed: removed, or another range, class or box."""
+    cols = [*TRUTH_KEY, "x", "y", "w", "h", "range_m", "class"]
+    now = after.select(cols).unique(TRUTH_KEY)
+    t = truth.join(now, on=TRUTH_KEY, how="left")
+    true_box = tuple(_box(pl.col("true_value"), i) for i in range(4))
+    present = pl.col("x").is_not_null()
+    back = (pl.when(pl.col("kind") == "spurious").then(~present)
+            .when(pl.col("kind") == "overlooked").then(pl.lit(False))
+            .when(pl.col("field") == "range_m").then(
+                (pl.col("range_m") - pl.col("true_value").cast(pl.Float64)).abs()
+                <= RANGE_TOLERANCE * pl.col("true_value").cast(pl.Float64))
+            .when(pl.col("field") == "class").then(pl.col("class") == pl.col("true_value"))
+            .when(pl.col("field") == "bb").then(_iou(tuple(pl.col(c) for c in "xywh"), true_box) >= BOX_MIN_IOU)
+            .otherwise(pl.lit(False)).fill_null(False))
+    t = t.with_columns(back.alias("back"), (~present | ~still_planted(truth, after)).alias("changed"))
+    # the truth's overlooked rows have no object; one that came back would be under its true id
+    per_event = t.group_by("defect", "kind").agg(pl.col("back").all(), pl.col("changed").any())
+    rows = []
+    for kind in [*kinds, "all"]:
+        ev = per_event if kind == "all" else per_event.filter(pl.col("kind") == kind)
+        rows.append({"kind": kind, "events": ev.height, "restored": int(ev["back"].sum()),
+                     "changed": int(ev["changed"].sum())})
+    clean = before.select(cols).join(truth.select(TRUTH_KEY), on=TRUTH_KEY, how="anti")
+    joined = clean.join(now, on=TRUTH_KEY, how="left", suffix="_after")
+    removed = joined["x_after"].is_null()
+    moved = pl.any_horizontal([(pl.col(c) - pl.col(f"{c}_after")).abs() > 0.01 for c in "xywh"])
+    ranged = ((pl.col("range_m") - pl.col("range_m_after")).abs() > 0.05) | (
+        pl.col("range_m").is_null() != pl.col("range_m_after").is_null())
+    changed = joined.filter(pl.col("x_after").is_not_null()).select(
+        moved.sum().alias("box"), ranged.fill_null(False).sum().alias("range"),
+        (pl.col("class") != pl.col("class_after")).sum().alias("class"))
+    clean_changed = {"labels": clean.height, "removed": int(removed.sum()),
+                     **{k: int(v) for k, v in changed.row(0, named=True).items()}}
+    return rows, clean_changed

@@ -143,6 +143,32 @@ def _xyxy(df: pl.DataFrame, x: str, y: str, w: str, h: str) -> np.ndarray:
     return np.column_stack([a[:, 0], a[:, 1], a[:, 0] + a[:, 2], a[:, 1] + a[:, 3]]) if len(a) else a.reshape(0, 4)
 
 
+def cleanlab_lists(labels: pl.DataFrame, preds: pl.DataFrame, keys) -> tuple[list[dict], list[list[np.ndarray]]]:
+    """cleanlab's ObjectLab inputs, one entry per image of ``keys`` (in that order): its labels (``bboxes`` x1 y1
+    x2 y2, ``labels`` class indices; none for an empty frame) and per class an (n, 5) array of detections (box,
+    score). ``labels`` and ``preds`` sorted by key, so each image's boxes keep their table order."""
+    lab_by_key = labels.partition_by("key", as_dict=True, maintain_order=True) if labels.height else {}
+    pred_by_key = preds.partition_by("key", as_dict=True, maintain_order=True) if preds.height else {}
+    cl_labels, cl_preds = [], []
+    empty = np.zeros((0, 5))
+    for key in keys:
+        lab = lab_by_key.get((key,))
+        if lab is None:
+            cl_labels.append({"bboxes": np.zeros((0, 4)), "image_name": key, "labels": np.zeros(0, dtype=np.int64)})
+        else:
+            cl_labels.append({"bboxes": _xyxy(lab, "x", "y", "w", "h"), "image_name": key,
+                              "labels": np.array([CLASS_INDEX[c] for c in lab["class"]], dtype=np.int64)})
+        pr = pred_by_key.get((key,))
+        per_class = [empty] * len(CLASSES)
+        if pr is not None:
+            boxes, scores = _xyxy(pr, "x", "y", "w", "h"), pr["score"].to_numpy()
+            cls = np.array([CLASS_INDEX[c] for c in pr["class"]])
+            per_class = [np.column_stack([boxes[cls == k], scores[cls == k]]) if (cls == k).any() else empty
+                         for k in range(len(CLASSES))]
+        cl_preds.append(per_class)
+    return cl_labels, cl_preds
+
+
 def detector_disagrees(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions) -> pl.DataFrame:
     """cleanlab's swap and bad-location box scores of the held-out labels against ``preds`` (one detector)."""
     from cleanlab.object_detection.rank import compute_badloc_box_scores, compute_swap_box_scores
@@ -156,22 +182,7 @@ def detector_disagrees(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions
     labels = labels.sort("key", "object_id")
     preds = preds.sort("key", pl.col("score"), "x", "y", "w", "h", descending=[False, True, False, False, False,
                                                                                False]).with_row_index("det")
-    lab_by_key = labels.partition_by("key", as_dict=True, maintain_order=True)
-    pred_by_key = preds.partition_by("key", as_dict=True, maintain_order=True)
-    cl_labels, cl_preds = [], []
-    empty = np.zeros((0, 5))
-    for key in keys:
-        lab = lab_by_key[(key,)]
-        cl_labels.append({"bboxes": _xyxy(lab, "x", "y", "w", "h"), "image_name": key,
-                          "labels": np.array([CLASS_INDEX[c] for c in lab["class"]], dtype=np.int64)})
-        pr = pred_by_key.get((key,))
-        per_class = [empty] * len(CLASSES)
-        if pr is not None:
-            boxes, scores = _xyxy(pr, "x", "y", "w", "h"), pr["score"].to_numpy()
-            cls = np.array([CLASS_INDEX[c] for c in pr["class"]])
-            per_class = [np.column_stack([boxes[cls == k], scores[cls == k]]) if (cls == k).any() else empty
-                         for k in range(len(CLASSES))]
-        cl_preds.append(per_class)
+    cl_labels, cl_preds = cleanlab_lists(labels, preds, keys)
     swap = np.concatenate(compute_swap_box_scores(labels=cl_labels, predictions=cl_preds,
                                                   high_probability_threshold=opts.detector_swap_min_score))
     badloc = np.concatenate(compute_badloc_box_scores(labels=cl_labels, predictions=cl_preds,
