@@ -139,6 +139,29 @@ suspects:
   depth_min_score: 0.3     # ... and score >= this is its estimate for the label
   depth_min_factor: 2.0    # suspect when even the closest estimate is this many times off the label's range ...
   depth_min_variants: 1    # ... and at least this many variants matched the label
+  # The track checks (pipeline/review/tracks.py):
+  stretch_max_frames: 8    # range_stretch: up to this many ranged frames entered and left by impossible steps
+  spike_accel_mps2: 50.0   # ... or one frame bending its track more than this acceleration (and range_min_factor)
+  track_min_frames: 6      # track_range: a track's range judged whole on this many usable frames ...
+  track_min_factor: 1.5    # ... scaled: its implied size this many times off its class's median
+  track_offset_min_m: 60.0 # ... offset: range = a / side + b with |b| at least this ...
+  track_offset_min_z: 4.0  # ... and this many standard errors
+  box_shift_factor: 0.75   # box_outlier: a centre this many box sides off its track's real neighbours ...
+  box_size_factor: 1.6     # ... or a size this many times off theirs
+  box_min_side_px: 8.0     # ... (a side of at least this much)
+  box_max_gap_s: 2.0       # ... neighbours within this many seconds
+  placeholder_min_factor: 2.5  # placeholder_small: the object this many times the placeholder's side
+  switch_factor: 3.0       # id_switch: keeping the ids moves the boxes this many times more than exchanging them
+  gap_max_s: 3.0           # track_gap, id_fragment, detector_overlooked: a gap inside a track of at most this long
+  vote_min_score: 0.3      # track_class: each label's best detection (IoU >= vote_min_iou) votes with its score
+  vote_min_iou: 0.3
+  track_class_min_share: 0.6   # ... another class wins with this share of the votes (odds against the track's)
+  track_class_min_frames: 3    # ... over at least this many voting frames
+  overlooked_min_score: 0.3    # detector_overlooked: a detection this confident in a track's gap ...
+  overlooked_min_iou: 0.2      # ... on the interpolated box, explained by no label of the frame
+  crossfit_folds: 0        # stage crossfit (models/crossfit.py): detectors on folds of the train flights score the
+                           # flights they did not see, so the model checks judge train labels too; 0: none (the
+                           # default: it costs about one more detector training, docs/REVIEW.md). profiles/planted.yaml: 2
   top_n: 30                # rows shown in results/review/suspects.md
 
 # review (pipeline/review/page.py, docs/REVIEW.md): the static review page results/review/page/index.html.

@@ -19,6 +19,8 @@ download:
       box_placeholder: 0.06        # per object-frame whose box is 48 px or more
       overlooked: 0.025            # per object-frame
       spurious: 0.02              # per frame
-# The model checks on val besides test.
+# The model checks on every split: val predictions besides test's, and train's out of sample (cross-fitting).
 predict:
   splits: [val, test]
+suspects:
+  crossfit_folds: 2
