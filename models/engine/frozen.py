@@ -10,6 +10,7 @@ features into the rows predict_split writes for the same checkpoint.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Iterator, Mapping
@@ -94,20 +95,26 @@ class CachedValidator:
         return {k: summary.get(k) for k in VAL_METRICS}
 
 
+@functools.lru_cache(maxsize=4)
+def _val_truth(curated: Path, shards: Path, split: str):
+    """The split's ground truth, read once per process (train@<variant> validates every seed against it)."""
+    from pipeline.metrics.predicted import predicted_groundtruth
+
+    return predicted_groundtruth(curated, shards, split)[0]
+
+
 def cached_validator(cache: FeatureCache, shards: str | Path, curated: str | Path, cfg: TrainConfig,
                      codec: Any = None) -> CachedValidator | None:
     """Validation on the cache's val frames, with the ground truth ``make_validator`` would use."""
     if cfg.val_split is None:
         return None
-    from pipeline.metrics.predicted import predicted_groundtruth
-
     folder, entry = cache.eval_folder("val")
     if entry["split"] != cfg.val_split:
         raise FeatureCacheError(f"{cache.folder}: cached validation frames of split {entry['split']!r}, but "
                                 f"train.val_split is {cfg.val_split!r}: rerun features@<seed>")
     predict = PredictConfig(input_size=cfg.input_size, resize=cfg.resize)
     cache.check_predict(predict, entry, "validation frames")
-    gt, _ = predicted_groundtruth(Path(curated), Path(shards), cfg.val_split)
+    gt = _val_truth(Path(curated).resolve(), Path(shards).resolve(), cfg.val_split)
     return CachedValidator(folder, gt, predict, codec)
 
 
