@@ -93,7 +93,8 @@ def make_fixture(root: Path) -> dict:
         "checks": ["size_vs_range", "detector_disagrees"],
         "decisions": [[{"frame": 22, "action": "remove_range", "value": None}],
                       [{"frame": None, "action": "set_class", "value": "Drone"}]],
-    }, schema_overrides={"frame": pl.Int64, "rank": pl.Int64})
+    }, schema_overrides={"frame": pl.Int64, "rank": pl.Int64, "decisions": pl.List(pl.Struct(
+        {"frame": pl.Int64, "action": pl.String, "value": pl.String}))})
     decisions = root / "decisions.csv"
     decisions.write_text(",".join(DECISION_HEADER) + "\n" + DECISION_LINE + "\n", encoding="utf-8")
     paths = {"audit": root / "label_fixes.parquet", "suspects": root / "suspects.parquet",

@@ -313,3 +313,22 @@ def test_curated_truth_and_restored_values():
     assert got["overlooked"]["restored"] == 0 and got["all"]["events"] == 3
     assert clean == {"labels": 3, "removed": 0, "box": 0, "range": 0, "class": 1}
 
+
+
+def test_the_page_offers_one_decision_row_per_suggested_value():
+    from pipeline.review.page import suspect_items
+    from pipeline.review.queue import SUSPECTS
+
+    row = {"rank": 1, "part": "part1", "flight_id": F[0], "frame": None, "object_id": "Helicopter1",
+           "class": "Helicopter", "split": "train", "source": "physics", "check": "track_range",
+           "checks": "track_range,size_vs_range", "score": 0.8, "evidence": "e", "suggested_action": "set_range",
+           "suggested_value": None,
+           "decisions": [{"frame": 0, "action": "set_range", "value": "400"},
+                         {"frame": 5, "action": "set_range", "value": "390"},
+                         {"frame": 10, "action": "set_range", "value": "390"}]}
+    gap = {**row, "rank": 2, "frame": 15, "check": "track_gap", "checks": "track_gap", "suggested_action": None,
+           "decisions": []}
+    queue = pl.DataFrame([row, gap], schema=pl.from_arrow(SUSPECTS.empty_table()).schema)
+    items = suspect_items(queue)
+    assert [(r["frames"], r["value"]) for r in items[0]["rows"]] == [([0], "400"), ([5, 10], "390")]
+    assert items[1]["rows"] == []      # an overlooked object: no decision adds a label

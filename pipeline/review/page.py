@@ -172,9 +172,13 @@ def suspect_items(suspects: pl.DataFrame) -> list[dict]:
             if r["check"] in RULE_BY_NAME:   # accept/reject name a rule; a check that is none has no such row
                 rows.append({"frames": [frame], "action": action, "rule": r["check"], "value": value,
                              "reason": f"suspect {r['check']}: confirmed"})
-        else:
-            rows.append({"frames": [frame], "action": action, "rule": "", "value": value,
-                         "reason": f"suspect {r['check']}: confirmed"})
+        elif action is not None:
+            # one row per suggested value, with the frames it applies to (a whole track's range: one per frame)
+            grouped: dict[tuple, list] = {}
+            for d in r.get("decisions") or [{"frame": frame, "action": action, "value": r["suggested_value"]}]:
+                grouped.setdefault((d["action"], d["value"] or ""), []).append(d["frame"])
+            rows += [{"frames": frames, "action": a, "rule": "", "value": v,
+                      "reason": f"suspect {r['check']}: confirmed"} for (a, v), frames in grouped.items()]
         key = _key(r["part"], r["flight_id"], r["object_id"])
         items.append(item(
             kind="suspect", part=r["part"], flight_id=r["flight_id"], object_id=r["object_id"], split=r["split"],
