@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 import polars as pl
@@ -145,3 +146,22 @@ def test_synthetic_departures_only_for_synthetic_data_and_incomplete_sections_sa
 
 def test_datasheet_of_the_fixture_has_the_departures_heading(sheet):
     assert "## How the synthetic data departs from AOT" in sheet["text"]
+
+
+def test_planted_defects_are_stated_as_assumptions_with_every_kind_and_rate():
+    import yaml
+
+    from pipeline.reporting.datasheet import synthetic_departures
+    from pipeline.sources.synthetic.defects import KINDS
+
+    counts = {"train": 1, "val": 1, "test": 1}
+    default = "\n".join(synthetic_departures({"download": SYNTH}, counts))
+    assert "Empty frames (an assumption" in default and "Planted label defects" not in default
+    profile = yaml.safe_load((Path(__file__).resolve().parents[1] / "profiles" / "planted.yaml").read_text())
+    rates = profile["download"]["synthetic"]["defects"]
+    planted = synthetic_departures({"download": {**SYNTH, "synthetic": {**SYNTH["synthetic"], "defects": rates}}},
+                                   counts)
+    text = "\n".join(planted)
+    assert "## Planted label defects (assumptions, not AOT's)" in text and "unmeasured" in text
+    for kind, k in KINDS.items():
+        assert f"| {kind} | {rates[kind]:g} | {k.unit} |" in text

@@ -25,7 +25,8 @@ from pipeline.aot.classes import CLASSES
 from pipeline.aot.facts import AOT_FLIGHTS, AOT_HEIGHT_PX, AOT_HFOV_DEG, AOT_SEQUENCE_S, AOT_VFOV_DEG, AOT_WIDTH_PX
 from pipeline.core import markdown
 from pipeline.curation.divergence import js_divergence
-from pipeline.sources.synthetic.scene import SIZE_M
+from pipeline.sources.synthetic.defects import KINDS, defect_options
+from pipeline.sources.synthetic.scene import DROPOUT_FRAMES, DROPOUT_GAPS, SIZE_M
 from pipeline.core.errors import AOTFormatError
 from pipeline.core.hashing import sha256_file
 from pipeline.reporting.figures import SPLITS, class_counts, depth_counts
@@ -127,8 +128,30 @@ def synthetic_departures(params: Mapping[str, Any], flights_by_split: Mapping[st
               "misspelt BIrd.",
               "- **More often than in AOT**: glitch runs of bogus planned ranges (AOT: 7 runs in 4,154 flights; here "
               "every part's first flight and about 1 in 10 planned objects), so that the glitch rule is exercised.",
+              f"- **Empty frames (an assumption: AOT publishes no rate)**: each planned object's label drops out for "
+              f"{DROPOUT_FRAMES[0]}-{DROPOUT_FRAMES[1]} frames, {DROPOUT_GAPS[0]}-{DROPOUT_GAPS[1] - 1} tries per "
+              "object, where the object is not drawn either; inside an encounter such a frame with nothing else "
+              "labelled is AOT's empty frame (an entity without an object), and every stage carries it.",
               ""]
-    return lines
+    return lines + planted_defects(synth)
+
+
+def planted_defects(synth: Mapping[str, Any]) -> list[str]:
+    """The planted label defects of download.synthetic.defects (pipeline/sources/synthetic/defects.py), stated
+    as the assumptions they are: every kind, its rate and what the rate is per; [] when none are planted."""
+    opts = defect_options(synth.get("defects"))
+    if opts is None:
+        return []
+    rows = [[kind, f"{rate:g}", k.unit, k.description] for kind, k in KINDS.items()
+            for rate in [opts.rates()[kind]]]
+    return ["## Planted label defects (assumptions, not AOT's)", "",
+            "This tree carries label defects planted on purpose (download.synthetic.defects, seed "
+            f"{opts.seed}), with their truth in planted_defects.csv beside the raw tree: the suspects queue is "
+            "measured on them (bench/bench_suspects.py). AOT's own rates of these kinds are unmeasured (overlooked "
+            "objects, class confusions, loose boxes and id switches have no public count); the kinds below are what "
+            "annotators are known to get wrong, the rates are chosen so that each kind occurs a few dozen times, "
+            "and a frame-level rate applies at 10 Hz (about a fifth of those defects survive subsample).", "",
+            *markdown.table(["kind", "rate", "per", "what is planted"], rows), ""]
 
 
 def _table(header: list[str], rows: list[list[Any]]) -> list[str]:
