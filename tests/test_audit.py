@@ -135,7 +135,10 @@ def test_suspects_prints_the_queue_or_one_clear_error(tmp_path: Path, capsys):
                   "object_id": ["Helicopter1", "Airplane1"], "class": ["Helicopter", "Airplane"], "split": ["train", None],
                   "source": ["physics", "model"], "check": ["size_vs_range", "depth_disagrees"], "score": [0.4, 0.9],
                   "evidence": ["8 px at 400 m", "model 300 m vs label 1200 m"],
-                  "suggested_action": ["set_box", "remove_range"], "suggested_value": ["1 2 3 4", None]},
+                  "suggested_action": ["set_box", "remove_range"], "suggested_value": ["1 2 3 4", None],
+                  "checks": ["size_vs_range", "depth_disagrees"],
+                  "decisions": [[{"frame": 7, "action": "set_box", "value": "1 2 3 4"}],
+                                [{"frame": None, "action": "remove_range", "value": None}]]},
                  schema_overrides={"rank": pl.Int64, "frame": pl.Int64}).write_parquet(path)
     assert main(["audit", "--suspects", "--suspects-file", str(path), "--limit", "1"]) == 0
     out = capsys.readouterr().out

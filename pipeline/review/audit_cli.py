@@ -56,7 +56,7 @@ def print_suspects(path: Path, limit: int) -> None:
     queue = read_queue(path)
     by_check = queue.group_by("source", "check").agg(pl.len().alias("rows")).sort("source", "check")
     print(f"{queue.height} suspects\n\nper check:\n{audit.format_table(by_check)}\n")
-    print(audit.format_table(queue.drop("split"), limit))
+    print(audit.format_table(queue.drop("split", "decisions"), limit))   # decisions: the page and the file
 
 
 def main(args: argparse.Namespace) -> int:

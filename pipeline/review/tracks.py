@@ -99,9 +99,14 @@ def range_stretch(labels: Labels, opts: TrackOptions, rate_mps: float = 100.0, n
     found: dict[int, tuple[int, float, list[float]]] = {}   # stretch start row -> (k, ratio, fixed values)
 
     def line(a: int, b: int, rows: range) -> list[float]:
-        """The line through rows a and b, at ``rows`` (extended beyond them where the rows lie outside)."""
+        """The line through rows a and b, at ``rows`` (extended beyond them where the rows lie outside; an
+        extension that leaves half to twice the nearer row's range keeps that range instead)."""
         slope = (r[b] - r[a]) / max(t[b] - t[a], 1e-9)
-        return [float(r[a] + slope * (t[p] - t[a])) for p in rows]
+        out = [float(r[a] + slope * (t[p] - t[a])) for p in rows]
+        near = r[a] if abs(t[rows[0]] - t[a]) <= abs(t[rows[0]] - t[b]) else r[b]
+        if any(not 0.5 * near <= v <= 2 * near for v in out):
+            return [float(near)] * len(out)
+        return out
 
     for i in np.flatnonzero(np.abs(step) >= 1):
         for k in range(1, K + 1):
@@ -306,14 +311,20 @@ def class_sizes(obj: pl.DataFrame, min_objects: int) -> pl.DataFrame:
 
 def placeholder_small(labels: Labels, opts: TrackOptions, *, size_min_objects: int = 20) -> pl.DataFrame:
     """A placeholder box whose object is larger: the nearest real boxes of its track (within ``box_max_gap_s``)
-    or the size its range implies (the class's median size) are ``placeholder_min_factor`` x its side. ratio =
-    that side / (factor x its side); the fix is a box of the neighbours' size (or the implied one) on its centre."""
+    or the size its range implies (the class's median size) are ``placeholder_min_factor`` x its side, and its
+    track's labels just before and after are no placeholders. ratio = that side / (factor x its side); the fix is
+    a box of the neighbours' size (or the implied one) on its centre."""
     obj = labels.objects
     gap = opts.box_max_gap_s * 1e9
     real = obj.filter(~pl.col("placeholder_box")).select(
         "track", pl.col("time_ns").alias("rt"), pl.col("w").alias("rw"), pl.col("h").alias("rh"))
-    ph = obj.filter(pl.col("placeholder_box")).select("track", "frame", "time_ns", "class", "x", "y", "w", "h",
-                                                      "range_m", "focal_px", "rules")
+    # the labels just before and after must be real boxes where they exist: a placeholder beside it says the
+    # object is small there (and the real box beyond may be another defect's)
+    beside = obj.with_columns(
+        pl.col("placeholder_box").shift(1).over("track").fill_null(False).alias("p_ph"),
+        pl.col("placeholder_box").shift(-1).over("track").fill_null(False).alias("n_ph"))
+    ph = beside.filter(pl.col("placeholder_box") & ~pl.col("p_ph") & ~pl.col("n_ph")).select(
+        "track", "frame", "time_ns", "class", "x", "y", "w", "h", "range_m", "focal_px", "rules")
     if not ph.height:
         return _empty()
     near = (ph.join(real, on="track").filter((pl.col("rt") - pl.col("time_ns")).abs() <= gap)
