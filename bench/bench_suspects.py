@@ -38,6 +38,8 @@ from pathlib import Path
 import polars as pl
 import yaml
 
+from bench.record import Row, add_option, write, x
+
 REPO = Path(__file__).resolve().parents[1]
 CURATION = ("download", "ingest", "fix_labels", "subsample", "split", "shard")
 DETECTOR = "2d_only"
@@ -224,6 +226,33 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def rows(result: dict) -> list[Row]:
+    """The issue's targets: every kind found; the range kinds' recall at the 2x budget >= 0.9; the 2D kinds'
+    recall (2x) and AP at least cleanlab's + 0.1; and what cross-fitting costs against the detector's training."""
+    m = result["measure"]["methods"]
+    ours = {r["kind"]: r for r in m["ours"]["kinds"]}
+    cl = {r["kind"]: r for r in m["cleanlab"]["kinds"]}
+    from pipeline.sources.synthetic.defects import KINDS
+
+    missed = [k for k in KINDS if ours[k]["events"] and not ours[k]["recall@2x"]]
+    out = [Row("planted defect kinds the queue finds within 2x the planted count",
+               f"{len(KINDS) - len(missed)} of {len(KINDS)}" + (f" (none of {', '.join(missed)})" if missed else ""),
+               target="every kind", met=not missed),
+           Row("range kinds: recall within 2x the planted count", _f(ours["range kinds"]["recall@2x"]),
+               reference=f"cleanlab {_f(cl['range kinds']['recall@2x'])}", target=">= 0.90",
+               met=ours["range kinds"]["recall@2x"] >= 0.9)]
+    for metric, label in (("recall@2x", "recall within 2x the planted count"), ("ap", "average precision")):
+        a, b = ours["2D kinds"][metric], cl["2D kinds"][metric]
+        out.append(Row(f"2D kinds: {label}", _f(a), reference=f"cleanlab {_f(b)}", ratio=f"+{a - b:.2f}",
+                       target=">= cleanlab + 0.10", met=a >= b + 0.1))
+    t = result["seconds"]
+    if not math.isnan(t["crossfit"]) and not math.isnan(t["detector"]):
+        out.append(Row(f"cross-fitting, {result['folds']} folds (the train split scored out of sample)",
+                       f"{t['crossfit']:.0f} s", reference=f"the detector's training and prediction {t['detector']:.0f} s",
+                       ratio=x(t["crossfit"] / t["detector"])))
+    return out
+
+
 def write_docs(table: str) -> None:
     text = DOC.read_text(encoding="utf-8")
     if BEGIN not in text or END not in text:
@@ -243,6 +272,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --workdir: keep the curated tree, detector and cross-fitting found there")
     ap.add_argument("--json", type=Path, help="also write the figures here")
     ap.add_argument("--write-docs", action="store_true", help=f"replace the table block in {DOC.relative_to(REPO)}")
+    add_option(ap)
     args = ap.parse_args(argv)
     if args.folds < 2:
         ap.error("--folds: at least 2")
@@ -294,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         args.json.write_text(json.dumps(result, indent=2, sort_keys=True, default=str) + "\n", encoding="utf-8")
     if args.write_docs:
         write_docs(table)
+    write(args.record, "bench_suspects", rows(result), argv, figures=result)
     return 0
 
 

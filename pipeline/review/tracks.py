@@ -418,7 +418,17 @@ def gap_frames(labels: Labels, opts: TrackOptions) -> pl.DataFrame:
         pl.col("nframe").is_not_null() & (pl.col("ntime_ns") - pl.col("time_ns") <= opts.gap_max_s * 1e9))
     frames = labels.frames.filter(pl.col("flight").is_not_null()).select(
         "flight", pl.col("frame").alias("g"), pl.col("time_ns").alias("gt"), "key")
-    gaps = spans.join(frames, on="flight").filter((pl.col("g") > pl.col("frame")) & (pl.col("g") < pl.col("nframe")))
+    # only the spans with a curated frame inside go through the join with the frames (a span is two consecutive
+    # labels: joining every span with every frame of its flight would be labels x frames rows)
+    following = (spans.select("flight", "frame", "nframe").with_columns((pl.col("frame") + 1).alias("after"))
+                 .sort("after").join_asof(frames.select("flight", pl.col("g").alias("after"), pl.col("g").alias("next"))
+                                          .sort("after"), on="after", by="flight", strategy="forward",
+                                          check_sortedness=False))
+    with_gap = following.filter(pl.col("next") < pl.col("nframe")).select("flight", "frame", "nframe").unique()
+    spans = spans.join(with_gap, on=["flight", "frame", "nframe"], how="semi")
+    # each such span's frame numbers in between (a few: the span lasts at most gap_max_s), matched to the frames
+    gaps = (spans.with_columns(pl.int_ranges(pl.col("frame") + 1, pl.col("nframe")).alias("g")).explode("g")
+            .join(frames, on=["flight", "g"]))
     a = (pl.col("gt") - pl.col("time_ns")) / (pl.col("ntime_ns") - pl.col("time_ns"))
     lerp = lambda c: pl.col(c) + (pl.col(f"n{c}") - pl.col(c)) * a     # noqa: E731
     return gaps.select("track", "flight", pl.col("g").alias("frame"), pl.col("gt").alias("time_ns"), "key", "class",
