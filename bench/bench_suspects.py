@@ -218,11 +218,13 @@ def markdown(result: dict) -> str:
     c = r["clean"]
     lines += ["", f"Clean labels changed: {c['removed'] + c['box'] + c['range'] + c['class']} of {c['labels']:,} "
               f"({c['removed']} removed, {c['box']} boxes, {c['range']} ranges, {c['class']} classes).", ""]
-    t = result["seconds"]
-    lines += [f"Wall time on this machine ({result['machine']}): curation {t['curation']:.0f} s, detector "
-              f"{t['detector']:.0f} s, cross-fitting {t['crossfit']:.0f} s ({t['crossfit'] / t['detector']:.2f}x the "
-              f"detector's own training and prediction), suspects stage {t['suspects']:.0f} s, cleanlab "
-              f"{t['cleanlab']:.1f} s."]
+    t, im = result["seconds"], result["images"]
+    lines += [f"Cross-fitting's cost: its {result['folds']} detectors train on {im['crossfit']:,} frames "
+              f"({result['epochs']} epochs of each fold's complement), {im['crossfit'] / im['detector']:.2f}x the "
+              f"detector's own {im['detector']:,}, and predict the {im['crossfit_scored']:,} train frames once. Wall "
+              f"time on this machine ({result['machine']}, shared, so the seconds carry its load): curation "
+              f"{t['curation']:.0f} s, detector (training and prediction) {t['detector']:.0f} s, cross-fitting "
+              f"{t['crossfit']:.0f} s, suspects stage {t['suspects']:.0f} s, cleanlab {t['cleanlab']:.1f} s."]
     return "\n".join(lines) + "\n"
 
 
@@ -245,11 +247,11 @@ def rows(result: dict) -> list[Row]:
         a, b = ours["2D kinds"][metric], cl["2D kinds"][metric]
         out.append(Row(f"2D kinds: {label}", _f(a), reference=f"cleanlab {_f(b)}", ratio=f"+{a - b:.2f}",
                        target=">= cleanlab + 0.10", met=a >= b + 0.1))
-    t = result["seconds"]
-    if not math.isnan(t["crossfit"]) and not math.isnan(t["detector"]):
-        out.append(Row(f"cross-fitting, {result['folds']} folds (the train split scored out of sample)",
-                       f"{t['crossfit']:.0f} s", reference=f"the detector's training and prediction {t['detector']:.0f} s",
-                       ratio=x(t["crossfit"] / t["detector"])))
+    t, im = result["seconds"], result["images"]
+    out.append(Row(f"cross-fitting, {result['folds']} folds (the train split scored out of sample): frames trained on",
+                   f"{im['crossfit']:,} ({t['crossfit']:.0f} s)",
+                   reference=f"the detector's {im['detector']:,} ({t['detector']:.0f} s with its predictions)",
+                   ratio=x(im["crossfit"] / im["detector"])))
     return out
 
 
@@ -303,6 +305,13 @@ def main(argv: list[str] | None = None) -> int:
             seconds["crossfit"] = time.perf_counter() - start
         else:
             seconds["crossfit"] = math.nan
+        # what each costs in frames trained on (epochs x frames), which no other load on the machine changes
+        summary = json.loads((work / "results" / "crossfit" / "crossfit.json").read_text(encoding="utf-8"))
+        train_frames = json.loads((work / "data" / "shards" / "train" / "manifest.json").read_text())["samples"]
+        epochs = params["train"]["epochs"]
+        images = {"detector": epochs * train_frames,
+                  "crossfit": epochs * sum(f["train_frames"] for f in summary["folds"]),
+                  "crossfit_scored": sum(f["scored_frames"] for f in summary["folds"])}
         seconds["suspects"] = run_stage("suspects", work, "--crossfit", "results/crossfit")
         queue = read_queue(work / "results" / "review" / "suspects.parquet")
         run_stage("suspects", work, "--physics-only", "--queue-out", "results/review/model_free.parquet",
@@ -314,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         ranked, flagged = cleanlab_ranking(work)
         seconds["cleanlab"] = time.perf_counter() - start
-        result = {"folds": args.folds, "epochs": params["train"]["epochs"], "seconds": seconds,
+        result = {"folds": args.folds, "epochs": params["train"]["epochs"], "seconds": seconds, "images": images,
                   "machine": f"{os.cpu_count()} CPU cores",
                   "measure": measured(queue, model_free, ranked, flagged, truth, objects.height),
                   "restore": restore(work, queue, 2 * truth["defect"].n_unique(), truth)}

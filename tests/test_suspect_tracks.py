@@ -129,16 +129,17 @@ def test_an_id_switch_is_found_on_both_tracks_with_the_boxes_given_back():
         r["class"] = "Bird"
     true = {(r["object_id"], r["frame"]): (r["x"], r["y"], r["w"], r["h"]) for r in rows + other}
     by = {(r["object_id"], r["frame"]): r for r in rows + other}
-    for f in range(100, 200, 5):
+    for f in range(100, 150, 5):          # exchanged from frame 100, given back at 150
         a, b = by[("Bird1", f)], by[("Bird2", f)]
         for k in ("x", "y", "w", "h"):
             a[k], b[k] = b[k], a[k]
     out = tracks.id_switch(_prepared(rows + other), OPTS)
     assert sorted(zip(out["frame"], out["check"])) == [(100, "id_switch"), (100, "id_switch")]
+    assert "up to frame 150 where they switch back" in out["evidence"][0]
     objects = _prepared(rows + other).tracks
     for r in out.join(objects, on="track").iter_rows(named=True):
         fixed = {d["frame"]: tuple(map(float, d["value"].split())) for d in r["decisions"]}
-        assert set(fixed) == set(range(100, 200, 5))
+        assert set(fixed) == set(range(100, 150, 5))
         assert all(max(abs(a - b) for a, b in zip(fixed[f], true[(r["object_id"], f)])) < 0.01 for f in fixed)
 
 

@@ -11,7 +11,9 @@ error (stale predictions); a curated frame without any detection is fine (nothin
   ``compute_swap_box_scores`` -- a confident detection of another class on the label -- and
   ``compute_badloc_box_scores`` -- the same-class detections sit elsewhere), on one detector's predictions. These
   are the per-box scores that cleanlab's image score (``get_label_quality_scores``) pools; the queue needs them
-  per label. A label whose quality q <= ``detector_max_quality`` is suspect with ratio = threshold / q.
+  per label. A label whose quality q <= ``detector_max_quality`` is suspect with ratio = threshold / q; a box
+  only where the detector fits the track's labels just before and after it (a detector that misses an object
+  there says nothing about this box).
 - ``depth_disagrees``: every depth variant's estimate for the label (the detection of highest IoU >=
   ``depth_match_iou`` with score >= ``depth_min_score``); suspect when at least ``depth_min_variants`` variants
   matched and even the closest estimate is ``depth_min_factor`` or more off; ratio = |log(range / closest)| /
@@ -190,8 +192,14 @@ def detector_disagrees(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions
     # cleanlab's per-image lists follow `keys`; the labels are sorted by key, so the concatenation is row-aligned.
     labels = labels.with_row_index("lab").with_columns(pl.Series("q_swap", swap), pl.Series("q_badloc", badloc))
     thr = opts.detector_max_quality
+    # A box is judged only where the detector sees its object: on the track's labels just before and after it (the
+    # labels are in frame order within a track) a same-class detection fits (bad-location quality >= 0.5). A
+    # detector that misses an object there (a large one, cut by its training windows) says nothing of this box.
+    fits = lambda q: (q >= 0.5) | q.is_null()                      # noqa: E731
+    prev, nxt = pl.col("q_badloc").shift(1).over("track"), pl.col("q_badloc").shift(-1).over("track")
+    labels = labels.with_columns((fits(prev) & fits(nxt)).alias("seen"))
     flagged = labels.filter(~pl.col("placeholder_box")
-                            & ((pl.col("q_swap") <= thr) | (pl.col("q_badloc") <= thr)))
+                            & ((pl.col("q_swap") <= thr) | ((pl.col("q_badloc") <= thr) & pl.col("seen"))))
     if not flagged.height:
         return pl.DataFrame(schema=CHECK_SCHEMA)
     pairs = _pairs(flagged, preds)
@@ -199,8 +207,14 @@ def detector_disagrees(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions
              .sort("lab", "iou", "det", descending=[False, True, False]).group_by("lab", maintain_order=True)
              .first().select("lab", pl.col("pclass").alias("swap_class"), pl.col("score").alias("swap_score"),
                              pl.col("iou").alias("swap_iou")))
+    # the fix is the same-class detection that overlaps the label most, else the nearest within 3 box sides
+    dist = ((pl.col("px") + pl.col("pw") / 2 - pl.col("x") - pl.col("w") / 2) ** 2
+            + (pl.col("py") + pl.col("ph") / 2 - pl.col("y") - pl.col("h") / 2) ** 2).sqrt()
     same = (pairs.filter((pl.col("pclass") == pl.col("class")) & (pl.col("score") > opts.detector_box_min_score))
-            .sort("lab", "iou", "det", descending=[False, True, False]).group_by("lab", maintain_order=True)
+            .with_columns(dist.alias("dist"))
+            .filter((pl.col("iou") > 0) | (pl.col("dist") <= 3 * pl.max_horizontal("w", "h")))
+            .sort("lab", "iou", "dist", "det", descending=[False, True, False, False])
+            .group_by("lab", maintain_order=True)
             .first().select("lab", pl.col("px").alias("bx"), pl.col("py").alias("by"), pl.col("pw").alias("bw"),
                             pl.col("ph").alias("bh"), pl.col("score").alias("box_score"),
                             pl.col("iou").alias("box_iou")))

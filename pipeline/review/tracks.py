@@ -367,7 +367,8 @@ def id_switch(labels: Labels, opts: TrackOptions) -> pl.DataFrame:
     """Two tracks of a flight labelled on the same two consecutive frames whose boxes, at the second, each sit
     where the other's was: the cost of keeping the ids (the sum of both centres' moves) is ``switch_factor`` x
     that of exchanging them, and more than either box's side. One row per track at the frame of the switch; the fix
-    gives each track the other's box on every later frame both are labelled, up to the next switch."""
+    gives each track the other's box on every later frame both are labelled, up to the switch that gives the ids
+    back (the pair's next one)."""
     c = _centres(labels.objects)
     a = c.select("track", "flight", "frame", "pframe", "cx", "cy", "pcx", "pcy", "w", "h", "x", "y")
     pairs = a.join(a, on=["flight", "frame", "pframe"], suffix="_o").filter(pl.col("track") != pl.col("track_o"))
@@ -385,8 +386,12 @@ def id_switch(labels: Labels, opts: TrackOptions) -> pl.DataFrame:
     both = a.select("track", "flight", "frame").join(
         a.select(pl.col("track").alias("track_o"), "flight", "frame", "x", "y", "w", "h"), on=["flight", "frame"])
     switches = found.select("track", "track_o", pl.col("frame").alias("at"))
-    nxt = switches.sort("track", "track_o", "at").with_columns(
-        pl.col("at").shift(-1).over("track", "track_o").alias("until"))
+    # the pair's switches in turn: the 1st, 3rd, ... exchange the ids, the 2nd, 4th, ... give them back (their
+    # rows are the end of the span before them, not switches of their own)
+    nxt = (switches.sort("track", "track_o", "at")
+           .with_columns(pl.col("at").shift(-1).over("track", "track_o").alias("until"),
+                         (pl.col("at").cum_count().over("track", "track_o") % 2 == 1).alias("opens"))
+           .filter(pl.col("opens")).drop("opens"))
     spans = (nxt.join(both, on=["track", "track_o"]).filter((pl.col("frame") >= pl.col("at"))
                                                              & (pl.col("until").is_null()
                                                                 | (pl.col("frame") < pl.col("until"))))
@@ -398,11 +403,14 @@ def id_switch(labels: Labels, opts: TrackOptions) -> pl.DataFrame:
     names = c.select("track", "frame", "class", "rules")
     other = labels.tracks.select(pl.col("track").alias("track_o"), pl.col("object_id").alias("other"))
     df = (found.join(spans, left_on=["track", "track_o", "frame"], right_on=["track", "track_o", "at"])
+          .join(nxt.select("track", "track_o", pl.col("at").alias("frame"), "until"), on=["track", "track_o", "frame"])
           .join(names, on=["track", "frame"]).join(other, on="track_o"))
+    until = pl.when(pl.col("until").is_null()).then(pl.lit("")).otherwise(
+        pl.format(", up to frame {} where they switch back", pl.col("until").cast(pl.String)))
     return finish_rows(df.with_columns(
         pl.format("from here this track continues where {} was and {} where this one was (moves {} px if the ids "
-                  "are kept, {} px if exchanged): an id switch over {} shared frame(s)", "other", "other",
-                  _num("keep"), _num("swap"), "n").alias("evidence"),
+                  "are kept, {} px if exchanged): an id switch over {} shared frame(s){}", "other", "other",
+                  _num("keep"), _num("swap"), "n", until).alias("evidence"),
         pl.lit("set_box").alias("suggested_action"),
         pl.col("decisions").list.first().struct.field("value").alias("suggested_value")), "id_switch")
 
@@ -478,17 +486,32 @@ def id_fragment(labels: Labels, opts: TrackOptions, max_frames: int = 2) -> pl.D
 
 def short_track(labels: Labels, opts: TrackOptions, max_frames: int = 1) -> pl.DataFrame:
     """A track of <= ``max_frames`` labelled frames that continues no other track (no gap of another track
-    there): a box no other frame confirms. ratio 1 (at the threshold); the suggestion is drop_object."""
+    there): a box no other frame confirms. ratio = the curated frames of its flight within ``gap_max_s`` of it,
+    where the object is not labelled, over 2 (at least 1): the longer it would have to vanish, the less likely it
+    is real. The suggestion is drop_object."""
     obj = labels.objects
     n = obj.group_by("track").agg(pl.len().alias("n"))
-    short = obj.join(n.filter(pl.col("n") <= max_frames), on="track").select("track", "frame", "class", "rules", "n")
+    short = obj.join(n.filter(pl.col("n") <= max_frames), on="track").select(
+        "track", "flight", "frame", "time_ns", "class", "rules", "n")
     if not short.height:
         return _empty()
     frag = _fragments(labels, opts, max_frames).select("track", "frame")
     df = short.join(frag, on=["track", "frame"], how="anti")
+    around = pl.lit(0, pl.UInt32).alias("around")
+    if labels.frames is not None:
+        near = (df.select("track", "frame", "flight", "time_ns")
+                .join(labels.frames.filter(pl.col("flight").is_not_null())
+                      .select("flight", pl.col("time_ns").alias("t")), on="flight")
+                .filter(((pl.col("t") - pl.col("time_ns")).abs() <= opts.gap_max_s * 1e9)
+                        & (pl.col("t") != pl.col("time_ns")))
+                .group_by("track", "frame").agg(pl.len().alias("around")))
+        df = df.join(near, on=["track", "frame"], how="left").with_columns(pl.col("around").fill_null(0))
+    else:
+        df = df.with_columns(around)
     return finish_rows(df.with_columns(
-        pl.lit(1.0).alias("ratio"),
-        pl.format("a track of {} labelled frame(s) that continues no other track", "n").alias("evidence"),
+        pl.max_horizontal(pl.col("around") / 2, pl.lit(1.0)).alias("ratio"),
+        pl.format("a track of {} labelled frame(s) that continues no other track: not labelled on the {} curated "
+                  "frames within {} s around it", "n", "around", pl.lit(opts.gap_max_s)).alias("evidence"),
         pl.lit("drop_object").alias("suggested_action"), pl.lit(None, pl.String).alias("suggested_value")),
         "short_track")
 

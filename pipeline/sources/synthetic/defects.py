@@ -42,7 +42,7 @@ KINDS: dict[str, Kind] = {
                         "the whole track renamed to a class annotators confuse it with (Bird / Flock / Airborne, "
                         "Airplane / Helicopter), under a new id"),
     "id_switch": Kind("flight with two tracks labelled together on >= 10 frames", "bb",
-                      "from a frame on, the two tracks' boxes exchanged wherever both are labelled"),
+                      "for a stretch of the frames both are labelled on, the two tracks' boxes exchanged"),
     "range_frame": Kind("ranged object-frame", "range_m", "one frame's range scaled by 1.5-3x or offset by 100-400 m"),
     "class_frame": Kind("object-frame of a confusable class", "class",
                         "one frame's id renamed to a confusable class (a new id)"),
@@ -255,9 +255,11 @@ def _plant_switch(fl: _Flight, opts: DefectOptions, rng: np.random.Generator) ->
     if not pairs:
         return
     a, b, common = pairs[int(rng.integers(len(pairs)))]
-    start = int(rng.integers(len(common) // 3, 2 * len(common) // 3 + 1))
+    # a stretch inside the frames both are labelled on: the ids exchanged at its start and given back at its end
+    start = int(rng.integers(len(common) // 5, 2 * len(common) // 5 + 1))
+    end = int(rng.integers(3 * len(common) // 5, 4 * len(common) // 5 + 1))
     fl.start_event()
-    for f in common[start:]:
+    for f in common[start:end]:
         ea, eb = fl.entities[frames[a][f]], fl.entities[frames[b][f]]
         box_a, box_b = list(ea["bb"]), list(eb["bb"])
         ha, hb = ea["labels"]["is_above_horizon"], eb["labels"]["is_above_horizon"]
