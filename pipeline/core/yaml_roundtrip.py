@@ -13,6 +13,8 @@ from typing import Any
 
 from ruamel.yaml import YAML
 
+from pipeline.core.atomic import write_text_atomic
+
 
 def _yaml() -> YAML:
     yaml = YAML()   # round-trip
@@ -37,7 +39,4 @@ def dumps(data: Any) -> str:
 
 def dump(data: Any, path: str | Path) -> None:
     """Writes ``data`` to ``path`` (through a temporary file in the same folder, then a rename)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(dumps(data), encoding="utf-8")
-    tmp.replace(path)
+    write_text_atomic(path, dumps(data))
