@@ -370,3 +370,26 @@ def test_curves_are_written_in_a_git_repository_without_commits(tmp_path, monkey
     assert json.loads(Path("curves/metrics.json").read_text()) == {
         "train": {"loss": {"total": 2.0}, "lr": 0.1}, "val": {"map": 0.5}, "step": 1}
     assert sorted(p.name for p in tmp_path.iterdir()) == [".git", "curves"]   # nothing else written
+
+
+def test_the_multi_tensor_sgd_step_gives_the_single_tensor_loops_weights_bit_for_bit():
+    # models.engine.state builds SGD with foreach=True for speed; it must not change one bit of the arithmetic
+    from models.engine.schedule import param_groups
+
+    def trained(foreach: bool) -> dict[str, torch.Tensor]:
+        torch.manual_seed(0)
+        model = build_yolox().to(memory_format=torch.channels_last).train()
+        opt = torch.optim.SGD(param_groups(model, 5e-4), lr=1e-2, momentum=0.9, nesterov=True, foreach=foreach)
+        g = torch.Generator().manual_seed(1)
+        anchors = make_anchors((64, 64), model.strides)
+        labels = [torch.tensor([[0, 30.0, 30.0, 12.0, 8.0, 300.0]]) for _ in range(2)]
+        for _ in range(3):
+            x = (torch.rand(2, 3, 64, 64, generator=g) * 255).contiguous(memory_format=torch.channels_last)
+            loss = yolox_loss(model(x).float(), labels, anchors, 6)["total"]
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        return {**model.state_dict(), **{f"m{i}": s["momentum_buffer"] for i, s in enumerate(opt.state.values())}}
+
+    single, multi = trained(False), trained(True)
+    assert single.keys() == multi.keys() and all(torch.equal(single[k], multi[k]) for k in single)

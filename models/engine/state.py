@@ -40,8 +40,10 @@ def new_state(model: nn.Module, cfg: TrainConfig, device: torch.device, precisio
     """Epoch 0: the model moved to the device and frozen as ``cfg.trainable`` says, SGD (nesterov), its EMA."""
     model = to_device(model, device, cfg.channels_last)
     freeze_for(model, cfg.trainable)
+    # foreach: one multi-tensor kernel per update instead of a loop over ~300 tensors (the same arithmetic, bit for
+    # bit: tests/test_train.py; on a 2-core CPU the single-tensor loop was a large share of a 160 px step)
     optimizer = torch.optim.SGD(param_groups(model, cfg.weight_decay), lr=0.0, momentum=cfg.momentum,
-                                nesterov=True)
+                                nesterov=True, foreach=True)
     only = DEPTH_HEAD_PREFIXES if cfg.trainable == "depth_head" else None
     ema = ModelEMA(model, cfg.ema_decay, only=only, ramp=cfg.ema_ramp)
     return TrainState(model, optimizer, ema, precision, identity, init_report)
