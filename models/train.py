@@ -79,6 +79,14 @@ def set_threads(world: World | None = None) -> int:
     return set_cpu_threads((world or World()).local_size)
 
 
+def training_code() -> str:
+    """The identity of the code a training runs (this module's import closure): an unfinished checkpoint resumes
+    only under it."""
+    from pipeline.core.code_deps import code_identity
+
+    return code_identity(__name__)
+
+
 def train_config(variant, seed: int | None = None) -> TrainConfig:
     """The variant's TrainConfig; ``seed`` (the stage's ``--seed``) overrides its train.seed."""
     cfg = TrainConfig.from_params(variant.train)
@@ -114,7 +122,7 @@ def train_variant(variant, train_shards: str | Path, out_dir: str | Path, *, coc
             validate = make_validator(cfg.val_split, Path(train_shards).parent, curated, input_size=cfg.input_size,
                                       resize=cfg.resize, codec=codec)
         source = shard_source(str(train_shards), cfg.seed)
-        options = FitOptions(codec=codec, w_de=variant.w_de,
+        options = FitOptions(codec=codec, w_de=variant.w_de, code=training_code(),
                              inputs=input_fingerprint(variant, train_shards, coco_weights), init_report=init_report,
                              resume=resume, progress=progress, stop_after_epochs=stop_after_epochs, world=world,
                              validate=validate, curves_dir=curves_dir)
@@ -158,6 +166,7 @@ def train_from_features(variant, features: str | Path, out_dir: str | Path, *, s
               "coco_weights": None, "coco_weights_sha256": None,
               "train_manifest_sha256": cache.manifest["shards"]["train"], "features_sha256": cache.sha256}
     options = FitOptions(codec=codec, w_de=variant.w_de, inputs=inputs, init_report=init_report, resume=resume,
+                         code=training_code(),
                          progress=progress, stop_after_epochs=stop_after_epochs, validate=validate,
                          curves_dir=curves_dir)
     summary = {"variant": variant.name, "world_size": 1, **fit(model, CachedSteps(cache), cfg, out_dir, options),

@@ -393,3 +393,18 @@ def test_the_multi_tensor_sgd_step_gives_the_single_tensor_loops_weights_bit_for
 
     single, multi = trained(False), trained(True)
     assert single.keys() == multi.keys() and all(torch.equal(single[k], multi[k]) for k in single)
+
+
+def test_an_unfinished_checkpoint_resumes_only_under_the_code_that_wrote_it(tmp_path, capsys):
+    samples, cfg = blob_samples(4, seed=2), _cfg()
+    stop = replace(ONE_EPOCH_THEN_STOP, code="code-a")
+    fit(build_yolox(), ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path, stop)
+    assert load_checkpoint(tmp_path / "last.pt")["fingerprint"]["code"] == "code-a"
+    capsys.readouterr()
+    # other code: the unfinished epochs are not resumed
+    summary = fit(build_yolox(), ShardSteps(list_source(samples, cfg.seed)), cfg, tmp_path,
+                  replace(QUIET, code="code-b"))
+    assert "code" in capsys.readouterr().out.split("not resuming", 1)[1].split("\n")[0]
+    assert summary["epochs_done"] == 2
+    # a finished checkpoint leaves the code out: an edit that changes no number changes no byte of it
+    assert "code" not in load_checkpoint(tmp_path / "last.pt")["fingerprint"]

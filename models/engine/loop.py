@@ -57,6 +57,9 @@ class FitOptions:
     # scores the EMA weights (models.engine.validation) after every cfg.val_every-th epoch and the last, on rank 0
     validate: Callable[[nn.Module], dict[str, Any]] | None = None
     curves_dir: str | Path | None = None  # rank 0 rewrites the dvclive curves there after every epoch
+    # the code that trains (pipeline.core.code_deps.code_identity): an unfinished checkpoint records it and resumes
+    # only under the same code; a finished one leaves it out, so that an edit that changes no number changes no byte
+    code: str | None = None
 
 
 class Steps(Protocol):
@@ -125,7 +128,8 @@ def fit(model: nn.Module, steps: Steps, cfg: TrainConfig, out_dir: str | Path,
     identity = fingerprint(cfg, num_samples=steps.num_samples, w_de=options.w_de, world_size=world.size,
                            inputs=options.inputs)
 
-    state = new_state(model, cfg, device, precision, identity, options.init_report)
+    unfinished = identity if options.code is None else {**identity, "code": options.code}
+    state = new_state(model, cfg, device, precision, unfinished, options.init_report)
     if options.resume:
         resume(state, ckpt_path, cfg, world)
     check_same_start(state, ckpt_path, world)
@@ -142,6 +146,8 @@ def fit(model: nn.Module, steps: Steps, cfg: TrainConfig, out_dir: str | Path,
             validate_epoch(state, cfg, options, entry)
             state.history.append(entry)
             state.epoch = epoch + 1
+            if state.epoch == cfg.epochs:
+                state.identity = identity
             if world.is_main:
                 save(state, ckpt_path, iters_per_epoch)
                 if options.curves_dir is not None:
