@@ -236,7 +236,7 @@ def build_features(checkpoint: str | Path, shards: str | Path, out: str | Path, 
     into ``out`` (2d_only's own rows then come from models.engine.frozen.predict_detector). Without ``variants``
     (no frozen variant: e.g. profiles/paper.yaml trains every variant jointly) only the val/test frames are cached,
     for 2d_only's predictions. Returns the manifest (written last: a cache without one is incomplete)."""
-    from pipeline.core.hashing import sha256_file
+    from pipeline.core.hashing import sha256_file, sha256_recorded
 
     if train_dtype not in TRAIN_DTYPES:
         raise FeatureCacheError(f"train feature dtype {train_dtype!r}: expected one of {sorted(TRAIN_DTYPES)}")
@@ -261,7 +261,7 @@ def build_features(checkpoint: str | Path, shards: str | Path, out: str | Path, 
         "eval": {name: s.split for name, s in sorted(specs.items())},
         "val": None if val is None else {"split": val.split, "eval": val.name, "predict": predict_identity(val.cfg)},
         "predict": {s.split: {"eval": s.name, "predict": predict_identity(s.cfg)} for s in predict},
-        "files": {f: sha256_file(out / f) for f in files},
+        "files": {f: sha256_recorded(out / f) for f in files},
     }
     _write_json(out / MANIFEST, manifest)
     return manifest
@@ -280,7 +280,7 @@ class FeatureCache:
     checked against the sha256 the manifest records before any is used (each hashed once per process)."""
 
     def __init__(self, folder: str | Path):
-        from pipeline.core.hashing import sha256_file, sha256_mismatch
+        from pipeline.core.hashing import first_mismatch, sha256_file
 
         self.folder = Path(folder)
         path = self.folder / MANIFEST
@@ -291,11 +291,11 @@ class FeatureCache:
         missing = [f for f in self.manifest.get("files", {}) if not (self.folder / f).exists()]
         if missing:
             raise FeatureCacheError(f"{self.folder}: incomplete feature cache, missing {', '.join(missing[:3])}")
-        for name, expected in sorted(self.manifest.get("files", {}).items()):   # once per process and file
-            found = sha256_mismatch(self.folder / name, expected)
-            if found is not None:
-                raise FeatureCacheError(f"{self.folder / name}: sha256 {found}, but {path} records {expected}: the "
-                                        f"cache changed since it was made (rerun features@<seed>)")
+        bad = first_mismatch({self.folder / name: sha for name, sha in sorted(self.manifest.get("files", {}).items())})
+        if bad is not None:   # each file hashed once per process, before any is used
+            file, expected, found = bad
+            raise FeatureCacheError(f"{file}: sha256 {found}, but {path} records {expected}: the cache changed since "
+                                    f"it was made (rerun features@<seed>)")
         self.has_train = self.manifest.get("train_cache") is not None   # none without a frozen variant
         train = self.folder / "train"
         empty = np.zeros((0, 5), dtype=np.int64)
