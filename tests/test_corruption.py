@@ -17,7 +17,7 @@ from pipeline.shards.manifest import read_manifest, verify_shards
 from pipeline.shards.reader import index_split, iter_samples, read_split_index
 from pipeline.shards.writer import ShardOptions, shard_dataset
 from tests.shard_tree import make_tree
-from tests.test_frozen_features import CKPT, _features, _train, detector, project  # noqa: F401
+from tests.test_frozen_features import _features, _train, detector, project  # noqa: F401
 
 SHA = re.compile(r"[0-9a-f]{64}")
 

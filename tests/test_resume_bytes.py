@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -25,7 +26,7 @@ from models.engine.train_config import TrainConfig
 from models.network.yolox import build_yolox
 from pipeline.core.atomic import temporary_path
 from tests.model_fixtures import blob_samples, one_torch_thread  # noqa: F401
-from tests.test_frozen_features import CKPT, _features, detector, project  # noqa: F401
+from tests.test_frozen_features import _features, _train, detector, project  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 QUIET = FitOptions(progress=False)
@@ -114,7 +115,8 @@ def straight(tmp_path_factory):
     return dict(written)
 
 
-@pytest.mark.parametrize("at", [(1, 0), (1, 1), (2, 1)], ids=["epoch-start", "mid-epoch-2", "mid-epoch-3"])
+@pytest.mark.parametrize("at", [(1, 0), pytest.param((1, 1), marks=pytest.mark.slow), (2, 1)],
+                         ids=["epoch-start", "mid-epoch-2", "mid-epoch-3"])
 def test_a_detector_stopped_in_an_epoch_resumes_to_the_same_bytes(tmp_path, straight, saved, at):
     with pytest.raises(Stopped):
         _detector_fit(tmp_path, lambda steps: Interrupted(steps, at))
@@ -126,6 +128,7 @@ def test_a_detector_stopped_in_an_epoch_resumes_to_the_same_bytes(tmp_path, stra
         assert data == straight[epoch], f"epoch {epoch}: the resumed checkpoint's bytes differ"
 
 
+@pytest.mark.slow
 def test_a_detector_stopped_before_a_checkpoints_rename_resumes_to_the_same_bytes(tmp_path, straight, monkeypatch):
     import pipeline.core.atomic as atomic
 
@@ -169,6 +172,7 @@ def _head_fit(out: Path, **kw) -> dict:
                                shards="data/shards", progress=False, curated="data/curated", **kw)
 
 
+@pytest.mark.slow
 def test_a_head_stopped_at_or_inside_an_epoch_resumes_to_the_same_bytes(project, saved, monkeypatch):
     from models.engine.frozen import CachedSteps
 
@@ -221,3 +225,48 @@ def test_a_detector_sigkilled_mid_epoch_resumes_in_a_new_process_to_the_same_byt
     assert resumed.returncode == 0, resumed.stderr
     assert "resuming" in resumed.stdout
     assert (tmp_path / CHECKPOINT_NAME).read_bytes() == straight[3]
+
+
+# -- train@<variant>'s record: never kept before its outputs are complete --------------------------------------------
+
+def _seed_outputs() -> dict[str, bytes]:
+    return {p.as_posix(): p.read_bytes() for sub in ("checkpoints", "curves", "predictions")
+            for p in sorted(Path(f"results/{sub}/cls_ce").rglob("*")) if p.is_file()}
+
+
+@pytest.mark.slow
+def test_a_head_stopped_at_any_write_leaves_no_record_that_passes_and_resumes_to_the_same_bytes(project, monkeypatch):
+    """train@cls_ce stopped at its k-th rename (each output complete under its temporary name, not yet in place),
+    for every k: the seed's record (inputs.json, which lets a later run keep it) never passes before the run's last
+    write, and the run after it writes the bytes of an uninterrupted one."""
+    import pipeline.core.atomic as atomic
+    from models.engine.run_record import RECORD
+
+    assert _features() == 0
+    renames, real = [], os.replace
+    monkeypatch.setattr(atomic.os, "replace", lambda src, dst: (renames.append(Path(dst).name), real(src, dst))[1])
+    assert _train("cls_ce") == 0
+    reference = _seed_outputs()
+    count = len(renames)
+    assert count >= 3 and Path(renames[-1]).name == RECORD, renames   # the record goes last
+
+    def stop_at(k: int):
+        calls = []
+
+        def replace(src, dst):
+            calls.append(dst)
+            if len(calls) == k:
+                raise Stopped(f"before rename {k}: {dst}")
+            real(src, dst)
+        return replace
+
+    for k in range(1, count + 1):
+        for sub in ("checkpoints", "curves", "predictions"):
+            shutil.rmtree(f"results/{sub}/cls_ce", ignore_errors=True)
+        monkeypatch.setattr(atomic.os, "replace", stop_at(k))
+        with pytest.raises(Stopped):
+            _train("cls_ce")
+        assert not Path("results/checkpoints/cls_ce/seed0", RECORD).exists(), k
+        monkeypatch.setattr(atomic.os, "replace", real)
+        assert _train("cls_ce") == 0
+        assert _seed_outputs() == reference, f"stopped before rename {k} ({renames[k - 1]})"
