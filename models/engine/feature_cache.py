@@ -114,7 +114,12 @@ def _new_array(path: Path, shape: tuple[int, ...], dtype) -> np.memmap:
     """A new ``.npy`` memory-mapped under its temporary name (:func:`_publish` renames it), its space reserved."""
     tmp = temporary_path(path)
     array = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=shape)
-    reserve(tmp, tmp.stat().st_size)
+    try:
+        reserve(tmp, tmp.stat().st_size)
+    except OSError:
+        del array
+        tmp.unlink()
+        raise
     return array
 
 

@@ -1,9 +1,10 @@
 """Writing an output so that a killed or failed write never leaves a complete-looking file behind.
 
-The bytes go to a temporary name in the same folder (``.<stem>.tmp<suffix>``: hidden, matched by no reader's pattern,
-and of the same extension, which writers such as numpy and matplotlib go by), renamed over the final name once complete; the rename is atomic, so the final name holds either the old
-file, nothing, or the whole new file. The temporary name is fixed, so a re-run writing the same file replaces what
-a killed run left there. (A kill of the process, that is: the data is not fsynced against a power cut.)
+The bytes go to a temporary name in the same folder (``.<stem>.tmp<suffix>``: hidden, matched by no reader's
+pattern, and of the same extension, which writers such as numpy and matplotlib go by), renamed over the final name
+once complete; the rename is atomic, so the final name holds either the old file, nothing, or the whole new file.
+The temporary name is fixed, so a re-run writing the same file replaces what a killed run left there. (A kill of
+the process, that is: the data is not fsynced against a power cut.)
 
 A full disk is one error, :class:`DiskFullError`, naming the path and the space the write needed, the partial
 temporary file removed.
