@@ -2,10 +2,11 @@
 for initialisation (a 2D-only checkpoint into a depth model, or official COCO YOLOX-Tiny weights).
 
 A checkpoint's bytes are a function of its values alone, never of the process's history, so that a run resumed
-after a kill writes the file an uninterrupted run writes: every tensor is saved as its own contiguous CPU copy
-(no storage shared with another tensor, no stride the process happened to choose), and the pickle carries no memo
-(pickle refers back to an object it has already written by identity: a key string unpickled on resume is another
-object than the same literal in a fresh process, and the two files then differ).
+after a kill writes the file an uninterrupted run writes: every tensor is saved contiguous, on the CPU, as the
+whole of its storage (copied where it is not: no view into another tensor's storage, no stride the process
+happened to choose, such as a momentum buffer's channels_last in one run and not after a resume), and the pickle
+carries no memo (pickle refers back to an object it has already written by identity: a key string unpickled on
+resume is another object than the same literal in a fresh process, and the two files then differ).
 """
 
 from __future__ import annotations
@@ -39,9 +40,14 @@ _MEMOLESS.Pickler = _MemolessPickler
 
 
 def canonical(value: Any) -> Any:
-    """``value`` with every tensor a contiguous CPU copy of its own and every container rebuilt (dict order kept)."""
+    """``value`` with every tensor contiguous on the CPU and the sole user of its storage (copied where it is not)
+    and every container rebuilt (dict order kept)."""
     if isinstance(value, torch.Tensor):
-        return value.detach().to("cpu", copy=True, memory_format=torch.contiguous_format)
+        t = value.detach()
+        if t.device.type == "cpu" and t.is_contiguous() and t.storage_offset() == 0 \
+                and t.untyped_storage().nbytes() == t.nbytes:
+            return t
+        return t.to("cpu", copy=True, memory_format=torch.contiguous_format)
     if isinstance(value, Mapping):
         return {k: canonical(v) for k, v in value.items()}
     if type(value) in (list, tuple):
