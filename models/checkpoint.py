@@ -44,7 +44,7 @@ def canonical(value: Any) -> Any:
     and every container rebuilt (dict order kept)."""
     if isinstance(value, torch.Tensor):
         t = value.detach()
-        if t.device.type == "cpu" and t.is_contiguous() and t.storage_offset() == 0 \
+        if t.device.type == "cpu" and t.stride() == _row_major(t.shape) and t.storage_offset() == 0 \
                 and t.untyped_storage().nbytes() == t.nbytes:
             return t
         return t.to("cpu", copy=True, memory_format=torch.contiguous_format)
@@ -53,6 +53,12 @@ def canonical(value: Any) -> Any:
     if type(value) in (list, tuple):
         return type(value)(canonical(v) for v in value)
     return value
+
+
+def _row_major(shape: torch.Size) -> tuple[int, ...]:
+    """The strides a fresh contiguous tensor of ``shape`` has (``is_contiguous`` also passes other strides where a
+    dimension is 1, which a process's history then decides)."""
+    return torch.empty(shape, device="meta").stride()
 
 
 def checkpoint_bytes(state: Mapping[str, Any]) -> bytes:
