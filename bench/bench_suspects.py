@@ -296,7 +296,9 @@ def main(argv: list[str] | None = None) -> int:
                 run_stage(name, work)
         seconds["curation"] = time.perf_counter() - start
         ckpt = work / "results" / "checkpoints" / DETECTOR / f"seed{SEED}" / "last.pt"
-        seconds["detector"] = train_detector(work) if fresh or not ckpt.is_file() else math.nan
+        timings = work / "bench_seconds.json"       # the training times of the run that trained (--reuse keeps them)
+        trained = json.loads(timings.read_text()) if timings.is_file() and not fresh else {}
+        seconds["detector"] = train_detector(work) if fresh or not ckpt.is_file() else trained.get("detector", math.nan)
         oof = work / "results" / "crossfit" / DETECTOR / f"seed{SEED}" / "train.parquet"
         start = time.perf_counter()
         if fresh or not oof.is_file():
@@ -304,7 +306,8 @@ def main(argv: list[str] | None = None) -> int:
                      raw=work / "data" / "raw", out=work / "results" / "crossfit", work=work, progress=False)
             seconds["crossfit"] = time.perf_counter() - start
         else:
-            seconds["crossfit"] = math.nan
+            seconds["crossfit"] = trained.get("crossfit", math.nan)
+        timings.write_text(json.dumps({k: seconds[k] for k in ("detector", "crossfit")}) + "\n", encoding="utf-8")
         # what each costs in frames trained on (epochs x frames), which no other load on the machine changes
         summary = json.loads((work / "results" / "crossfit" / "crossfit.json").read_text(encoding="utf-8"))
         train_frames = json.loads((work / "data" / "shards" / "train" / "manifest.json").read_text())["samples"]

@@ -333,3 +333,16 @@ def test_the_page_offers_one_decision_row_per_suggested_value():
     items = suspect_items(queue)
     assert [(r["frames"], r["value"]) for r in items[0]["rows"]] == [([0], "400"), ([5, 10], "390")]
     assert items[1]["rows"] == []      # an overlooked object: no decision adds a label
+
+
+def test_a_row_over_a_whole_track_finds_only_defects_of_its_field():
+    truth = _truth([("p", "f", 1, "A1", "A1", "range_frame", 1, "range_m", "100", "300"),
+                    ("p", "f", 2, "A1", "A1", "class_track", 2, "class", "Bird", "Flock")])
+    track_class_row = {"part": "p", "flight_id": "f", "object_id": "A1", "frame": None, "suggested_action": "set_class",
+                       "decisions": [{"frame": None, "action": "set_class", "value": "Bird"}]}
+    rows = measure(item_table([track_class_row]), 1, truth, budgets={"1": 1}, kinds=["range_frame", "class_track"])
+    got = {r["kind"]: r["found"] for r in rows}
+    assert got == {"range_frame": 0, "class_track": 1, "all": 1}
+    one_label = {"part": "p", "flight_id": "f", "object_id": "A1", "frame": 1, "suggested_action": "set_class",
+                 "decisions": [{"frame": 1, "action": "set_class", "value": "Bird"}]}
+    assert measure(item_table([one_label]), 1, truth, budgets={"1": 1}, kinds=["range_frame"])[0]["found"] == 1

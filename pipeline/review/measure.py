@@ -9,7 +9,8 @@ count (a frame-level defect off the 2 Hz grid never reaches it).
 An *item* is one thing a reviewer looks at, in rank order: a queue row (part, flight_id, object_id, and its frames:
 ``frame`` and the frames of its decisions; a whole-track row, frame null, covers every frame), or an image for a
 finder that ranks images (cleanlab's ``get_label_quality_scores``: object_id null). An item finds an event when it
-points at one of the event's curated object-frames (an overlooked object's is where its label is missing).
+points at one of the event's curated object-frames (an overlooked object's is where its label is missing); an item
+over several frames of a track, only where the event's field is the one its suggestion changes.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 
 import polars as pl
+
+from pipeline.curation.decisions import FIELD_OF_ACTION
 
 TRUTH_KEY = ["part", "flight_id", "frame", "object_id"]
 
@@ -58,25 +61,34 @@ def item_table(rows: Iterable[Mapping], *, image_items: bool = False) -> pl.Data
     for i, r in enumerate(rows, start=1):
         if image_items:
             out.append({"item": i, "part": r["part"], "flight_id": r["flight_id"], "object_id": None,
-                        "frame": int(r["frame"])})
+                        "frame": int(r["frame"]), "field": None})
             continue
         frames = {r["frame"]} | {d["frame"] for d in (r.get("decisions") or [])}
         if r["frame"] is None:
             frames = {None}
+        # a row over several frames is about one field (its suggestion's); a row on one label, about the label
+        field = FIELD_OF_ACTION.get(r.get("suggested_action")) if frames == {None} or len(frames) > 1 else None
         for f in sorted(frames, key=lambda v: -1 if v is None else v):
             out.append({"item": i, "part": r["part"], "flight_id": r["flight_id"], "object_id": r["object_id"],
-                        "frame": f})
-    schema = {"item": pl.Int64, "part": pl.String, "flight_id": pl.String, "object_id": pl.String, "frame": pl.Int64}
+                        "frame": f, "field": field})
+    schema = {"item": pl.Int64, "part": pl.String, "flight_id": pl.String, "object_id": pl.String, "frame": pl.Int64,
+              "field": pl.String}
     return pl.DataFrame(out, schema=schema)
 
 
 def first_hits(items: pl.DataFrame, truth: pl.DataFrame) -> pl.DataFrame:
-    """Per (item, defect) that the item finds: the item's rank and the defect's kind (unique pairs)."""
+    """Per (item, defect) that the item finds: the item's rank and the defect's kind (unique pairs). An item that
+    covers more than one frame of a track (a whole-track row, a stretch) finds only defects of the field its
+    suggestion changes (``field``, where the items carry it): a reviewer checking a track's class does not see a
+    box planted on one of its frames."""
     pairs = items.join(truth.select("part", "flight_id", pl.col("frame").alias("tframe"),
-                                    pl.col("object_id").alias("tobject"), "defect", "kind"),
+                                    pl.col("object_id").alias("tobject"), "defect", "kind",
+                                    pl.col("field").alias("tfield")),
                        on=["part", "flight_id"])
     hit = ((pl.col("object_id").is_null() | (pl.col("object_id") == pl.col("tobject")))
            & (pl.col("frame").is_null() | (pl.col("frame") == pl.col("tframe"))))
+    if "field" in items.columns:
+        hit = hit & (pl.col("field").is_null() | (pl.col("field") == pl.col("tfield")))
     return pairs.filter(hit).select("item", "defect", "kind").unique().sort("item", "defect")
 
 

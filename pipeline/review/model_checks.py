@@ -292,13 +292,23 @@ def _best_detection(labels: pl.DataFrame, preds: pl.DataFrame, min_score: float,
             .group_by("track", "frame", maintain_order=True).first())
 
 
+HABIT_ODDS = 4.0    # track_class: a track's odds of the other class at least this many times the detector's habit
+HABIT_MIN_TRACKS = 3    # ... learnt from at least this many other tracks of its class
+
+
+def _odds(p: pl.Expr) -> pl.Expr:
+    return p / (1 - p)
+
+
 def track_class(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions) -> pl.DataFrame:
     """A whole track's class against the detector's votes (see the module doc): one row per track, frame null.
 
     Each held-out label's best detection (score >= ``vote_min_score``) votes for its class with its score. When
     another class than the track's wins over >= ``track_class_min_frames`` voting frames, with odds of votes /
-    (votes for the track's class + 5 % of all votes) past the odds of ``track_class_min_share``, the ratio is those
-    odds over the threshold's; the fix is set_class for the whole track."""
+    (votes for the track's class + 5 % of all votes) past the odds of ``track_class_min_share``, and with odds of
+    the track's frames so called (smoothed: (k + 0.5) / (n + 1)) at least HABIT_ODDS x the odds on which the
+    detector calls the other tracks of that class so (its habit: a detector that calls most flocks helicopters says
+    little of one flock), the ratio is the smaller of those two excesses; the fix is set_class for the track."""
     check_prediction_keys(preds, prepared)
     labels = held_out_labels(prepared, predicted_splits(preds))
     if not labels.height:
@@ -308,6 +318,8 @@ def track_class(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions) -> pl
     track_cls = (labels.group_by("track", "class").agg(pl.len().alias("n")).sort("track", "n", "class",
                                                                                descending=[False, True, False])
                  .group_by("track", maintain_order=True).first().select("track", pl.col("class").alias("label")))
+    # the split names the detector that scored the track (val/test: the full one; train: its fold's)
+    track_cls = track_cls.join(labels.select("track", "split").unique("track"), on="track")
     votes = (best.group_by("track", "pclass").agg(pl.col("score").sum().alias("v"), pl.len().alias("frames"))
              .join(track_cls, on="track"))
     total = votes.group_by("track").agg(pl.col("v").sum().alias("total"), pl.col("frames").sum().alias("voting"))
@@ -316,9 +328,22 @@ def track_class(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions) -> pl
            .group_by("track", maintain_order=True).first())
     threshold = opts.track_class_min_share / (1 - opts.track_class_min_share) if opts.track_class_min_share < 1 \
         else math.inf
+    # The detector's own habit, from every other track it scored: how often it calls labels of this class that
+    # other class (this track left out). A detector that calls most flocks helicopters says little of one flock.
+    habit = votes.group_by("split", "label", "pclass").agg(pl.col("frames").sum().alias("all_c"))
+    per_label = votes.group_by("split", "label").agg(pl.col("frames").sum().alias("all_l"),
+                                                      pl.col("track").n_unique().alias("tracks_l"))
     df = (top.join(total, on="track").join(own, on="track", how="left").with_columns(pl.col("own").fill_null(0.0))
-          .with_columns((pl.col("v") / (pl.col("own") + 0.05 * pl.col("total") + 1e-9) / threshold).alias("ratio"))
-          .filter((pl.col("ratio") >= 1) & (pl.col("voting") >= opts.track_class_min_frames)))
+          .join(habit, on=["split", "label", "pclass"]).join(per_label, on=["split", "label"])
+          .with_columns(((pl.col("all_c") - pl.col("frames")) / (pl.col("all_l") - pl.col("voting")))
+                        .fill_nan(0.0).fill_null(0.0).alias("usual"))
+          .with_columns(((pl.col("frames") + 0.5) / (pl.col("voting") + 1)).alias("share"))
+          .with_columns(pl.min_horizontal(
+              pl.col("v") / (pl.col("own") + 0.05 * pl.col("total") + 1e-9) / threshold,
+              _odds(pl.col("share")) / (HABIT_ODDS * _odds(pl.col("usual").clip(0.01, 0.99)))).alias("ratio"))
+          .filter((pl.col("ratio") >= 1) & (pl.col("voting") >= opts.track_class_min_frames)
+                  # a habit needs other tracks to be known: at least 3 of the class, scored by the same detector
+                  & (pl.col("tracks_l") > HABIT_MIN_TRACKS)))
     if not df.height:
         return pl.DataFrame(schema=CHECK_SCHEMA)
     n_labels = labels.group_by("track").agg(pl.len().alias("n_labels"))
@@ -326,8 +351,9 @@ def track_class(prepared: Labels, preds: pl.DataFrame, opts: ModelOptions) -> pl
                                                     pl.col("label").alias("class"), pl.lit(None, pl.String).alias("rules"))
     return finish_rows(df.with_columns(
         pl.format("{}: its detections call this {} track {} on {} of {} labelled frames ({} of the {} score votes; "
-                  "{} for {})", pl.lit(opts.detector_variant), "label", "pclass", "frames", "n_labels", _num("v"),
-                  _num("total"), _num("own"), "label").alias("evidence"),
+                  "{} for {}); it calls other {} tracks {} on {} of their frames", pl.lit(opts.detector_variant),
+                  "label", "pclass", "frames", "n_labels", _num("v"), _num("total"), _num("own"), "label", "label",
+                  "pclass", _num(pl.col("usual") * 100, 0) + pl.lit(" %")).alias("evidence"),
         pl.lit("set_class").alias("suggested_action"), pl.col("pclass").alias("suggested_value")), "track_class",
         "model")
 
