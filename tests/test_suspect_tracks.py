@@ -187,11 +187,11 @@ def test_a_lone_box_is_a_short_track():
 
 # ------------------------------------------------------------------------------------------------ model checks
 
-def _dets(labels, *, relabel=None, add=()):
-    """A detection on every held-out label (its class, or ``relabel``'s for one track) and extra ones."""
+def _dets(labels, *, relabel=None, add=(), splits=("val", "test")):
+    """A detection on every label of ``splits`` (its class, or ``relabel``'s for one track) and extra ones."""
     named = labels.objects.join(labels.tracks, on="track").with_columns(pl.col("class").cast(pl.String))
     out = []
-    for r in named.filter(pl.col("split").is_in(["val", "test"])).iter_rows(named=True):
+    for r in named.filter(pl.col("split").is_in(list(splits))).iter_rows(named=True):
         cls = r["class"]
         if relabel and (r["flight_id"], r["object_id"]) == relabel[0]:
             cls = relabel[1]
@@ -204,15 +204,24 @@ def _dets(labels, *, relabel=None, add=()):
 
 
 def test_a_whole_tracks_class_against_the_detectors_votes():
+    """Train flights scored out of sample (cross-fitting): the detector's habit is learnt from the other tracks."""
     rows = _clean_rows()
     for r in rows:
-        if (r["flight_id"], r["object_id"]) == (F[5], "Airplane1"):
+        if (r["flight_id"], r["object_id"]) == (F[1], "Airplane1"):
             r["class"] = "Helicopter"                          # the whole track mislabelled
     labels = _prepared(rows)
-    preds = _dets(labels, relabel=((F[5], "Airplane1"), "Airplane"))
+    preds = _dets(labels, relabel=((F[1], "Airplane1"), "Airplane"), splits=("train",))
     out = track_class(labels, preds, ModelOptions())
     assert out.height == 1 and out["frame"][0] is None and out["suggested_value"][0] == "Airplane"
-    assert track_class(_prepared(_clean_rows()), _dets(_prepared(_clean_rows())), ModelOptions()).height == 0
+    clean = _prepared(_clean_rows())
+    assert track_class(clean, _dets(clean, splits=("train",)), ModelOptions()).height == 0
+    # a detector that calls every helicopter an airplane says nothing of one helicopter track
+    habit = _dets(labels, splits=("train",)).with_columns(pl.lit("Airplane").alias("class"))
+    assert track_class(labels, habit, ModelOptions()).height == 0
+    # nor does one that has seen too few other tracks of the class to have a habit
+    few = _dets(labels, relabel=((F[1], "Airplane1"), "Airplane"), splits=("train",)).filter(
+        ~pl.col("key").str.contains(F[0]) & ~pl.col("key").str.contains(F[2]))
+    assert track_class(labels, few, ModelOptions()).height == 0
 
 
 def test_an_overlooked_object_is_confirmed_by_a_detection_in_the_gap():
