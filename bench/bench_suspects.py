@@ -290,14 +290,14 @@ def main(argv: list[str] | None = None) -> int:
         seconds = {}
         fresh = not (args.reuse and (work / "data" / "shards" / "train" / "manifest.json").is_file())
         (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False), encoding="utf-8")
+        timings = work / "bench_seconds.json"       # the times of the run that built and trained (--reuse keeps them)
+        trained = json.loads(timings.read_text()) if timings.is_file() and not fresh else {}
         start = time.perf_counter()
         if fresh:
             for name in CURATION:
                 run_stage(name, work)
-        seconds["curation"] = time.perf_counter() - start
+        seconds["curation"] = time.perf_counter() - start if fresh else trained.get("curation", math.nan)
         ckpt = work / "results" / "checkpoints" / DETECTOR / f"seed{SEED}" / "last.pt"
-        timings = work / "bench_seconds.json"       # the training times of the run that trained (--reuse keeps them)
-        trained = json.loads(timings.read_text()) if timings.is_file() and not fresh else {}
         seconds["detector"] = train_detector(work) if fresh or not ckpt.is_file() else trained.get("detector", math.nan)
         oof = work / "results" / "crossfit" / DETECTOR / f"seed{SEED}" / "train.parquet"
         start = time.perf_counter()
@@ -307,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
             seconds["crossfit"] = time.perf_counter() - start
         else:
             seconds["crossfit"] = trained.get("crossfit", math.nan)
-        timings.write_text(json.dumps({k: seconds[k] for k in ("detector", "crossfit")}) + "\n", encoding="utf-8")
+        timings.write_text(json.dumps({k: seconds[k] for k in ("curation", "detector", "crossfit")}) + "\n",
+                           encoding="utf-8")
         # what each costs in frames trained on (epochs x frames), which no other load on the machine changes
         summary = json.loads((work / "results" / "crossfit" / "crossfit.json").read_text(encoding="utf-8"))
         train_frames = json.loads((work / "data" / "shards" / "train" / "manifest.json").read_text())["samples"]

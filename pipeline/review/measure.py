@@ -173,7 +173,9 @@ def restored(truth: pl.DataFrame, before: pl.DataFrame, after: pl.DataFrame,
             .when(pl.col("field") == "class").then(pl.col("class") == pl.col("true_value"))
             .when(pl.col("field") == "bb").then(_iou(tuple(pl.col(c) for c in "xywh"), true_box) >= BOX_MIN_IOU)
             .otherwise(pl.lit(False)).fill_null(False))
-    t = t.with_columns(back.alias("back"), (~present | ~still_planted(truth, after)).alias("changed"))
+    changed = (pl.when(pl.col("kind") == "overlooked").then(present)   # its label is absent as planted
+               .otherwise(~present | ~still_planted(truth, after)))
+    t = t.with_columns(back.alias("back"), changed.alias("changed"))
     # the truth's overlooked rows have no object; one that came back would be under its true id
     per_event = t.group_by("defect", "kind").agg(pl.col("back").all(), pl.col("changed").any())
     rows = []
