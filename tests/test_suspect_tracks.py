@@ -149,7 +149,8 @@ def _with_frames(rows, extra_frames=()):
     extra = pl.DataFrame([{"part": p, "flight_id": f, "frame": fr, "time_ns": t, "n": 0, "width": WIDTH,
                            "height": HEIGHT} for p, f, fr, t in extra_frames],
                          schema={**{c: frames.schema[c] for c in frames.columns}})
-    from pipeline.review.physics import AOT_HFOV_DEG, prepare_objects
+    from pipeline.aot.facts import AOT_HFOV_DEG
+    from pipeline.review.physics import prepare_objects
 
     return prepare_objects(objects, pl.concat([frames, extra.select(frames.columns)]), splits, fixes, AOT_HFOV_DEG)
 
