@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import polars as pl
 
+from pipeline.core.atomic import atomic_path
 from pipeline.aot import image_key
 
 TILE = 192          # px, a crop's side on the sheet
@@ -131,7 +132,7 @@ def gallery(fixes: pl.DataFrame, objects: pl.DataFrame, frames: pl.DataFrame, ra
     blank = np.full_like(tiles[0], 255)
     tiles += [blank] * (-len(tiles) % columns)
     sheet = np.vstack([np.hstack(tiles[i:i + columns]) for i in range(0, len(tiles), columns)])
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), sheet):
-        raise OSError(f"could not write {out}")
+    with atomic_path(out) as tmp:
+        if not cv2.imwrite(str(tmp), sheet):
+            raise OSError(f"could not write {out}")
     return {"tiles": len(rows), "missing_images": missing}
