@@ -23,6 +23,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from pipeline.core.atomic import open_atomic
 from pipeline.core.params import ParamsError, config_from_section
 
 
@@ -448,7 +449,7 @@ def write_truth(path, rows: list[dict]) -> None:
     def key(r):
         return (r["part"], r["flight_id"], r["frame"], r["object_id"] or "", r["true_object_id"] or "", r["kind"])
 
-    with open(path, "w", encoding="utf-8", newline="") as fh:
+    with open_atomic(path, "w", newline="") as fh:
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(TRUTH_COLUMNS)
         for r in sorted(rows, key=key):
