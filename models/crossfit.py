@@ -24,6 +24,8 @@ from typing import Any
 import polars as pl
 import pyarrow as pa
 
+from pipeline.core.atomic import write_text_atomic
+
 SUMMARY = "crossfit.json"
 
 
@@ -107,7 +109,7 @@ def crossfit(variant_name: str, params: str | Path, *, seed: int, folds: int, cu
     merged = pa.concat_tables(tables)
     order = pl.from_arrow(merged).with_row_index("_i").sort("key", "score", "_i", descending=[False, True, False])
     write_predictions(target / "train.parquet", merged.take(pa.array(order["_i"].to_numpy())))
-    (out / SUMMARY).write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    write_text_atomic(out / SUMMARY, json.dumps(summary, indent=2, sort_keys=True) + "\n")
     return {**summary, "seconds": [round(s, 1) for s in seconds]}
 
 
@@ -118,4 +120,4 @@ def no_crossfit(out: str | Path) -> None:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    (out / SUMMARY).write_text(json.dumps({"folds": []}, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    write_text_atomic(out / SUMMARY, json.dumps({"folds": []}, indent=2, sort_keys=True) + "\n")

@@ -19,6 +19,7 @@ from typing import Any
 
 import yaml
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.core import yaml_roundtrip
 
 
@@ -66,7 +67,7 @@ def apply_profile(params_path: str | Path, profile_path: str | Path, out_path: s
     name = Path(profile_path).stem
     base["profile"] = f"{before} + {name}" if before else name
     text = yaml_roundtrip.dumps(base)
-    Path(out_path or params_path).write_text(text, encoding="utf-8")
+    write_text_atomic(out_path or params_path, text)
     return yaml.safe_load(text)
 
 

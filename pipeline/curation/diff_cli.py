@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from pipeline.core.atomic import write_text_atomic
 from pipeline.curation.diff import DECISIONS, FIXES, OBJECTS
 
 HELP = "Compare the curated labels of two git revisions or run folders, row by row, with the cause of each change."
@@ -38,6 +39,5 @@ def main(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text, encoding="utf-8")
+        write_text_atomic(args.out, text)
     return 0

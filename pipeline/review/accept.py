@@ -13,6 +13,7 @@ import csv
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
+from pipeline.core.atomic import open_atomic
 from pipeline.curation.decisions import COLUMNS, FIELD_OF_ACTION
 
 
@@ -57,7 +58,7 @@ def accepted_decisions(rows: Iterable[Mapping], *, reviewer: str = "queue") -> t
 
 def write_decisions(path: str | Path, lines: list[dict]) -> None:
     """The decisions file (header first), as ``fix_labels`` reads it."""
-    with open(path, "w", encoding="utf-8", newline="") as fh:
+    with open_atomic(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(COLUMNS), lineterminator="\n")
         writer.writeheader()
         writer.writerows(lines)
