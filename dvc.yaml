@@ -22,6 +22,7 @@ stages:
       - models/build.py
       - models/checkpoint.py
       - models/cli.py
+      - models/crossfit.py
       - models/data.py
       - models/decode.py
       - models/depth/__init__.py
@@ -83,6 +84,8 @@ stages:
       - pipeline/curation/audit.py
       - pipeline/curation/columnar.py
       - pipeline/curation/decisions.py
+      - pipeline/curation/diff.py
+      - pipeline/curation/diff_cli.py
       - pipeline/curation/divergence.py
       - pipeline/curation/downloaded.py
       - pipeline/curation/ingest.py
@@ -147,6 +150,7 @@ stages:
       - pipeline/reporting/tables_config.py
       - pipeline/reporting/training_curves.py
       - pipeline/review/__init__.py
+      - pipeline/review/accept.py
       - pipeline/review/audit_cli.py
       - pipeline/review/items.json
       - pipeline/review/measure.py
@@ -198,6 +202,7 @@ stages:
       - stages/__init__.py
       - stages/code_deps.py
       - stages/common.py
+      - stages/crossfit.py
       - stages/detector.py
       - stages/download.py
       - stages/evaluate.py
@@ -312,11 +317,31 @@ stages:
     metrics:
       - results/metrics/shard.json:
           cache: false
+  crossfit:                             # the train split's out-of-sample detections (docs/REVIEW.md)
+    cmd: >-
+      python -m stages.crossfit --curated data/curated --manifest data/raw/manifest.parquet --out results/crossfit
+    deps:
+      - data/code/crossfit.txt
+      - data/curated/frames.parquet
+      - data/curated/objects.parquet
+      - data/curated/splits.csv
+      - data/raw/manifest.parquet         # stands for the image files, which DVC never hashes
+    params:
+      - suspects.crossfit_folds
+      - suspects.detector_variant
+      - suspects.seed
+      - train
+      - predict
+      - shard
+      - variants
+      - depth_variants
+    outs:
+      - results/crossfit
   suspects:                             # the queue of suspect labels (docs/REVIEW.md "Suspects queue")
     cmd: >-
       python -m stages.suspects --frames data/curated/frames.parquet --objects data/curated/objects.parquet
       --splits data/curated/splits.csv --fixes data/curated/label_fixes.parquet --predictions results/predictions
-      --queue-out results/review/suspects.parquet --page-out results/review/suspects.md
+      --crossfit results/crossfit --queue-out results/review/suspects.parquet --page-out results/review/suspects.md
     deps:
       - data/code/suspects.txt
       - data/curated/frames.parquet
@@ -324,6 +349,7 @@ stages:
       - data/curated/splits.csv
       - data/curated/label_fixes.parquet
       - results/predictions               # every variant x seed val/test detections (suspects.seed is read)
+      - results/crossfit                  # the train split's out-of-sample detections (none by default)
     params:
       - suspects
       - download.source                   # the camera when suspects.hfov_deg is null
