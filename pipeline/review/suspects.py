@@ -26,6 +26,7 @@ from typing import Any
 import polars as pl
 
 from pipeline.core.atomic import write_text_atomic
+from pipeline.core import markdown
 from pipeline.curation.schemas import write_table
 from pipeline.core.params import ParamsError, check_keys, config_from_section
 from pipeline.review.model_checks import (ModelOptions, depth_disagrees, detector_disagrees, detector_overlooked,
@@ -227,23 +228,18 @@ def summary_markdown(queue: pl.DataFrame, *, top_n: int, model_checks: bool) -> 
              "the evidence lies; 0.5 at the threshold). Decide them in `review/decisions.csv` (docs/REVIEW.md)."]
     if not model_checks:
         lines += ["", "Model-free checks only (the model-assisted checks were not run)."]
-    lines += ["", "## Counts per check", "", "Rows whose label the check found (a row can name several checks).", "",
-              "| source | check | suspects | max score |", "|---|---|---:|---:|"]
     named = queue.select(pl.col("checks").str.split(",").alias("check"), "score").explode("check")
     counts = {r["check"]: r for r in named.group_by("check").agg(pl.len().alias("n"), pl.col("score").max()
                                                                   .alias("max")).iter_rows(named=True)}
-    for check in CHECKS:
-        if check in MODEL_FREE or model_checks:
-            row = counts.get(check)
-            source = "physics" if check in MODEL_FREE else "model"
-            lines.append(f"| {source} | {check} | {row['n'] if row else 0} | "
-                         f"{_cell(row['max']) if row else '--'} |")
+    rows = [["physics" if check in MODEL_FREE else "model", check, counts[check]["n"] if check in counts else 0,
+             _cell(counts[check]["max"]) if check in counts else "--"]
+            for check in CHECKS if check in MODEL_FREE or model_checks]
+    lines += ["", "## Counts per check", "", "Rows whose label the check found (a row can name several checks).", "",
+              *markdown.table(["source", "check", "suspects", "max score"], rows, "llrr")]
     cols = ["rank", "score", "checks", "part", "flight_id", "frame", "object_id", "class", "split", "evidence",
             "suggested_action", "suggested_value"]
-    lines += ["", f"## Top {min(top_n, queue.height)}", "", "| " + " | ".join(cols) + " |",
-              "|" + "---|" * len(cols)]
-    for row in queue.head(top_n).iter_rows(named=True):
-        lines.append("| " + " | ".join(_cell(row[c]) for c in cols) + " |")
+    lines += ["", f"## Top {min(top_n, queue.height)}", "",
+              *markdown.table(cols, [[_cell(row[c]) for c in cols] for row in queue.head(top_n).iter_rows(named=True)])]
     return "\n".join(lines) + "\n"
 
 
