@@ -20,6 +20,7 @@ from typing import Any
 
 import polars as pl
 
+from pipeline.core import markdown
 from pipeline.core.errors import AOTFormatError
 
 OBJECTS = "data/curated/objects.parquet"
@@ -204,15 +205,13 @@ def to_markdown(a: Side, b: Side, rows: list[dict], *, limit: int | None = None)
              f"{s['rows']} object-frame(s) differ: " + (", ".join(f"{n} {k}" for k, n in s["by_change"].items())
                                                         or "none") + ".", ""]
     if s["by_field"]:
-        lines += ["| field changed | object-frames |", "|---|---:|"]
-        lines += [f"| {k} | {n} |" for k, n in s["by_field"].items()] + [""]
+        lines += [*markdown.table(["field changed", "object-frames"], s["by_field"].items(), "lr"), ""]
     if s["by_cause"]:
-        lines += ["| cause | object-frames |", "|---|---:|"]
-        lines += [f"| {_cell(k)} | {n} |" for k, n in s["by_cause"].items()] + [""]
+        lines += [*markdown.table(["cause", "object-frames"], [(_cell(k), n) for k, n in s["by_cause"].items()], "lr"),
+                  ""]
     shown = rows if limit is None else rows[:limit]
     if shown:
-        lines += ["| part | flight_id | frame | object_id | change | field | before | after | cause |",
-                  "|---|---|---:|---|---|---|---|---|---|"]
+        table = []
         for r in shown:
             cause = "; ".join(_cause_text(c) for c in r["causes"]) or UPSTREAM
             for i, (f, v) in enumerate(r["fields"].items()):
@@ -220,8 +219,9 @@ def to_markdown(a: Side, b: Side, rows: list[dict], *, limit: int | None = None)
                     continue
                 head = [r["part"], r["flight_id"], str(r["frame"]), r["object_id"], r["change"]] if i == 0 else \
                     ["", "", "", "", ""]
-                lines.append("| " + " | ".join([*head, f, _cell(v["before"]), _cell(v["after"]),
-                                                 _cell(cause) if i == 0 else ""]) + " |")
+                table.append([*head, f, _cell(v["before"]), _cell(v["after"]), _cell(cause) if i == 0 else ""])
+        lines += markdown.table(["part", "flight_id", "frame", "object_id", "change", "field", "before", "after",
+                                 "cause"], table, "llrllllll")
         if limit is not None and len(rows) > limit:
             lines += ["", f"{len(rows) - limit} more row(s) not shown (--limit; the JSON output has them all)."]
     return "\n".join(lines) + "\n"
