@@ -84,3 +84,21 @@ def test_breakdown_of_an_empty_split_and_of_no_detections():
     out = class_breakdown(gt, detections_from_table(make_predictions(gt, []), gt))
     assert out["map_class_agnostic"] == 0.0 and all(c["ap"] == 0.0 for c in out["map_by_class"].values())
     assert all(r["missed"] == sum(r.values()) for r in out["class_confusion"]["by_true_class"].values())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_one_evaluation_gives_each_class_the_ap_of_an_evaluation_of_that_class_alone_bit_for_bit(seed):
+    from dataclasses import replace
+
+    gt, dets = random_case(np.random.default_rng(seed))
+    det = detections_from_table(make_predictions(gt, dets), gt)
+    by = ap_by_class(gt, det)
+    for name, c in by.items():
+        k = CLASSES.index(name)
+        g, d = gt.labels == k, det.labels == k
+        alone = coco_map(replace(gt, obj_frame=gt.obj_frame[g], boxes=gt.boxes[g], labels=gt.labels[g],
+                                 range_m=gt.range_m[g]),
+                         replace(det, frame=det.frame[d], boxes=det.boxes[d], scores=det.scores[d],
+                                 labels=det.labels[d], depth_m=det.depth_m[d],
+                                 depth_probs=None if det.depth_probs is None else det.depth_probs[d]))
+        assert (c["ap"], c["ap50"]) == (alone["map"], alone["map50"]), name

@@ -14,32 +14,19 @@ from typing import Any
 import numpy as np
 
 from pipeline.aot.classes import CLASSES
-from pipeline.metrics.coco import coco_map
+from pipeline.metrics.coco import coco_map, coco_map_by_class
 from pipeline.metrics.detections import Detections
 from pipeline.metrics.groundtruth import GroundTruth
 from pipeline.metrics.matching import match
 
 
-def _only(gt: GroundTruth, det: Detections, k: int) -> tuple[GroundTruth, Detections]:
-    """The split's frames with only class ``k``'s truths and detections."""
-    g, d = gt.labels == k, det.labels == k
-    return (replace(gt, obj_frame=gt.obj_frame[g], boxes=gt.boxes[g], labels=gt.labels[g], range_m=gt.range_m[g]),
-            replace(det, frame=det.frame[d], boxes=det.boxes[d], scores=det.scores[d], labels=det.labels[d],
-                    depth_m=det.depth_m[d], depth_probs=None if det.depth_probs is None else det.depth_probs[d]))
-
-
 def ap_by_class(gt: GroundTruth, det: Detections) -> dict[str, dict[str, Any]]:
     """AP@[.5:.95] and AP@.5 of each class with a truth in the split (CLASSES order), its truths and detections.
     COCOeval scores every category on its own, so one class's AP is COCO's mAP of that class alone over the same
-    frames, and mAP is the mean of these."""
-    out = {}
-    for k, name in enumerate(CLASSES):
-        n = int((gt.labels == k).sum())
-        if n:
-            res = coco_map(*_only(gt, det, k))
-            out[name] = {"ap": res["map"], "ap50": res["map50"], "truths": n,
-                         "detections": int((det.labels == k).sum())}
-    return out
+    frames, and mAP is the mean of these (pipeline.metrics.coco.coco_map_by_class: one evaluation for all)."""
+    aps = coco_map_by_class(gt, det)
+    return {CLASSES[k]: {"ap": res["map"], "ap50": res["map50"], "truths": int((gt.labels == k).sum()),
+                         "detections": int((det.labels == k).sum())} for k, res in aps.items()}
 
 
 def class_agnostic_map(gt: GroundTruth, det: Detections) -> dict[str, float | None]:

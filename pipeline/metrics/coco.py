@@ -52,9 +52,12 @@ def detections_coco(gt_dataset: dict, det: Detections) -> COCO:
                    "categories": list(gt_dataset["categories"])})
 
 
-def summarize(evaluator: COCOeval) -> dict[str, float | None]:
-    """mAP@[.5:.95] and mAP@.5 over all areas at maxDets 100, as ``COCOeval.summarize`` (stats[0], stats[1])."""
+def summarize(evaluator: COCOeval, category: int | None = None) -> dict[str, float | None]:
+    """mAP@[.5:.95] and mAP@.5 over all areas at maxDets 100, as ``COCOeval.summarize`` (stats[0], stats[1]);
+    ``category`` (an index into CLASSES): that category's AP alone."""
     precision = evaluator.eval["precision"][:, :, :, 0, -1]   # [T, R, K] area 'all', maxDets 100
+    if category is not None:
+        precision = precision[:, :, category:category + 1]
 
     def mean(p: np.ndarray) -> float | None:
         p = p[p > -1]
@@ -64,8 +67,8 @@ def summarize(evaluator: COCOeval) -> dict[str, float | None]:
     return {"map": mean(precision), "map50": mean(precision[np.flatnonzero(np.isclose(iou, 0.5))])}
 
 
-def coco_map(gt: GroundTruth, det: Detections, *, cocogt: COCO | None = None) -> dict[str, float | None]:
-    """{"map", "map50"} in [0, 1]; None when the split has no ground-truth object at all."""
+def evaluated(gt: GroundTruth, det: Detections, *, cocogt: COCO | None = None) -> COCOeval:
+    """pycocotools' evaluation of ``det`` against ``gt``, evaluated and accumulated."""
     cocogt = cocogt or gt_coco(gt)
     cocodt = detections_coco(cocogt.dataset, det)
     evaluator = COCOeval(cocogt, cocodt, iouType="bbox")
@@ -75,4 +78,17 @@ def coco_map(gt: GroundTruth, det: Detections, *, cocogt: COCO | None = None) ->
     with contextlib.redirect_stdout(io.StringIO()):
         evaluator.evaluate()
         evaluator.accumulate()
-    return summarize(evaluator)
+    return evaluator
+
+
+def coco_map(gt: GroundTruth, det: Detections, *, cocogt: COCO | None = None) -> dict[str, float | None]:
+    """{"map", "map50"} in [0, 1]; None when the split has no ground-truth object at all."""
+    return summarize(evaluated(gt, det, cocogt=cocogt))
+
+
+def coco_map_by_class(gt: GroundTruth, det: Detections) -> dict[int, dict[str, float | None]]:
+    """Per category index with a truth: its {"map", "map50"}. COCOeval matches, truncates (maxDets) and
+    accumulates every category on its own, so one evaluation gives each class's AP exactly as an evaluation of that
+    class alone would."""
+    evaluator = evaluated(gt, det)
+    return {k: summarize(evaluator, k) for k in range(len(CLASSES)) if (gt.labels == k).any()}
