@@ -193,7 +193,7 @@ def kill_each_kind(repo: Path, took: dict[str, float], ref_lock: dict) -> tuple[
     for stage in KILLED:
         killed, _ = kill_in(repo, stage, rng.uniform(0.05, 0.95), took[stage])
         again = repro(repo, "--single-item", stage)
-        diff = differences(lock_outs(repo), ref_lock)
+        diff = differences({stage: lock_outs(repo).get(stage, {})}, {stage: ref_lock[stage]})
         rerun = f"{again.took(stage):.2f} s" if stage in again.ended else "nothing to re-run"
         resumed = " (resumed its checkpoint)" if "resuming " in again.output else ""
         rows.append(f"{stage}: killed {killed.killed_at:.2f} s in (reference {took[stage]:.2f} s); re-run {rerun}"
