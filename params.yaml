@@ -246,7 +246,7 @@ runtime:
 # The training seeds: dvc.yaml's seed dimension. Every variant trains once per seed (detector@<seed>, then
 # train@<variant>-<seed> from that seed's detector), and every verdict of REPORT.md covers both the seeds and the
 # test flights (pipeline/metrics/hierarchical.py). A variant's init may name its seed's checkpoint as {seed}.
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]
 
 # The depth variants of the registry below, in its order (dvc.yaml's foreach of train@<variant> needs them as a
 # list; pipeline/core/variants.py checks that it names exactly the registry's variants with a depth head).
