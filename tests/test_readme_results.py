@@ -1,5 +1,4 @@
-"""The quoted results are the committed run's: every table row of docs/RESULTS.md's "Results of the default run"
-section and of README's headline table is a line of the committed ``results/REPORT.md``, and that file is the one
+"""The quoted results are the committed run's: every table row of docs/RESULTS.md and of README's headline table is a line of the committed ``results/REPORT.md``, and that file is the one
 ``dvc.lock`` records for the ``tables`` stage (so the README, the docs, the report and the lock can never drift
 apart)."""
 
@@ -11,7 +10,7 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SECTION = "## Results of the default run"   # docs/RESULTS.md: every table of the run, in full
+SECTION = "## Results of the default run"   # docs/RESULTS.md's first section (the checker's own tests)
 HEADLINE = "## Results"                     # README.md: the paper's first table only
 
 
@@ -42,9 +41,9 @@ def test_the_committed_report_is_the_one_dvc_lock_records():
     assert digest == outs["results/REPORT.md"]["md5"], "results/REPORT.md is not the tables stage's output in dvc.lock"
 
 
-def test_every_results_row_of_the_docs_is_a_line_of_the_report():
-    rows = _table_rows(_section((ROOT / "docs/RESULTS.md").read_text(encoding="utf-8"), SECTION))
-    assert len(rows) >= 6, "docs/RESULTS.md's results section quotes no table"
+def test_every_table_row_of_the_results_page_is_a_line_of_the_report():
+    rows = _table_rows((ROOT / "docs/RESULTS.md").read_text(encoding="utf-8"))
+    assert len(rows) >= 6, "docs/RESULTS.md quotes no table"
     missing = _not_in_report(rows)
     assert not missing, ("docs/RESULTS.md rows not in results/REPORT.md (regenerate them from the report):\n"
                          + "\n".join(missing))
