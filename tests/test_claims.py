@@ -7,6 +7,7 @@ naming an unknown variant."""
 from __future__ import annotations
 
 import re
+import statistics
 from pathlib import Path
 
 import numpy as np
@@ -217,12 +218,17 @@ def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     assert "The best variant's ratio (no target): direct_sl1, mean ratio 0.20" in report
     assert "| 0 vs 1 | 1.00 | 15 of 15 |" in report
     assert "range of runs simulated with that spread: **PASS** (measured 1.00; simulated mean 0.99" in report
-    assert "two seeds a side need 4 seeds" in report                     # the project's 3 seeds
-    assert "mean over seeds at 25.0 % within its noise" in report and "**PASS** (30.0 %, upper bound" in report
-    assert "<= 2 points: **PASS** (1.0 points)" in report
+    if len(seeds) >= 4:
+        assert "- The agreement grows with the seeds averaged: two seeds a side, tau 1.00 against 1.00" in report
+    else:
+        assert "two seeds a side need 4 seeds" in report
+    agnostic = [100 * (0.30 + 0.01 * (j - 1)) for j in range(len(seeds))]     # project_run's detector, per seed
+    assert ("mean over seeds at 25.0 % within its noise" in report
+            and f"**PASS** ({statistics.mean(agnostic):.1f} %, upper bound" in report)
+    assert f"<= 2 points: **PASS** ({statistics.stdev(agnostic):.1f} points)" in report
     assert "Bird in every seed" in report
-    assert "| 2d_only | val/map | 2.0 % (epoch 2) | 2.1 % (epoch 2) | 2.2 % (epoch 2) |" in report
-    assert "Curves found for 6 of 48 trainings" in report
+    assert "| 2d_only | val/map | " + " | ".join(f"{2 + 0.1 * s:.1f} % (epoch 2)" for s in seeds) + " |" in report
+    assert f"Curves found for {2 * len(seeds)} of {16 * len(seeds)} trainings" in report
     assert "![learning curves](learning_curves/learning_curves.png)" in report
     assert "`results/metrics/sigmoid_sl1/seed*.json`" in report
     assert "| sigmoid_sl1 | 20.0 % | " not in report and "9 frames evaluated" in report
@@ -231,7 +237,7 @@ def test_tables_stage_main_reads_every_variant_and_seed(tmp_path, capsys):
     assert "![per_range](per_range/per_range.png)" in report
     assert (results / "tables" / "00_results_pm.tex").exists()
     lc = (results / "learning_curves" / "learning_curves.csv").read_text().splitlines()
-    assert lc[0] == "variant,seed,epoch,metric,value" and "2d_only,1,2,val/map,0.021" in lc and len(lc) == 1 + 6 + 3
+    assert lc[0] == "variant,seed,epoch,metric,value" and "2d_only,1,2,val/map,0.021" in lc and len(lc) == 1 + 2 * len(seeds) + len(seeds)
     assert (results / "learning_curves" / "learning_curves.png").stat().st_size > 0
     csv_lines = (results / "per_range" / "per_range.csv").read_text().splitlines()
     assert csv_lines[0].startswith("variant,bin,bin_m,male_m") and len(csv_lines) == 17
