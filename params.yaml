@@ -201,7 +201,9 @@ train:
   trainable: all             # all | depth_head (detector frozen, only the depth head learns)
   resize: letterbox          # letterbox (keep aspect, pad grey) | stretch (each axis to input_size, the paper's)
   device: auto               # auto (CUDA when present) | cpu | cuda | cuda:N; not part of the resume fingerprint
-  precision: fp32            # fp32 | fp16 (CUDA, with GradScaler) | bf16 (autocast; the loss stays fp32)
+  precision: fp32            # fp32 | fp16 (CUDA, with GradScaler) | bf16 (autocast; the loss stays fp32) | auto
+                             # (fp16 on CUDA, bf16 on a CPU with native bf16 instructions, else fp32). The depth
+                             # heads keep fp32: bf16's 8-bit mantissa would round a 700 m range by ~2 m
   channels_last: true        # NHWC memory format: faster convolutions on recent GPUs and on CPUs
                              # (bench_reference --channels-last); false: NCHW (other rounding)
   sync_bn: false             # SyncBatchNorm across DDP ranks (CUDA only)
@@ -282,6 +284,9 @@ variants:
     depth: null
     w_de: 0.0
     init: null
+    train: {precision: auto}   # the detector's forward in bf16 where the CPU has native bf16 (1.28x the fp32
+                               # steps on the 2-core EPYC, docs/HISTORY.md "Decisions"), as YOLOX trains in fp16
+                               # on GPUs; the depth heads fine-tuned from it keep train.precision
   # The 15 depth variants: the depth rows of the paper's table 00_results (docs/PAPER.md "Depth variants"). `depth`
   # is read by models/depth/codec.py build_codec, which rejects unknown keys. All fine-tune from the trained 2D-only
   # detector. w_de sets the depth head's learning rate (its gradient is w_de * dL_DE): scaled per family so that an

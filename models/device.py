@@ -1,5 +1,6 @@
 """Where and in what precision the network runs: ``device`` auto | cpu | cuda | cuda:N, ``precision`` fp32 | fp16 |
-bf16 (torch autocast; a GradScaler for fp16), optional channels_last, and timing that waits for the device.
+bf16 (torch autocast; a GradScaler for fp16) | auto (what the device runs natively: fp16 on CUDA, bf16 on a CPU
+with bf16 instructions, else fp32), optional channels_last, and timing that waits for the device.
 
 Only the network's forward pass runs under autocast: the loss (SimOTA costs, IoU, log-softmax of depth bins, the
 ordinal loss) is computed from the outputs cast to fp32, so those parts never see half precision.
@@ -17,7 +18,9 @@ from typing import Any
 import torch
 
 DEVICES_HELP = "auto | cpu | cuda | cuda:N"
-PRECISIONS = ("fp32", "fp16", "bf16")
+PRECISIONS = ("fp32", "fp16", "bf16", "auto")
+# CPU flags of native bf16 arithmetic (/proc/cpuinfo): without them oneDNN emulates bf16, slower than fp32.
+BF16_CPU_FLAGS = ("avx512_bf16", "amx_bf16")
 DTYPES = {"fp16": torch.float16, "bf16": torch.bfloat16}
 
 
@@ -50,7 +53,23 @@ def resolve_device(name: str, *, local_rank: int | None = None) -> torch.device:
     raise DeviceError(f"device {name!r}: expected {DEVICES_HELP}")
 
 
+def cpu_has_native_bf16(cpuinfo: str = "/proc/cpuinfo") -> bool:
+    """Whether this CPU computes bf16 natively (``BF16_CPU_FLAGS``); False where the flags cannot be read."""
+    try:
+        with open(cpuinfo, encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("flags"):
+                    return any(flag in line.split() for flag in BF16_CPU_FLAGS)
+    except OSError:
+        pass
+    return False
+
+
 def check_precision(precision: str, device: torch.device) -> str:
+    """``precision`` as it runs on ``device``: ``auto`` resolved (fp16 on CUDA, bf16 on a CPU with native bf16,
+    else fp32), an impossible one refused."""
+    if precision == "auto":
+        return "fp16" if device.type == "cuda" else "bf16" if cpu_has_native_bf16() else "fp32"
     if precision not in PRECISIONS:
         raise DeviceError(f"precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
     if precision == "fp16" and device.type != "cuda":
@@ -65,7 +84,7 @@ class Precision:
     precision: str = "fp32"
 
     def __post_init__(self):
-        check_precision(self.precision, self.device)
+        self.precision = check_precision(self.precision, self.device)
         self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
 
     def autocast(self) -> contextlib.AbstractContextManager:

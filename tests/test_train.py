@@ -317,6 +317,28 @@ def test_bf16_autocast_on_cpu_trains_with_finite_losses_and_fp32_loss(tmp_path):
     assert all(v.dtype == before[k].dtype for k, v in model.state_dict().items())  # weights stay fp32
 
 
+def test_auto_precision_is_what_the_device_runs_natively_and_the_run_records_it(tmp_path, monkeypatch):
+    from models import device as dev
+
+    flags = tmp_path / "cpuinfo"
+    flags.write_text("processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512f avx512bw\n")
+    assert not dev.cpu_has_native_bf16(str(flags))
+    flags.write_text("processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512f avx512_bf16\n")
+    assert dev.cpu_has_native_bf16(str(flags))
+    assert not dev.cpu_has_native_bf16(str(tmp_path / "absent"))
+    assert dev.check_precision("auto", torch.device("cuda")) == "fp16"
+    for native, expected in ((True, "bf16"), (False, "fp32")):
+        monkeypatch.setattr(dev, "cpu_has_native_bf16", lambda native=native: native)
+        assert dev.check_precision("auto", torch.device("cpu")) == expected
+        torch.manual_seed(0)
+        out = tmp_path / expected
+        summary = fit(build_yolox(), ShardSteps(list_source(blob_samples(2, seed=4), 0)),
+                      _cfg(precision="auto", device="cpu"), out, QUIET)
+        assert summary["precision"] == expected
+        # the identity holds the precision as it ran: a bf16 checkpoint never resumes as fp32 elsewhere
+        assert load_checkpoint(out / "last.pt")["fingerprint"]["train"]["precision"] == expected
+
+
 def test_fp16_needs_cuda_and_checkpoints_resume_across_device_settings(tmp_path, monkeypatch):
     from models.device import DeviceError
 

@@ -127,6 +127,7 @@ def fit(model: nn.Module, steps: Steps, cfg: TrainConfig, out_dir: str | Path,
     iters_per_epoch = steps.iters_per_epoch(cfg, world)
     identity = fingerprint(cfg, num_samples=steps.num_samples, w_de=options.w_de, world_size=world.size,
                            inputs=options.inputs)
+    identity["train"]["precision"] = precision.precision   # auto as resolved: another machine's bf16 never resumes
 
     unfinished = identity if options.code is None else {**identity, "code": options.code}
     state = new_state(model, cfg, device, precision, unfinished, options.init_report)
@@ -160,9 +161,10 @@ def fit(model: nn.Module, steps: Steps, cfg: TrainConfig, out_dir: str | Path,
             exc.rank_reported = True
         raise
     bar.close()
-    _print_speed(images_seen * world.size, time.perf_counter() - t0, options, device, steps.name)
+    _print_speed(images_seen * world.size, time.perf_counter() - t0, options, device, steps.name, precision.precision)
     return {
         "epochs": cfg.epochs, "epochs_done": len(state.history), "iters_per_epoch": iters_per_epoch,
+        "precision": precision.precision,   # as it ran (train.precision auto resolved on this machine)
         "images_per_epoch": steps.num_samples, "input_size": cfg.input_size, "batch": cfg.batch,
         "history": state.history, "init": dict(state.init_report or {}),
     }
@@ -212,10 +214,11 @@ def validate_epoch(state: TrainState, cfg: TrainConfig, options: FitOptions, ent
             f"{k} {'--' if v is None else format(v, '.4f')}" for k, v in entry["val"].items()))
 
 
-def _print_speed(images: int, elapsed: float, options: FitOptions, device: torch.device, name: str) -> None:
+def _print_speed(images: int, elapsed: float, options: FitOptions, device: torch.device, name: str,
+                 precision: str) -> None:
     if images and options.progress and options.world.is_main:
         print(f"trained {images} images of {name} in {elapsed:.1f} s: {images / elapsed:.2f} images/s "
-              f"({options.world.size} process(es), {device.type})")
+              f"({options.world.size} process(es), {device.type}, {precision})")
 
 
 def _validates(epoch: int, cfg: TrainConfig) -> bool:

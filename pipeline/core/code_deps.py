@@ -101,6 +101,19 @@ def parse(path: Path, stamp: tuple[int, int]) -> ast.AST:
     return ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
 
 
+@functools.lru_cache(maxsize=None)
+def _imports(root: Path, module: str, path: Path, stamp: tuple[int, int]) -> tuple[str, ...]:
+    return tuple(sorted(imported_modules(root, module, parse(path, stamp))))
+
+
+def module_imports(root: Path, module: str) -> tuple[str, ...]:
+    """``imported_modules`` of ``module``'s file, sorted; walked once per version of the file (a training process
+    asks for its code's identity once per seed)."""
+    path = module_file(root, module)
+    st = path.stat()
+    return _imports(root, module, path, (st.st_mtime_ns, st.st_size))
+
+
 def syntax_tree(path: Path) -> ast.AST:
     """``path`` parsed (once per version of the file)."""
     st = path.stat()
@@ -120,7 +133,7 @@ def import_closure(root: Path, start: str) -> dict[str, list[str]]:
             queue.append(m)
     while queue:
         current = queue.popleft()
-        for nxt in sorted(imported_modules(root, current, syntax_tree(module_file(root, current)))):
+        for nxt in module_imports(root, current):
             if nxt not in chains:
                 chains[nxt] = chains[current] + [nxt]
                 queue.append(nxt)

@@ -7,6 +7,7 @@ integer field is refused, not read as 1). ``config_from_section`` builds a datac
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import typing
 from collections.abc import Callable, Iterable, Mapping
@@ -25,9 +26,17 @@ class ParamsError(ValueError):
     """A bad params value: the message names the file, the section, the key and the problem."""
 
 
+# libyaml's loader where PyYAML was built with it (the same documents, ten times faster); params.yaml is read by
+# many functions of one stage, so each text is parsed once per process and handed out as a copy.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_PARSED: dict[str, Any] = {}
+
+
 def load_params(path: str | Path = "params.yaml") -> dict[str, Any]:
-    with open(path, encoding="utf-8") as fh:
-        return yaml.safe_load(fh) or {}
+    text = Path(path).read_text(encoding="utf-8")
+    if text not in _PARSED:
+        _PARSED[text] = yaml.load(text, Loader=_LOADER) or {}
+    return copy.deepcopy(_PARSED[text])
 
 
 def section(name: str, path: str | Path = "params.yaml") -> dict[str, Any]:
