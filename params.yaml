@@ -214,8 +214,8 @@ train:
                              # matching, the paper's grid; models/engine/validation.py): the val mAP/Fitness/MALE of
                              # results/curves/<variant>/seed<seed> (dvclive). null: no validation. Weights do not
                              # depend on it
-  val_every: 2               # validate after every N-th epoch (and always after the last): a validation costs about
-                             # a sixth of a detector epoch here
+  val_every: 3               # validate after every N-th epoch (and always after the last): a validation (val split,
+                             # whole frames, fp32) costs about a third of a bf16 detector epoch here
 
 # Prediction (models/predict.py) in features@<seed> (2d_only) and train@<variant> (each depth variant, from the
 # cached frames): score = objectness x class probability; class-aware NMS.

@@ -10,10 +10,9 @@ dvc.yaml (comments and layout kept).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from stages.common import run_stage, stage_parser
+from stages.common import exit_stage, run_stage, stage_parser
 
 STAGE = "code_deps"
 
@@ -74,4 +73,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -9,11 +9,10 @@ default) it writes only ``crossfit.json`` and the train split gets no model rows
 from __future__ import annotations
 
 import json
-import sys
 
 from pipeline.core.params import ParamsError, load_params
 from pipeline.review.suspects import suspects_options
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def crossfit(args) -> None:
@@ -39,4 +38,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -15,10 +15,9 @@ message and exits non-zero, and torchrun then stops the others.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def add_training_args(parser: argparse.ArgumentParser, variant: str | None = None) -> None:
@@ -71,4 +70,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -13,7 +13,7 @@ import sys
 
 from pipeline.core.params import section
 from pipeline.sources.dispatch import SourceLinkError, fetch, source_options
-from stages.common import run_stage, stage_parser
+from stages.common import exit_stage, run_stage, stage_parser
 
 
 def run(params: dict) -> int:
@@ -37,4 +37,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

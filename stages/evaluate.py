@@ -12,12 +12,11 @@ truth is read once. ``--seeds`` scores a subset, each one of params ``seeds``. V
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
 from pipeline.core.params import load_params
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def chosen_seeds(requested: list[int] | None, seeds: list[int], *, file: str) -> list[int]:
@@ -81,4 +80,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

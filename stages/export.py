@@ -6,10 +6,9 @@ format or split dropped from params leaves nothing stale behind.
 
 from __future__ import annotations
 
-import sys
 
 from pipeline.core.params import load_params
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def export(args) -> None:
@@ -33,4 +32,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

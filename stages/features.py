@@ -11,10 +11,9 @@ differ.
 from __future__ import annotations
 
 import dataclasses
-import sys
 
 from pipeline.core.params import load_params
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def features(args) -> None:
@@ -60,4 +59,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -18,7 +18,7 @@ from pipeline.curation.schemas import (CURATED_OBJECTS, FRAMES, LABEL_FIXES, OBJ
                                       write_table)
 from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import section
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def fix_labels(args) -> None:
@@ -50,4 +50,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -7,12 +7,11 @@ figure files and the datasheet.
 
 from __future__ import annotations
 
-import sys
 
 from pipeline.core.params import load_params
 from pipeline.reporting.datasheet import load_split_objects, write_datasheet
 from pipeline.reporting.figures import write_figures
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def run(args) -> None:
@@ -32,4 +31,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

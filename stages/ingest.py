@@ -13,7 +13,7 @@ from pathlib import Path
 from pipeline.curation.ingest import ingest, ingest_options
 from pipeline.curation.schemas import write_metrics
 from pipeline.core.params import section
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def manifest_to_match(manifest: Path, match_manifest: bool) -> str | None:
@@ -44,4 +44,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

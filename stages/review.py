@@ -6,7 +6,6 @@ page from disk, no server. Reads params.yaml ``review`` and ``fix_labels.decisio
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import polars as pl
@@ -16,7 +15,7 @@ from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import section
 from pipeline.review.page import build_page, read_audit, review_options
 from pipeline.review.queue import read_queue
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def _read(path: Path) -> pl.DataFrame:
@@ -43,4 +42,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

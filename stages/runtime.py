@@ -13,10 +13,9 @@ differ between runs and machines; keeping them out of the ``tables`` stage leave
 from __future__ import annotations
 
 import shutil
-import sys
 
 from pipeline.core.params import load_params
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def runtime(args) -> None:
@@ -65,4 +64,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -9,14 +9,13 @@ sections of pipeline.export.croissant); writes the count metrics (quarantined fr
 from __future__ import annotations
 
 import json
-import sys
 
 from pipeline.core.atomic import write_text_atomic
 from pipeline.export.card import write_card
 from pipeline.export.croissant import write_croissant
 from pipeline.core.params import load_params, section
 from pipeline.shards.writer import ShardOptions, shard_dataset, shard_metrics
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def shard(args) -> None:
@@ -40,4 +39,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 
 from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES, read_table, write_metrics
 from pipeline.curation.split import assign_splits, split_options
 from pipeline.curation.splits_file import write_splits_csv
 from pipeline.core.params import section
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def split(args) -> None:
@@ -28,4 +27,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import sys
 
 from pipeline.curation.schemas import CURATED_OBJECTS, FRAMES, read_table, write_metrics, write_table
 from pipeline.curation.subsample import subsample, subsample_options
 from pipeline.core.params import section
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def run(args) -> None:
@@ -32,4 +31,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

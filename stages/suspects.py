@@ -8,7 +8,6 @@ on the val/test predictions of every variant and, with ``--crossfit`` (the cross
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import polars as pl
@@ -18,7 +17,7 @@ from pipeline.core.errors import AOTFormatError
 from pipeline.core.params import ParamsError, load_params
 from pipeline.review.physics import camera_hfov_deg, prepare_objects
 from pipeline.review.suspects import model_suspects, physics_suspects, rank_suspects, suspects_options, write_queue
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 
 def _table(path: Path, schema) -> pl.DataFrame:
@@ -80,4 +79,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

@@ -14,7 +14,6 @@ byte-reproducible: table 02 and the runtime claim are measured, and stage ``runt
 
 from __future__ import annotations
 
-import sys
 
 from pipeline.core.atomic import write_text_atomic
 from pipeline.core.params import load_params
@@ -25,7 +24,7 @@ from pipeline.reporting.paper_tables import build_tables
 from pipeline.reporting.per_range import PER_RANGE_PNG, write_per_range
 from pipeline.reporting.render import write_table
 from pipeline.reporting.report import render_report
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 
 INPUTS = ("metrics", "bootstrap", "curves", "figures", "datasheet")
 OUTPUTS = ("tables-out", "per-range-out", "curves-out", "report-out")
@@ -60,4 +59,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())

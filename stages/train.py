@@ -18,10 +18,9 @@ results/predictions/cls_ce`` (dvc.yaml's cmd). A variant trained in full on N GP
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
-from stages.common import add_paths, run_stage, stage_parser
+from stages.common import add_paths, exit_stage, run_stage, stage_parser
 from stages.detector import add_training_args, folders_of, where
 
 MODULE = "stages.train"   # whose code a seed's record names (pipeline.core.code_deps)
@@ -56,4 +55,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_stage(main())
