@@ -32,6 +32,9 @@ def _params(tmp: Path, **train) -> Path:
     params["tables"] = {**params["tables"], "sinfit_runtime": "row_2d_sinfit"}
     keep = {"2d_only", "sigmoid_sl1", "cls_sa_sl1", "ordinal"}   # the runtime claim's subjects
     params["variants"] = {k: v for k, v in params["variants"].items() if k in keep}
+    # fp32 wherever this runs: bf16 rounding moves a 2-epoch 64 px detector's top boxes into the letterbox padding,
+    # where prediction drops them, and the row counts below are this tiny model's
+    params["variants"]["2d_only"]["train"] = {"precision": "fp32"}
     params["depth_variants"] = ["sigmoid_sl1", "cls_sa_sl1", "ordinal"]
     path = tmp / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))
