@@ -39,7 +39,7 @@ class TrainConfig:
     launcher: str = "python"      # dvc.yaml runs `<launcher> -m stages.train` (e.g. torchrun ...)
     dist_timeout_s: float = 600.0  # a collective waiting longer than this fails the run
     val_split: str | None = "val"  # scored after epochs (models.engine.validation) for the curves; None: never
-    val_every: int = 2            # validate after every N-th epoch (and always after the last)
+    val_every: int = 3            # validate after every N-th epoch (and always after the last)
 
     @property
     def train_side(self) -> int:
