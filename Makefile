@@ -55,6 +55,7 @@ bench: $(STAMP) bench-env
 	$(BIN)/python -m bench.bench_fitness --bootstrap 1000 --frames 375 --detections 5000 --flights 5 \
 		--record $(BENCH_OUT)/bench_fitness-bootstrap.json
 	$(BIN)/python -m bench.bench_train --record $(BENCH_OUT)/bench_train.json
+	$(BIN)/python -m bench.bench_compile --record $(BENCH_OUT)/bench_compile.json
 	$(BIN)/python -m bench.bench_inference --detections 10 100 --record $(BENCH_OUT)/bench_inference.json
 	$(BIN)/python -m bench.bench_decode --record $(BENCH_OUT)/bench_decode.json
 	$(BIN)/python -m bench.bench_coverage --record $(BENCH_OUT)/bench_coverage.json

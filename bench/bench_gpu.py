@@ -101,9 +101,10 @@ def train_throughput(samples, *, device: str, size: int, per_gpu: int, steps: in
             "final_loss": summary["history"][-1]["total"]}
 
 
-def bare_step_speed(samples, *, device: str, size: int, batch: int, precision: str, steps: int,
-                    resize: str = "stretch") -> float:
-    """Images/s of bare train steps (forward, fp32 loss, backward, SGD) on one fixed batch."""
+def bare_step(samples, *, device: str, size: int, batch: int, precision: str, resize: str = "stretch",
+              channels_last: bool | None = None, compile: bool = False):
+    """One bare train step (forward, fp32 loss, backward, SGD) on one fixed batch, as a function of no arguments;
+    ``channels_last`` None: on CUDA only; ``compile``: the network under ``torch.compile`` (the loss stays eager)."""
     from models.data import collate, prepare
     from models.decode import make_anchors
     from models.device import Precision, images_to_device, resolve_device
@@ -114,11 +115,12 @@ def bare_step_speed(samples, *, device: str, size: int, batch: int, precision: s
     items = [prepare(s, i, size, aug=None, seed=0, epoch=0, resize=resize) for i, s in enumerate(samples[:batch])]
     b = collate(items, [s.key for s in samples[:batch]], grey=True)
     torch.manual_seed(0)
-    channels_last = dev.type == "cuda"
+    channels_last = dev.type == "cuda" if channels_last is None else channels_last
     model = build_yolox().to(dev).train()
     if channels_last:
         model = model.to(memory_format=torch.channels_last)
     opt = torch.optim.SGD(model.parameters(), lr=1e-4, momentum=0.9, nesterov=True)
+    net = torch.compile(model) if compile else model
     prec = Precision(dev, precision)
     anchors = make_anchors((size, size), model.strides, device=dev)
     labels = [t.to(dev) for t in b.labels]
@@ -126,19 +128,27 @@ def bare_step_speed(samples, *, device: str, size: int, batch: int, precision: s
     def step():
         x = images_to_device(b.images, dev, channels_last)
         with prec.autocast():
-            raw = model(x)
+            raw = net(x)
         loss = yolox_loss(raw.float(), labels, anchors, 6)["total"]
         opt.zero_grad(set_to_none=True)
         prec.backward_and_step(loss, opt)
 
+    return step
+
+
+def bare_step_speed(samples, *, device: str, size: int, batch: int, precision: str, steps: int,
+                    resize: str = "stretch") -> float:
+    """Images/s of bare train steps (forward, fp32 loss, backward, SGD) on one fixed batch."""
+    step = bare_step(samples, device=device, size=size, batch=batch, precision=precision, resize=resize)
+    cuda = torch.device(device).type == "cuda"
     for _ in range(3):
         step()
-    if dev.type == "cuda":
+    if cuda:
         torch.cuda.synchronize()
     t0 = time.perf_counter()
     for _ in range(steps):
         step()
-    if dev.type == "cuda":
+    if cuda:
         torch.cuda.synchronize()
     return steps * batch / (time.perf_counter() - t0)
 
