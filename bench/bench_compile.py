@@ -37,21 +37,24 @@ TRAIN_MANIFEST = Path("data/shards/train/manifest.json")
 
 
 def default_step() -> dict:
-    """The default detector's step settings, from params.yaml (train, then variants.2d_only.train over it)."""
-    from pipeline.core.params import load_params
+    """The default detector's step settings: variants.2d_only's TrainConfig, as detector@ resolves it."""
+    from models.train import train_config
+    from pipeline.core.variants import get_variant
 
-    params = load_params()
-    train = {**params["train"], **(params["variants"]["2d_only"].get("train") or {})}
-    return {"size": train["crop"] or train["input_size"], "batch": train["batch"], "precision": train["precision"],
-            "epochs": train["epochs"], "channels_last": train["channels_last"]}
+    cfg = train_config(get_variant("2d_only"))
+    return {"size": cfg.train_side, "batch": cfg.batch, "precision": cfg.precision, "epochs": cfg.epochs,
+            "channels_last": cfg.channels_last}
 
 
 def steps_per_run(epochs: int, batch: int) -> int | None:
-    """A detector training's steps on the current train split (None where the shards have not been built)."""
+    """A detector training's steps on the current train split, one process (None where the shards have not been
+    built)."""
+    from models.engine.distributed import padded_epoch_length
+
     if not TRAIN_MANIFEST.is_file():
         return None
     samples = json.loads(TRAIN_MANIFEST.read_text(encoding="utf-8"))["samples"]
-    return epochs * math.ceil(samples / batch)
+    return epochs * math.ceil(padded_epoch_length(samples, batch, 1) / batch)
 
 
 def timed(step, n: int) -> float:
